@@ -1,0 +1,76 @@
+"""Command-line interface: the only place that prints, catches and exits.
+
+``main(argv=None) -> int`` so tests call it directly. Every :class:`PsoMissionError`
+becomes one line on stderr and its exit code; ``--traceback`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import enum
+import importlib
+import sys
+from typing import Sequence
+
+from ..errors import PsoMissionError
+
+__all__ = ["main", "ExitCode"]
+
+
+class ExitCode(enum.IntEnum):
+    OK = 0
+    ERROR = 1
+    BAD_INPUT = 2
+    INFEASIBLE = 3
+    VEHICLE = 4
+    INTERRUPTED = 130
+
+
+#: Sub-command modules, each with ``register(subparsers)``; handlers are ``func(args) -> int``.
+COMMAND_MODULES = ("plan", "link", "vehicle", "plot", "sweep")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports usage errors in our one-line style (exit 2)."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.exit(ExitCode.BAD_INPUT, f"pso-mission: error: {message} (see '{self.prog} --help')\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    parser = _Parser(prog="pso-mission", description="Plan, write and fly UAV missions that serve a ground user's downlink.")
+    parser.add_argument("--version", action="version", version=f"pso-mission {__version__}")
+    parser.add_argument("--traceback", action="store_true", help="show the full traceback on errors (for debugging)")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"{__name__}.{name}":
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args))
+    except PsoMissionError as exc:
+        if args.traceback:
+            raise
+        message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"pso-mission: error: {message}", file=sys.stderr)
+        return int(exc.exit_code)
+    except KeyboardInterrupt:
+        print("pso-mission: interrupted", file=sys.stderr)
+        return int(ExitCode.INTERRUPTED)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

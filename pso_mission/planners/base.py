@@ -1,0 +1,195 @@
+"""The planning problem, the result type every planner returns, and the registry."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from .. import channel as ch
+from ..endpoint import Requirement, ServingRegion
+from ..energy import EnergyParams, PathMetrics, path_metrics
+from ..errors import InfeasibleError, InputError
+from ..world import World
+
+__all__ = ["PlanProblem", "PlanResult", "PLANNERS", "register", "plan", "planner_names", "problem_from_scenario"]
+
+
+@dataclass(frozen=True)
+class PlanProblem:
+    """What to plan: from ``start_enu`` into the serving region of ``user_enu``.
+
+    ``altitude_m`` is the serving altitude (B is this high above the user);
+    ``altitude_limits_m`` bounds the endpoint altitude (None: exactly ``altitude_m``).
+    ``climb_limit_deg`` bounds every segment's climb or descent angle.
+    """
+
+    world: World
+    start_enu: tuple[float, float, float]
+    user_enu: tuple[float, float, float]
+    channel: ch.ChannelParams
+    requirement: Requirement
+    altitude_m: float
+    altitude_limits_m: tuple[float, float] | None = None
+    energy: EnergyParams = EnergyParams()
+    speed_m_s: float = 10.0
+    climb_limit_deg: float = 90.0
+    time_limit_s: float | None = None
+
+    @property
+    def region(self) -> ServingRegion:
+        return ServingRegion(self.user_enu, self.channel, self.requirement, self.altitude_m)
+
+    @property
+    def start(self) -> np.ndarray:
+        return np.asarray(self.start_enu, dtype=float)
+
+    @property
+    def user(self) -> np.ndarray:
+        return np.asarray(self.user_enu, dtype=float)
+
+    @property
+    def altitude_range_m(self) -> tuple[float, float]:
+        return self.altitude_limits_m or (self.altitude_m, self.altitude_m)
+
+    def validate(self) -> None:
+        """Raise a clear error for problems no planner can solve."""
+        start = self.start
+        if self.world.points_blocked(start)[0]:
+            raise InputError("the start point is inside an obstacle (with clearance): move it or lower the clearance")
+        if not self.world.points_in_area(start)[0]:
+            raise InputError("the start point lies outside the planning area")
+        low, high = self.altitude_range_m
+        if low <= self.user[2]:
+            raise InputError(f"the serving altitude {low:g} m must be above the user's ({self.user[2]:g} m)")
+        if all(self.region.radius_at(z) < 0 for z in np.linspace(low, high, 5)):
+            raise InfeasibleError(
+                f"no point at {low:g}-{high:g} m meets {self.requirement.describe()}: "
+                "raise the altitude or relax the requirement"
+            )
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What a planner returns (cf. scipy's OptimizeResult).
+
+    path_enu: (k, 3) polyline from the start to the endpoint, metres.
+    """
+
+    path_enu: np.ndarray
+    planner: str
+    success: bool
+    message: str
+    nit: int = 0
+    nfev: int = 0
+    seed: int | None = None
+    planning_time_s: float = 0.0
+    info: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def endpoint_enu(self) -> np.ndarray:
+        return self.path_enu[-1]
+
+    def metrics(self, problem: PlanProblem) -> PathMetrics:
+        return path_metrics(self.path_enu, problem.energy, problem.speed_m_s)
+
+
+PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], PlanResult]
+PLANNERS: dict[str, PlannerFn] = {}
+
+
+def register(name: str) -> Callable[[PlannerFn], PlannerFn]:
+    def deco(fn: PlannerFn) -> PlannerFn:
+        PLANNERS[name] = fn
+        return fn
+
+    return deco
+
+
+def _load_builtin() -> None:
+    from . import paper  # noqa: F401  (registers "paper" and "direct")
+
+    try:
+        from . import swarm  # noqa: F401
+    except ImportError:  # pragma: no cover - the swarm planner is optional while it is built
+        pass
+
+
+def planner_names() -> list[str]:
+    _load_builtin()
+    return sorted(PLANNERS)
+
+
+def plan(
+    problem: PlanProblem,
+    planner: str = "paper",
+    *,
+    rng: np.random.Generator | int | None = None,
+    seed: int | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> PlanResult:
+    """Plan with the named planner, then check the path (collision, area, climb).
+
+    ``rng`` may be a Generator or an int seed; ``seed`` is recorded in the result.
+    """
+    _load_builtin()
+    if planner not in PLANNERS:
+        raise InputError(f"unknown planner {planner!r}: use one of {', '.join(sorted(PLANNERS))}")
+    if isinstance(rng, (int, np.integer)) or rng is None:
+        seed = int(rng) if rng is not None else (seed if seed is not None else 0)
+        rng = np.random.default_rng(seed)
+    problem.validate()
+    t0 = time.perf_counter()
+    result = PLANNERS[planner](problem, rng, dict(options or {}))
+    elapsed = time.perf_counter() - t0
+    check_path(problem, result.path_enu)
+    return PlanResult(
+        path_enu=np.asarray(result.path_enu, dtype=float),
+        planner=planner,
+        success=result.success,
+        message=result.message,
+        nit=result.nit,
+        nfev=result.nfev,
+        seed=seed,
+        planning_time_s=elapsed,
+        info=result.info,
+    )
+
+
+def check_path(problem: PlanProblem, path_enu: np.ndarray) -> None:
+    """Refuse a path that collides, leaves the area, or climbs too steeply."""
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    if not np.all(np.isfinite(path)):
+        raise InfeasibleError("the planner returned a path with non-finite coordinates")
+    if problem.world.path_blocked(path):
+        hits = problem.world.blocking_obstacles(path)
+        raise InfeasibleError(f"the planned path runs into obstacle(s) {hits}: no safe path was found")
+    if not np.all(problem.world.points_in_area(path)):
+        raise InfeasibleError("the planned path leaves the planning area")
+    if problem.climb_limit_deg < 90 and len(path) > 1:
+        seg = np.diff(path, axis=0)
+        horizontal = np.hypot(seg[:, 0], seg[:, 1])
+        limit = math.tan(math.radians(problem.climb_limit_deg))
+        if np.any(np.abs(seg[:, 2]) > horizontal * limit + 1e-6):
+            raise InfeasibleError(f"the planned path climbs steeper than {problem.climb_limit_deg:g} degrees")
+
+
+def problem_from_scenario(scenario, **overrides: Any) -> PlanProblem:
+    """The PlanProblem a Scenario describes, with optional field overrides."""
+    fields = dict(
+        world=scenario.world,
+        start_enu=tuple(scenario.start_enu),
+        user_enu=tuple(scenario.user_enu),
+        channel=scenario.channel,
+        requirement=scenario.requirement,
+        altitude_m=scenario.altitude_m,
+        altitude_limits_m=scenario.altitude_limits_m,
+        energy=scenario.energy,
+        speed_m_s=scenario.speed_m_s,
+        climb_limit_deg=scenario.climb_limit_deg,
+    )
+    fields.update(overrides)
+    return PlanProblem(**fields)

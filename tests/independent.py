@@ -1,0 +1,53 @@
+"""An independent collision checker: shapely footprints, paths sampled densely.
+
+It shares no code with pso_mission.world, so it can judge the planners' paths.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+
+from pso_mission.world import Cylinder
+
+
+def footprints(world):
+    """(shapely geometry grown by the horizontal clearance, blocking top) per obstacle."""
+    c = world.clearance.horizontal_m
+    out = []
+    for obstacle in world.obstacles:
+        if isinstance(obstacle, Cylinder):
+            geom = Point(obstacle.center_m).buffer(obstacle.radius_m + c, quad_segs=64)
+        else:
+            geom = Polygon(obstacle.vertices_m)
+            if c > 0:
+                geom = geom.buffer(c, quad_segs=64)
+        out.append((geom, obstacle.height_m + world.clearance.vertical_m))
+    return out
+
+
+def sample_path(path_enu, spacing_m=0.5):
+    """Points along a polyline (k, 3), at most ``spacing_m`` apart, ends included."""
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    pieces = [path[:1]]
+    for a, b in zip(path[:-1], path[1:]):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / spacing_m)), 1)
+        t = np.linspace(0.0, 1.0, n + 1)[1:, None]
+        pieces.append(a + t * (b - a))
+    return np.concatenate(pieces)
+
+
+def collisions(world, path_enu, spacing_m=0.5, tolerance_m=1e-6):
+    """Indices of obstacles whose interior (strictly, minus a tolerance) a path enters."""
+    pts = sample_path(path_enu, spacing_m)
+    hits = []
+    for index, (geom, top) in enumerate(footprints(world)):
+        low = pts[:, 2] < top - tolerance_m
+        if not np.any(low):
+            continue
+        inner = geom.buffer(-tolerance_m) if tolerance_m > 0 else geom
+        inside = shapely.contains_xy(inner, pts[low, 0], pts[low, 1])
+        if np.any(inside):
+            hits.append(index)
+    return hits
