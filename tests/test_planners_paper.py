@@ -68,3 +68,11 @@ def test_with_clearance_still_collision_free():
     for planner in ("paper", "direct"):
         path = plan(problem, planner, rng=3).path_enu
         assert collisions(world, path) == []
+
+
+def test_time_limit_is_enforced():
+    from pso_mission.errors import PlanningTimeout
+
+    problem = problem_from_scenario(load_scenario("paper-2"), time_limit_s=1e-6)
+    with pytest.raises(PlanningTimeout, match="time limit"):
+        plan(problem, "paper", rng=0)

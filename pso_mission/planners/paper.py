@@ -27,11 +27,12 @@ max_nodes         400      then the planner reports that it is stuck
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import InfeasibleError
+from ..errors import InfeasibleError, PlanningTimeout
 from .base import PlanProblem, PlanResult, register
 
 __all__ = ["paper_planner", "direct_planner", "DEFAULTS"]
@@ -102,7 +103,13 @@ def _run(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, A
     if early_stop and region.satisfied(nodes[0])[0]:
         return PlanResult(np.array(nodes), name, True, "the start already meets the requirement")
 
+    deadline = None if problem.time_limit_s is None else time.perf_counter() + problem.time_limit_s
     while len(nodes) <= int(opt["max_nodes"]):
+        if deadline is not None and time.perf_counter() > deadline:
+            raise PlanningTimeout(
+                f"{name} planner hit the {problem.time_limit_s:g} s time limit after {len(nodes)} nodes: "
+                "raise --time-limit or use the swarm planner"
+            )
         current = nodes[-1]
         # Direct: the last leg goes straight to B once it is within one step and clear.
         if not early_stop and np.hypot(*(goal[:2] - current[:2])) <= step_m:
