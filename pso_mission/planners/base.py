@@ -62,14 +62,42 @@ class PlanProblem:
             raise InputError("the start point is inside an obstacle (with clearance): move it or lower the clearance")
         if not self.world.points_in_area(start)[0]:
             raise InputError("the start point lies outside the planning area")
+        user_hits = self.world.blocking_obstacles(self.user)
+        if user_hits:
+            raise InputError(
+                f"the user position is inside obstacle {user_hits[0]} (with clearance): "
+                "move the user outside it or lower the clearance"
+            )
         low, high = self.altitude_range_m
+        if not low <= high:
+            raise InputError(f"altitude limits {low:g}..{high:g} m are reversed: give LOW,HIGH")
         if low <= self.user[2]:
             raise InputError(f"the serving altitude {low:g} m must be above the user's ({self.user[2]:g} m)")
-        if all(self.region.radius_at(z) < 0 for z in np.linspace(low, high, 5)):
+        altitudes = np.linspace(low, high, 5)
+        radii = np.array([self.region.radius_at(z) for z in altitudes])
+        if np.all(radii < 0):
             raise InfeasibleError(
                 f"no point at {low:g}-{high:g} m meets {self.requirement.describe()}: "
                 "raise the altitude or relax the requirement"
             )
+        if not np.any(self._free_region_samples(altitudes[radii >= 0], radii[radii >= 0])):
+            raise InfeasibleError(
+                f"every point that meets {self.requirement.describe()} lies inside an obstacle or outside "
+                "the planning area: raise the altitude, relax the requirement or lower the clearance"
+            )
+
+    def _free_region_samples(self, altitudes_m: np.ndarray, radii_m: np.ndarray, n: int = 4096) -> np.ndarray:
+        """Whether sample points of the serving discs are free and in the area, ``(len * n,)``."""
+        golden = np.pi * (3.0 - np.sqrt(5.0))  # deterministic sunflower pattern, no RNG needed
+        k = np.arange(n)
+        rho = np.sqrt((k + 0.5) / n)
+        phi = k * golden
+        points = []
+        for z, r in zip(altitudes_m, radii_m):
+            xy = self.user[:2] + r * np.column_stack([rho * np.cos(phi), rho * np.sin(phi)])
+            points.append(np.column_stack([xy, np.full(n, z)]))
+        pts = np.concatenate(points)
+        return ~self.world.points_blocked(pts) & self.world.points_in_area(pts)
 
 
 @dataclass(frozen=True)
