@@ -1,0 +1,205 @@
+"""Trajectory -> :class:`~pso_mission.mission.Mission`: the MAVLink items and the fence.
+
+Item order: NAV_TAKEOFF (vertical, at home), DO_CHANGE_SPEED (cruise speed), one
+NAV_WAYPOINT (or NAV_SPLINE_WAYPOINT) per waypoint, the hold at the serving point
+(NAV_LOITER_UNLIM, or NAV_LOITER_TIME with ``hold_s``), then optionally
+NAV_RETURN_TO_LAUNCH or NAV_LAND. Positions are in frame 3 (GLOBAL_RELATIVE_ALT:
+altitude above home), latitude and longitude rounded to 1e-7 degrees.
+
+Where the autopilots differ (see AUTOPILOT-NOTES):
+
+===================  ===========================  =================================
+rule                 ArduPilot                    PX4 (and ``generic``)
+===================  ===========================  =================================
+home                 seq 0 (added on upload and   not an item
+                     in ``.waypoints``)
+DO_CHANGE_SPEED      frame 3                      frame 2 (MISSION)
+RETURN_TO_LAUNCH     frame 3                      frame 2 (MISSION)
+spline waypoints     NAV_SPLINE_WAYPOINT allowed  refused (InputError)
+waypoint yaw         0 (ignored by Copter)        NaN: keep the yaw mode
+===================  ===========================  =================================
+
+``generic`` follows PX4's rules, which ArduPilot accepts too (frame 2 comes back as 0).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point, Polygon
+
+from .errors import InputError
+from .geodesy import enu_to_geodetic
+from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
+from .world import Cylinder, World
+
+__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "FENCE_GROWTH_FRACTION"]
+
+#: Fence zones grow the obstacles by this fraction of the horizontal clearance, so they
+#: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
+#: waypoint inside an exclusion zone invalid).
+FENCE_GROWTH_FRACTION = 0.9
+
+
+class ThenAction(str, enum.Enum):
+    """What follows the hold (None: hold until the pilot acts)."""
+
+    RTL = "rtl"
+    LAND = "land"
+
+
+@dataclass(frozen=True)
+class MissionOptions:
+    """How to turn a trajectory into items.
+
+    speed_m_s: cruise speed (DO_CHANGE_SPEED, ground speed).
+    hold_s: hold time at the serving point; None holds until told otherwise.
+    then: "rtl", "land" or None, after the hold (needs ``hold_s``: an unlimited hold
+      never ends).
+    spline: NAV_SPLINE_WAYPOINT instead of NAV_WAYPOINT (ArduPilot only).
+    fence: add exclusion zones for the obstacles.
+    """
+
+    autopilot: Autopilot = Autopilot.GENERIC
+    speed_m_s: float = 10.0
+    hold_s: float | None = None
+    then: ThenAction | str | None = None
+    spline: bool = False
+    fence: bool = False
+    vehicle_type: VehicleType = VehicleType.MULTIROTOR
+
+    def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
+        except ValueError:
+            valid = ", ".join(a.value for a in Autopilot)
+            raise InputError(f"--autopilot {self.autopilot!r} is unknown: use one of {valid}") from None
+        if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
+            raise InputError(f"speed {self.speed_m_s!r} m/s must be positive")
+        if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s > 0):
+            raise InputError(f"--hold-s {self.hold_s!r} must be a positive number of seconds")
+        if self.then is not None:
+            try:
+                object.__setattr__(self, "then", ThenAction(self.then))
+            except ValueError:
+                valid = ", ".join(t.value for t in ThenAction)
+                raise InputError(f"--then {self.then!r} is unknown: use one of {valid}") from None
+        if self.then is not None and self.hold_s is None:
+            raise InputError(f"--then {self.then.value} never runs after an unlimited hold: give --hold-s SECONDS too")
+        if self.spline and self.autopilot is not Autopilot.ARDUPILOT:
+            raise InputError("--spline (NAV_SPLINE_WAYPOINT) is supported by ArduPilot only: add --autopilot ardupilot or drop --spline")
+
+
+def _frame_for_do(autopilot: Autopilot) -> MavFrame:
+    return MavFrame.GLOBAL_RELATIVE_ALT if autopilot is Autopilot.ARDUPILOT else MavFrame.MISSION
+
+
+def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint) -> list[tuple[int, int, float]]:
+    """(x_e7, y_e7, z above home) of each local point ``(n, 3)``."""
+    geo = enu_to_geodetic(points_enu, origin)
+    # Centimetres: below any clearance, and files stay readable.
+    return [(deg_to_e7(lat), deg_to_e7(lon), round(float(alt - home.alt_m), 2)) for lat, lon, alt in geo]
+
+
+def build_mission(
+    path_enu: np.ndarray,
+    origin: GeoPoint,
+    options: MissionOptions = MissionOptions(),
+    *,
+    world: World | None = None,
+    metadata: Mapping[str, Any] | None = None,
+) -> Mission:
+    """The mission that flies ``path_enu`` (k, 3) of a :class:`~pso_mission.trajectory.Trajectory`.
+
+    ``path_enu[0]`` is home (on the ground), ``path_enu[1]`` the top of the vertical
+    take-off, the last point the hold position. ``world`` gives the fence zones (with
+    ``options.fence``) and refuses a landing on an obstacle.
+    """
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    if len(path) < 2 or not np.all(np.isfinite(path)):
+        raise InputError("a mission needs a finite path of at least a home and a take-off point")
+    home_lat, home_lon, home_alt = enu_to_geodetic(path[:1], origin)[0]
+    home = GeoPoint(float(home_lat), float(home_lon), round(float(home_alt), 3))
+    positions = _geo(path, origin, home)
+    autopilot = options.autopilot
+    yaw = 0.0 if autopilot is Autopilot.ARDUPILOT else math.nan
+    items: list[MissionItem] = []
+
+    def add(command: MavCmd, frame: MavFrame, *params: float, at: tuple[int, int, float] | None = None) -> None:
+        p = list(params) + [0.0] * (4 - len(params))
+        x, y, z = at if at is not None else (0, 0, 0.0)
+        items.append(MissionItem(len(items), frame, command, param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=z))
+
+    rel = MavFrame.GLOBAL_RELATIVE_ALT
+    takeoff = positions[1]
+    add(MavCmd.NAV_TAKEOFF, rel, 0.0, 0.0, 0.0, yaw, at=(positions[0][0], positions[0][1], takeoff[2]))
+    # param1 1 = ground speed; param3 -1 = throttle unchanged; param4 0 = absolute speed.
+    add(MavCmd.DO_CHANGE_SPEED, _frame_for_do(autopilot), 1.0, options.speed_m_s, -1.0, 0.0)
+    waypoint = MavCmd.NAV_SPLINE_WAYPOINT if options.spline else MavCmd.NAV_WAYPOINT
+    for position in positions[2:-1]:
+        add(waypoint, rel, 0.0, 0.0, 0.0, yaw, at=position)
+    hold = positions[-1]
+    if options.hold_s is None:
+        add(MavCmd.NAV_LOITER_UNLIM, rel, 0.0, 0.0, 0.0, yaw, at=hold)
+    else:
+        # param3 0 = loiter radius default; param4 (exit xtrack) 0 for multirotors.
+        add(MavCmd.NAV_LOITER_TIME, rel, float(options.hold_s), 0.0, 0.0, 0.0, at=hold)
+    if options.then == ThenAction.RTL:
+        add(MavCmd.NAV_RETURN_TO_LAUNCH, _frame_for_do(autopilot))
+    elif options.then == ThenAction.LAND:
+        if world is not None:
+            below = np.array([[path[-1, 0], path[-1, 1], 0.0]])
+            under = World(world.obstacles).points_blocked(below)[0]
+            if under:
+                raise InputError("--then land would land on an obstacle below the serving point: use --then rtl")
+        add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
+    fence = fence_zones(world, origin, path) if (options.fence and world is not None) else ()
+    return Mission(
+        items=tuple(items),
+        home=home,
+        fence=fence,
+        autopilot=autopilot,
+        vehicle_type=options.vehicle_type,
+        cruise_speed_m_s=options.speed_m_s,
+        hover_speed_m_s=options.speed_m_s,
+        metadata=dict(metadata or {}),
+    )
+
+
+def fence_zones(world: World, origin: GeoPoint, path_enu: np.ndarray | None = None) -> tuple[FenceZone, ...]:
+    """Exclusion zones: each obstacle grown by ``FENCE_GROWTH_FRACTION`` of the clearance.
+
+    A 2-D fence would forbid flying over an obstacle, so an obstacle whose zone the
+    path's ground track crosses (the path overflies it) gets no zone. Polygons come
+    first, then circles, the order a ``.plan`` file keeps them in.
+    """
+    grow_m = FENCE_GROWTH_FRACTION * world.clearance.horizontal_m
+    track = None
+    if path_enu is not None:
+        xy = np.asarray(path_enu, dtype=float).reshape(-1, 3)[:, :2]
+        track = LineString(xy) if len(xy) > 1 else Point(xy[0])
+    zones: list[FenceZone] = []
+    for obstacle in world.obstacles:
+        if isinstance(obstacle, Cylinder):
+            shape = Point(obstacle.center_m).buffer(obstacle.radius_m + grow_m, quad_segs=16)
+        else:
+            shape = Polygon(obstacle.vertices_m)
+            if grow_m > 0:
+                # Vertices of shapely's round joins lie on the grown outline: the polygon
+                # is inside the true grown footprint.
+                shape = shape.buffer(grow_m, quad_segs=2)
+        if track is not None and shape.intersects(track):
+            continue
+        if isinstance(obstacle, Cylinder):
+            lat, lon, _ = enu_to_geodetic(np.array([[*obstacle.center_m, 0.0]]), origin)[0]
+            zones.append(FenceZone(False, center_deg=(float(lat), float(lon)), radius_m=obstacle.radius_m + grow_m))
+            continue
+        ring = np.asarray(shapely.get_coordinates(shape.exterior))[:-1]
+        geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)
+        zones.append(FenceZone(False, vertices_deg=tuple((float(a), float(b)) for a, b, _ in geo)))
+    return tuple(sorted(zones, key=lambda zone: zone.is_circle))

@@ -1,0 +1,291 @@
+"""From a planned polyline to the path a mission flies: spline, waypoints, altitude ramp.
+
+Steps:
+
+1. **Horizontal smoothing.** The planner's nodes (x, y) are fitted by a parametric
+   cubic smoothing spline (``scipy.interpolate.splprep``, parameter = chord length),
+   pinned at both ends, allowed to move about ``smoothing_m`` from the nodes.
+2. **Altitude ramp.** A vertical take-off at the start to ``takeoff_alt_m``, then the
+   steepest climb (or descent) the climb limit allows, along the horizontal arc, to the
+   endpoint's altitude, then level flight. The take-off goes higher when the path is too
+   short to climb the rest within the limit.
+3. **Waypoints.** The 3-D curve is sampled densely and reduced by Douglas–Peucker to the
+   fewest points whose polyline stays within ``tolerance_m`` of it: few points on
+   straight legs, more in turns.
+4. **Re-check.** The waypoint polyline (what the vehicle flies between waypoints) is
+   checked exactly against the obstacles with clearance and the area. Where it is
+   blocked the spline is tightened (less smoothing, then an interpolating spline); if
+   that is still blocked the planner's straight legs are kept on the blocked intervals;
+   as a last resort the planner's own polyline (which the planner checked) is flown.
+
+Obstacles stand on the ground, so a point that is clear stays clear when raised: a path
+that is never lower than a clear path over the same ground track is clear. The
+last-resort path uses that fact.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import splev, splprep
+
+from .errors import InfeasibleError, InputError
+from .world import World
+
+__all__ = ["TrajectoryOptions", "Trajectory", "build_trajectory", "simplify", "altitude_ramp", "max_deviation_m"]
+
+
+@dataclass(frozen=True)
+class TrajectoryOptions:
+    """Smoothing and flight-profile parameters (metres, degrees).
+
+    tolerance_m: largest distance between the waypoint polyline and the spline.
+    smoothing_m: how far the smoothing spline may move from the planner's nodes (rms).
+    takeoff_alt_m: vertical take-off height above the start before the ramp.
+    climb_limit_deg: steepest climb or descent of the ramp (90 = vertical allowed).
+    sample_spacing_m: spacing of the dense samples of the spline.
+    """
+
+    tolerance_m: float = 1.0
+    smoothing_m: float = 5.0
+    takeoff_alt_m: float = 10.0
+    climb_limit_deg: float = 30.0
+    sample_spacing_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        checks = {
+            "tolerance_m": self.tolerance_m > 0,
+            "smoothing_m": self.smoothing_m >= 0,
+            "takeoff_alt_m": self.takeoff_alt_m > 0,
+            "climb_limit_deg": 0 < self.climb_limit_deg <= 90,
+            "sample_spacing_m": self.sample_spacing_m > 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (math.isfinite(value) and ok):
+                raise InputError(f"trajectory option {name}={value!r} is out of range")
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """The flown path.
+
+    path_enu: (k, 3) metres: the start on the ground, the top of the vertical take-off,
+      the waypoints, and last the endpoint (the hold position). Straight lines between.
+    method: "spline", "spline-tightened", "spline-interpolating", "hybrid" or "polyline".
+    max_deviation_m: largest distance of the path from the smoothed 3-D curve (0 for
+      "polyline").
+    """
+
+    path_enu: np.ndarray
+    takeoff_alt_m: float
+    method: str
+    max_deviation_m: float
+
+    @property
+    def endpoint_enu(self) -> np.ndarray:
+        return self.path_enu[-1]
+
+
+def _dedupe(points: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(points), dtype=bool)
+    keep[1:] = np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9
+    return points[keep]
+
+
+def _arc(points_xy: np.ndarray) -> np.ndarray:
+    """Cumulative horizontal arc length ``(n,)`` of a polyline ``(n, 2+)``."""
+    steps = np.hypot(*np.diff(points_xy[:, :2], axis=0).T) if len(points_xy) > 1 else np.zeros(0)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def _point_segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    d = b - a
+    length2 = float(d @ d)
+    if length2 <= 0:
+        return np.linalg.norm(points - a, axis=1)
+    t = np.clip((points - a) @ d / length2, 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * d), axis=1)
+
+
+def simplify(points: np.ndarray, tolerance_m: float) -> np.ndarray:
+    """Douglas–Peucker: indices ``(m,)`` of the points kept, ends included.
+
+    Every input point lies within ``tolerance_m`` of the polyline of the kept ones.
+
+    >>> simplify(np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0.]]), 0.1).tolist()
+    [0, 2]
+    """
+    pts = np.asarray(points, dtype=float)
+    n = len(pts)
+    if n <= 2:
+        return np.arange(n)
+    keep = np.zeros(n, dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, n - 1)]
+    while stack:
+        i, j = stack.pop()
+        if j <= i + 1:
+            continue
+        dist = _point_segment_distance(pts[i + 1 : j], pts[i], pts[j])
+        k = int(np.argmax(dist))
+        if dist[k] > tolerance_m:
+            mid = i + 1 + k
+            keep[mid] = True
+            stack.extend([(i, mid), (mid, j)])
+    return np.nonzero(keep)[0]
+
+
+def max_deviation_m(path: np.ndarray, curve: np.ndarray) -> float:
+    """Largest distance from the points of ``curve`` (n, 3) to the polyline ``path`` (k, 3)."""
+    path = np.asarray(path, dtype=float)
+    curve = np.asarray(curve, dtype=float)
+    if len(path) == 1:
+        return float(np.max(np.linalg.norm(curve - path[0], axis=1)))
+    best = np.full(len(curve), np.inf)
+    for a, b in zip(path[:-1], path[1:]):
+        best = np.minimum(best, _point_segment_distance(curve, a, b))
+    return float(best.max())
+
+
+def altitude_ramp(arc_m: np.ndarray, z_takeoff_m: float, z_end_m: float, climb_limit_deg: float) -> np.ndarray:
+    """Altitude ``(n,)`` along horizontal arc ``(n,)``: steepest allowed change, then level."""
+    if climb_limit_deg >= 90:
+        return np.full(len(arc_m), z_end_m, dtype=float)
+    slope = math.tan(math.radians(climb_limit_deg))
+    change = np.clip(z_end_m - z_takeoff_m, -arc_m * slope, arc_m * slope)
+    return z_takeoff_m + change
+
+
+def _takeoff_alt(start_z: float, end_z: float, length_m: float, options: TrajectoryOptions) -> float:
+    """Top of the vertical take-off: ``takeoff_alt_m`` up, higher if the ramp is too short."""
+    if end_z <= start_z:
+        return start_z if start_z > 0 else start_z + options.takeoff_alt_m
+    if options.climb_limit_deg >= 90:
+        return end_z
+    top = min(start_z + options.takeoff_alt_m, end_z)
+    return max(top, end_z - length_m * math.tan(math.radians(options.climb_limit_deg)))
+
+
+def _spline_xy(nodes_xy: np.ndarray, smoothing_m: float, spacing_m: float) -> np.ndarray:
+    """Dense samples ``(n, 2)`` of a cubic spline through/near the nodes, ends pinned."""
+    u = _arc(nodes_xy)
+    k = min(3, len(nodes_xy) - 1)
+    weights = np.ones(len(nodes_xy))
+    weights[[0, -1]] = 1e4
+    s = len(nodes_xy) * smoothing_m**2
+    tck, _ = splprep([nodes_xy[:, 0], nodes_xy[:, 1]], u=u, w=weights, k=k, s=s)
+    n = max(int(math.ceil(u[-1] / spacing_m)) + 1, 2)
+    x, y = splev(np.linspace(0.0, u[-1], n), tck)
+    samples = np.column_stack([x, y])
+    samples[0], samples[-1] = nodes_xy[0], nodes_xy[-1]
+    return samples
+
+
+def _profile(samples_xy: np.ndarray, start: np.ndarray, end_z: float, options: TrajectoryOptions) -> tuple[np.ndarray, float]:
+    """3-D curve ``(n, 3)`` along a horizontal track, and the take-off altitude."""
+    arc = _arc(samples_xy)
+    top = _takeoff_alt(float(start[2]), end_z, float(arc[-1]), options)
+    z = altitude_ramp(arc, top, end_z, options.climb_limit_deg)
+    return np.column_stack([samples_xy, z]), top
+
+
+def _assemble(start: np.ndarray, curve: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, float]:
+    """Ground start + waypoints of the curve (its first point is the take-off top)."""
+    keep = simplify(curve, tolerance_m)
+    waypoints = curve[keep]
+    path = _dedupe(np.vstack([start[None, :], waypoints]))
+    return path, max_deviation_m(waypoints, curve)
+
+
+def _clear(world: World, path: np.ndarray) -> bool:
+    return not world.path_blocked(path) and bool(np.all(world.points_in_area(path)))
+
+
+def _segment_clear(world: World, path: np.ndarray) -> np.ndarray:
+    """(k-1,) whether each segment of ``path`` is clear and inside the area."""
+    ok = ~world.segments_blocked(path[:-1], path[1:])
+    inside = world.points_in_area(path)
+    return ok & inside[:-1] & inside[1:]
+
+
+def _hybrid(nodes: np.ndarray, start_ground: np.ndarray, end_z: float, options: TrajectoryOptions, world: World):
+    """Interpolating spline between nodes, the planner's straight leg where that is blocked."""
+    nodes_xy = nodes[:, :2]
+    dense = _spline_xy(nodes_xy, 0.0, options.sample_spacing_m)
+    arc_nodes = _arc(nodes_xy)
+    dense_u = np.linspace(0.0, arc_nodes[-1], len(dense))
+    n_legs = len(nodes) - 1
+    straight = np.zeros(n_legs, dtype=bool)
+    while True:
+        pieces, owners = [nodes_xy[:1]], [np.zeros(1, dtype=int)]
+        for i in range(n_legs):
+            inner = dense[(dense_u > arc_nodes[i]) & (dense_u < arc_nodes[i + 1])] if not straight[i] else np.zeros((0, 2))
+            piece = np.vstack([inner, nodes_xy[i + 1 : i + 2]])
+            pieces.append(piece)
+            owners.append(np.full(len(piece), i))
+        track, owner = np.vstack(pieces), np.concatenate(owners)
+        curve, top = _profile(track, start_ground, end_z, options)
+        # Simplify each leg on its own, so that a kept straight leg stays exactly straight.
+        ends = [0] + [int(np.nonzero(owner == i)[0].max()) for i in range(n_legs)]
+        kept = sorted({a + int(k) for a, b in zip(ends[:-1], ends[1:]) for k in simplify(curve[a : b + 1], options.tolerance_m)})
+        waypoints = curve[kept]
+        path = np.vstack([start_ground[None, :], waypoints])
+        ok = _segment_clear(world, path)
+        if np.all(ok):
+            return path, top, max_deviation_m(waypoints, curve)
+        # Segment j (path[j] -> path[j + 1], j >= 1) lies on the leg of its end point.
+        blamed = {int(owner[kept[j]]) for j in np.nonzero(~ok)[0] if j >= 1}
+        newly = [i for i in blamed if not straight[i]]
+        if not ok[0] or not newly:
+            return None
+        straight[newly] = True
+
+
+def build_trajectory(planner_path_enu: np.ndarray, world: World, options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+    """The flown path for a planner's polyline ``(k, 3)``; see the module docstring.
+
+    The path starts on the ground below the planner's start and ends exactly at the
+    planner's endpoint. Raises InfeasibleError if no variant is clear (the planner's
+    path itself was not).
+    """
+    nodes = _dedupe(np.asarray(planner_path_enu, dtype=float).reshape(-1, 3))
+    if not np.all(np.isfinite(nodes)):
+        raise InputError("the planned path has non-finite coordinates")
+    start = nodes[0]
+    ground = np.array([start[0], start[1], 0.0])
+    end_z = float(nodes[-1, 2])
+    if len(nodes) == 1 or np.allclose(nodes[:, :2], nodes[0, :2]):
+        top = max(float(nodes[-1, 2]), float(start[2]))
+        path = _dedupe(np.vstack([ground, [start[0], start[1], top], nodes[-1]]))
+        if not _clear(world, path):
+            raise InfeasibleError("the vertical take-off at the start is blocked: move the start")
+        return Trajectory(path, top, "polyline", 0.0)
+
+    candidates = []
+    if len(nodes) > 2 and options.smoothing_m > 0:
+        candidates += [("spline", options.smoothing_m), ("spline-tightened", options.smoothing_m / 4)]
+    candidates.append(("spline-interpolating", 0.0))
+    for method, smoothing in candidates:
+        track = _spline_xy(nodes[:, :2], smoothing, options.sample_spacing_m)
+        curve, top = _profile(track, ground, end_z, options)
+        path, deviation = _assemble(ground, curve, options.tolerance_m)
+        if _clear(world, path):
+            return Trajectory(path, top, method if len(nodes) > 2 else "polyline", deviation)
+    if len(nodes) > 2:
+        hybrid = _hybrid(nodes, ground, end_z, options, world)
+        if hybrid is not None:
+            path, top, deviation = hybrid
+            return Trajectory(path, top, "hybrid", deviation)
+    # Last resort: the planner's own polyline, after a vertical take-off no higher than
+    # its second node (so the path is never below the planner's, hence clear).
+    top = float(start[2]) if start[2] > 0 else min(options.takeoff_alt_m, float(nodes[1, 2]))
+    top = max(top, float(start[2]))
+    first = [ground, [start[0], start[1], top]]
+    path = _dedupe(np.vstack([np.array(first), nodes[1:] if top > start[2] else nodes]))
+    if not _clear(world, path):
+        hits = world.blocking_obstacles(path)
+        raise InfeasibleError(f"the planned path runs into obstacle(s) {hits}: no safe trajectory")
+    return Trajectory(path, top, "polyline", 0.0)
