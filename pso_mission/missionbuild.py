@@ -38,7 +38,7 @@ from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
 from .world import Cylinder, World
 
-__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "FENCE_GROWTH_FRACTION"]
+__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION"]
 
 #: Fence zones grow the obstacles by this fraction of the horizontal clearance, so they
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
@@ -203,3 +203,37 @@ def fence_zones(world: World, origin: GeoPoint, path_enu: np.ndarray | None = No
         geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)
         zones.append(FenceZone(False, vertices_deg=tuple((float(a), float(b)) for a, b, _ in geo)))
     return tuple(sorted(zones, key=lambda zone: zone.is_circle))
+
+
+def mission_metadata(problem, origin: GeoPoint, path_enu: np.ndarray, **extra: Any) -> dict[str, Any]:
+    """The facts ``fly`` needs back from a mission file (kept in the file or its sidecar).
+
+    Keys: ``user`` and ``origin`` {lat_deg, lon_deg, alt_m}, ``requirement``,
+    ``channel`` (ChannelParams fields), ``altitude_m`` (serving altitude above the user),
+    ``clearance_m`` {horizontal, vertical}, ``obstacles`` (scenario format, local ENU
+    metres), ``speed_m_s``, ``path_enu`` (the flown path), plus ``extra``.
+    """
+    from dataclasses import asdict
+
+    from .scenario import _obstacle_to_dict
+
+    user_lat, user_lon, user_alt = enu_to_geodetic(np.asarray(problem.user_enu, dtype=float), origin)[0]
+    data: dict[str, Any] = {
+        "version": 1,
+        "user": {"lat_deg": float(user_lat), "lon_deg": float(user_lon), "alt_m": float(user_alt)},
+        "user_enu": [float(v) for v in problem.user_enu],
+        "requirement": problem.requirement.to_dict(),
+        "channel": asdict(problem.channel),
+        "origin": {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
+        "altitude_m": float(problem.altitude_m),  # B is this far above the user
+        "clearance_m": {
+            "horizontal": problem.world.clearance.horizontal_m,
+            "vertical": problem.world.clearance.vertical_m,
+        },
+        "obstacles": [_obstacle_to_dict(o) for o in problem.world.obstacles],
+        "speed_m_s": problem.speed_m_s,
+        "climb_limit_deg": problem.climb_limit_deg,
+        "path_enu": np.asarray(path_enu, dtype=float).tolist(),
+    }
+    data.update(extra)
+    return data

@@ -1,25 +1,85 @@
-"""``pso-mission plan``: plan a path for a scenario and print a Table-5-like summary."""
+"""``pso-mission plan``: plan a path and, with ``--out``, the mission that flies it.
+
+Two ways in: ``--scenario NAME|FILE`` (a scenario file; prints a Table-5-like summary)
+or ``--home LAT,LON[,ALT] --user LAT,LON`` (a real flight: the local origin is home,
+obstacles come from ``--obstacles FILE.geojson``, and the defaults below suit a small
+multirotor).
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from ..planners import plan, planner_names, problem_from_scenario
+from .. import channel as ch
 from ..atomic import check_writable
+from ..endpoint import Requirement
+from ..errors import InputError
+from ..files import write_mission
+from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
+from ..geojson import load_obstacles
+from ..mission import Autopilot, GeoPoint, MavCmd
+from ..missionbuild import MissionOptions, build_mission, mission_metadata
+from ..planners import PlanProblem, plan, planner_names, problem_from_scenario
 from ..report import build_report, write_report
 from ..scenario import Scenario, load_scenario
+from ..trajectory import Trajectory, TrajectoryOptions, build_trajectory
+from ..world import Clearance, World
+from .common import non_negative_float, positive_float
 
+#: The planner used when ``--planner`` is not given (the one place it is named).
 DEFAULT_PLANNER = "paper"
+
+# Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
+DEFAULT_ALTITUDE_M = 60.0  # serving altitude above the user; EU/US limits are 120 m
+DEFAULT_CLEARANCE_M = 5.0  # from every obstacle, horizontally and above its top
+DEFAULT_SPEED_M_S = 10.0  # cruise ground speed
+DEFAULT_CLIMB_LIMIT_DEG = 30.0  # steepest climb after the vertical take-off
+DEFAULT_TAKEOFF_ALT_M = 10.0  # vertical take-off height before the climb ramp
+DEFAULT_TOLERANCE_M = 1.0  # waypoint polyline within this distance of the spline
+DEFAULT_CHANNEL = "default"
+#: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B.
+#: The paper's 0.83 (68 deg) leaves only ~24 m at 60 m: hardly shorter than flying to B.
+DEFAULT_REQUIREMENT = Requirement("min_plos", 0.75)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plan", help="plan a path into the serving region and report it")
-    p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="built-in name (paper-1) or scenario .json")
+    p = sub.add_parser(
+        "plan",
+        help="plan a path into the serving region, report it, and write the mission",
+        description="Plan a path for a scenario, or from a home to a user position, and write the mission.",
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--scenario", metavar="NAME|FILE", help="built-in name (paper-1) or scenario .json")
+    source.add_argument("--home", metavar="LAT,LON[,ALT]", help="take-off position (decimal degrees, ALT metres AMSL)")
+    p.add_argument("--user", metavar="LAT,LON", help="ground user to serve (same ground level as home); needs --home")
+    p.add_argument("--obstacles", metavar="FILE.geojson", help="buildings (Polygon/MultiPolygon with height) and Point cylinders")
+    p.add_argument("--altitude", type=positive_float, metavar="M", help=f"serving altitude above the user (default {DEFAULT_ALTITUDE_M:g} m)")
+    req = p.add_mutually_exclusive_group()
+    req.add_argument("--min-plos", type=positive_float, metavar="P", help=f"required P_LoS (default {DEFAULT_REQUIREMENT.value:g})")
+    req.add_argument("--min-rate-fraction", type=positive_float, metavar="F", help="required rate as a fraction of the rate at B")
+    req.add_argument("--min-rate-mbps", type=positive_float, metavar="R", help="required rate in Mbit/s")
+    p.add_argument("--clearance", type=non_negative_float, metavar="M", help=f"distance kept from obstacles, sideways and above (default {DEFAULT_CLEARANCE_M:g} m)")
+    p.add_argument("--speed", type=positive_float, metavar="M/S", help=f"cruise speed (default {DEFAULT_SPEED_M_S:g} m/s)")
+    p.add_argument("--climb-limit", type=positive_float, metavar="DEG", help=f"steepest climb (default {DEFAULT_CLIMB_LIMIT_DEG:g} deg)")
+    p.add_argument("--channel", metavar="PRESET", help=f"channel preset: {', '.join(ch.PRESETS)} (default {DEFAULT_CHANNEL})")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(planner_names())} (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
     p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON)")
+    m = p.add_argument_group("mission (with --out)")
+    m.add_argument("--out", metavar="FILE.plan|FILE.waypoints", help="write the mission; the format follows the extension")
+    m.add_argument("--autopilot", choices=[a.value for a in Autopilot],
+                   help="whose rules to follow (default: ardupilot for .waypoints, px4 for .plan)")
+    m.add_argument("--hold-s", type=positive_float, metavar="S", help="hold S seconds at the serving point (default: hold until told)")
+    m.add_argument("--then", choices=["rtl", "land"], help="after the hold: return to launch or land (needs --hold-s)")
+    m.add_argument("--spline", action="store_true", help="NAV_SPLINE_WAYPOINT instead of NAV_WAYPOINT (ArduPilot only)")
+    m.add_argument("--fence", action="store_true", help="add geofence exclusion zones around the obstacles")
+    m.add_argument("--tolerance", type=positive_float, metavar="M", help=f"largest waypoint deviation from the spline (default {DEFAULT_TOLERANCE_M:g} m)")
+    m.add_argument("--takeoff-alt", type=positive_float, metavar="M", help=f"vertical take-off height (default {DEFAULT_TAKEOFF_ALT_M:g} m)")
     p.set_defaults(func=run)
 
 
@@ -47,20 +107,179 @@ def _table(scenario: Scenario, report: dict) -> str:
     return "\n".join(lines)
 
 
+def _requirement(args: argparse.Namespace) -> Requirement | None:
+    for kind in ("min_plos", "min_rate_fraction", "min_rate_mbps"):
+        value = getattr(args, kind)
+        if value is not None:
+            return Requirement(kind, value)
+    return None
+
+
+_REAL_ONLY = ("user", "obstacles", "altitude", "clearance", "speed", "climb_limit", "channel", "min_plos",
+              "min_rate_fraction", "min_rate_mbps")
+_MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "tolerance")
+
+
+def _check_combination(args: argparse.Namespace) -> None:
+    if args.scenario:
+        given = [name for name in _REAL_ONLY if getattr(args, name) not in (None, False)]
+        if given:
+            flag = "--" + given[0].replace("_", "-")
+            raise InputError(f"{flag} goes with --home/--user; a scenario file sets it (edit the scenario instead)")
+    elif not args.user:
+        raise InputError("--home needs --user LAT,LON: the ground user to serve")
+    if not args.out:
+        given = [name for name in _MISSION_ONLY if getattr(args, name) not in (None, False)]
+        if given:
+            flag = "--" + given[0].replace("_", "-")
+            raise InputError(f"{flag} shapes the mission file: add --out FILE.plan or --out FILE.waypoints")
+
+
+def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
+    """The PlanProblem of ``--home/--user``: origin = home, user on home's ground level."""
+    home = parse_lat_lon(args.home, "--home", with_alt=True)
+    user = parse_lat_lon(args.user, "--user")
+    if (home.lat_deg, home.lon_deg) == (user.lat_deg, user.lon_deg):
+        raise InputError("--user is the same position as --home: the UAV is already there")
+    user_xy = geodetic_to_enu(np.array([[user.lat_deg, user.lon_deg, home.alt_m]]), home)[0, :2]
+    if float(np.hypot(*user_xy)) > 100_000:
+        raise InputError(f"--user is {np.hypot(*user_xy) / 1000:.0f} km from --home: more than 100 km, check the coordinates")
+    obstacles = load_obstacles(args.obstacles, home) if args.obstacles else ()
+    clearance_m = DEFAULT_CLEARANCE_M if args.clearance is None else args.clearance
+    world = World(tuple(obstacles), Clearance(clearance_m, clearance_m))
+    bare = World(world.obstacles)
+    user_enu = (float(user_xy[0]), float(user_xy[1]), 0.0)
+    inside = bare.blocking_obstacles(np.zeros((1, 3)))
+    if inside:
+        raise InputError(f"--home is inside obstacle {_name(world, inside[0])}: take off from open ground")
+    near = world.blocking_obstacles(np.zeros((1, 3)))
+    if near:
+        raise InputError(f"--home is within the {clearance_m:g} m clearance of obstacle {_name(world, near[0])}: move it or lower --clearance")
+    inside = bare.blocking_obstacles(np.array([user_enu]))
+    if inside:
+        raise InputError(f"--user is inside obstacle {_name(world, inside[0])}: give the user's position on open ground")
+    takeoff = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
+    altitude = DEFAULT_ALTITUDE_M if args.altitude is None else args.altitude
+    if takeoff > altitude:
+        raise InputError(f"--takeoff-alt {takeoff:g} m is above the serving altitude {altitude:g} m: lower it")
+    problem = PlanProblem(
+        world=world,
+        start_enu=(0.0, 0.0, takeoff),
+        user_enu=user_enu,
+        channel=ch.preset(args.channel or DEFAULT_CHANNEL),
+        requirement=_requirement(args) or DEFAULT_REQUIREMENT,
+        altitude_m=altitude,
+        speed_m_s=DEFAULT_SPEED_M_S if args.speed is None else args.speed,
+        climb_limit_deg=DEFAULT_CLIMB_LIMIT_DEG if args.climb_limit is None else args.climb_limit,
+    )
+    if problem.climb_limit_deg > 90:
+        raise InputError(f"--climb-limit {problem.climb_limit_deg:g} must be at most 90 degrees")
+    return problem, home
+
+
+def _name(world: World, index: int) -> str:
+    name = world.obstacles[index].name
+    return f"{index} ({name})" if name else str(index)
+
+
+def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -> str:
+    c = problem.world.clearance
+    return (
+        f"settings: altitude {problem.altitude_m:g} m above the user, clearance {c.horizontal_m:g} m "
+        f"(sideways and above), speed {problem.speed_m_s:g} m/s, climb limit {problem.climb_limit_deg:g} deg, "
+        f"take-off {takeoff_m:g} m, tolerance {tolerance_m:g} m, requirement {problem.requirement.describe()}"
+    )
+
+
+def _mission_summary(mission, trajectory: Trajectory, out: str) -> str:
+    counts = {}
+    for item in mission.items:
+        counts[item.command] = counts.get(item.command, 0) + 1
+    waypoints = counts.get(MavCmd.NAV_WAYPOINT, 0) + counts.get(MavCmd.NAV_SPLINE_WAYPOINT, 0)
+    hold = next(i for i in mission.items if i.command in (MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME))
+    return (
+        f"mission: {len(mission.items)} items for {mission.autopilot.value} (take-off to {trajectory.takeoff_alt_m:.1f} m, "
+        f"{waypoints} waypoints, {hold.command.name} at {hold.lat_deg:.7f},{hold.lon_deg:.7f} {hold.z:.1f} m"
+        f"{', ' + str(len(mission.fence)) + ' fence zones' if mission.fence else ''}); "
+        f"path {trajectory.method}, max deviation {trajectory.max_deviation_m:.2f} m; written to {out}"
+    )
+
+
+def _autopilot(args: argparse.Namespace) -> Autopilot:
+    if args.autopilot:
+        return Autopilot(args.autopilot)
+    return Autopilot.ARDUPILOT if Path(args.out).suffix.lower() == ".waypoints" else Autopilot.PX4
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.report:
-        check_writable(args.report)
-    scenario = load_scenario(args.scenario)
-    problem = problem_from_scenario(scenario)
+    _check_combination(args)
+    for path in (args.report, args.out):
+        if path:
+            check_writable(path)
+    if args.out and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
+        raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner)")
+    mission_options = None
+    if args.out:
+        mission_options = MissionOptions(
+            autopilot=_autopilot(args), hold_s=args.hold_s, then=args.then, spline=args.spline, fence=args.fence
+        )
+    if args.scenario:
+        scenario = load_scenario(args.scenario)
+        problem, origin, name = problem_from_scenario(scenario), scenario.origin, scenario.name
+        takeoff_m = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
+    else:
+        scenario = None
+        problem, origin = _real_problem(args)
+        name = None
+        takeoff_m = problem.start_enu[2]
+    tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
     result = plan(problem, args.planner, rng=np.random.default_rng(args.seed), seed=args.seed)
-    report = build_report(problem, result, scenario.origin, scenario=scenario.name)
+    trajectory = None
+    mission = None
+    if args.out:
+        options = TrajectoryOptions(
+            tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m, climb_limit_deg=problem.climb_limit_deg
+        )
+        trajectory = build_trajectory(result.path_enu, problem.world, options)
+        metadata = mission_metadata(
+            problem, origin, trajectory.path_enu, planner=result.planner, seed=args.seed, scenario=name
+        )
+        mission_options = replace(mission_options, speed_m_s=problem.speed_m_s)
+        mission = build_mission(trajectory.path_enu, origin, mission_options, world=problem.world, metadata=metadata)
+    extra = None
+    if trajectory is not None:
+        extra = {"trajectory_method": trajectory.method, "takeoff_alt_m": trajectory.takeoff_alt_m,
+                 "max_deviation_m": trajectory.max_deviation_m, "mission_file": str(args.out),
+                 "autopilot": mission.autopilot.value, "mission_items": len(mission.items)}
+    report = build_report(
+        problem, result, origin, scenario=name, path_enu=None if trajectory is None else trajectory.path_enu, extra=extra
+    )
+    if args.out:
+        write_mission(args.out, mission)
     if args.report:
         write_report(args.report, report)
-    print(
-        f"{scenario.name}: {len(result.path_enu)} nodes, planner {result.planner}, seed {args.seed}, "
-        f"requirement {scenario.requirement.describe()}, planned in {result.planning_time_s:.2f} s"
-    )
-    print(_table(scenario, report))
+    if scenario is not None:
+        print(
+            f"{scenario.name}: {len(result.path_enu)} nodes, planner {result.planner}, seed {args.seed}, "
+            f"requirement {scenario.requirement.describe()}, planned in {result.planning_time_s:.2f} s"
+        )
+        print(_table(scenario, report))
+    else:
+        print(_defaults_line(problem, takeoff_m, tolerance_m))
+        end = report["endpoint_enu"]
+        user = np.asarray(problem.user_enu)
+        print(
+            f"planned with {result.planner} (seed {args.seed}) in {result.planning_time_s:.2f} s: "
+            f"{len(problem.world.obstacles)} obstacles, user {math.hypot(*user[:2]):.0f} m from home"
+        )
+        lat, lon, _ = enu_to_geodetic(np.asarray(end), origin)[0]
+        print(
+            f"serving point {lat:.7f},{lon:.7f} at {end[2]:.0f} m: P_LoS {report['plos_endpoint']:.3f}, "
+            f"rate {report['rate_mbps_endpoint']:.2f} Mbit/s ({100 * report['rate_fraction_endpoint']:.1f} % of B); "
+            f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s"
+        )
+    if mission is not None:
+        print(_mission_summary(mission, trajectory, args.out))
     if args.report:
         print(f"report written to {args.report}")
     return 0

@@ -1,0 +1,120 @@
+"""Spline smoothing, waypoint resampling, altitude ramp and the obstacle re-check."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from independent import collisions
+from pso_mission.trajectory import TrajectoryOptions, altitude_ramp, build_trajectory, simplify
+from pso_mission.world import Clearance, Cylinder, World, rectangle
+
+OPEN = World()
+
+
+def zigzag(n=8, step=60.0, amp=25.0, z0=10.0, z=60.0):
+    xs = np.arange(n) * step
+    ys = np.where(np.arange(n) % 2, amp, -amp)
+    ys[0] = 0.0
+    zs = np.minimum(z, z0 + xs * math.tan(math.radians(30)))
+    return np.column_stack([xs, ys, zs])
+
+
+def climb_angles_deg(path):
+    seg = np.diff(path, axis=0)
+    h = np.hypot(seg[:, 0], seg[:, 1])
+    return np.degrees(np.arctan2(np.abs(seg[:, 2]), h))[h > 1e-9]
+
+
+def test_path_starts_on_the_ground_with_a_vertical_takeoff_and_ends_at_the_endpoint():
+    planned = zigzag()
+    traj = build_trajectory(planned, OPEN)
+    assert np.allclose(traj.path_enu[0], [0, 0, 0]) and np.allclose(traj.path_enu[1], [0, 0, 10])
+    assert np.array_equal(traj.path_enu[-1], planned[-1])
+    assert traj.method.startswith("spline")
+
+
+def test_climb_never_exceeds_the_limit_and_reaches_cruise():
+    traj = build_trajectory(zigzag(), OPEN, TrajectoryOptions(climb_limit_deg=20))
+    assert climb_angles_deg(traj.path_enu[1:]).max() <= 20 + 0.5  # chords of a curved ramp
+    assert traj.path_enu[-1, 2] == 60
+
+
+def test_deviation_from_the_spline_stays_within_the_tolerance():
+    for tol in (0.25, 1.0, 3.0):
+        traj = build_trajectory(zigzag(), OPEN, TrajectoryOptions(tolerance_m=tol))
+        assert traj.max_deviation_m <= tol + 1e-9
+
+
+def test_a_looser_tolerance_gives_fewer_waypoints():
+    counts = [len(build_trajectory(zigzag(), OPEN, TrajectoryOptions(tolerance_m=t)).path_enu) for t in (0.2, 1, 5)]
+    assert counts[0] > counts[1] > counts[2]
+
+
+def test_straight_legs_get_few_waypoints():
+    planned = np.array([[0, 0, 60.0], [100, 0, 60], [200, 0, 60], [300, 0, 60], [400, 0, 60]])
+    traj = build_trajectory(planned, OPEN)
+    assert len(traj.path_enu) <= 4  # ground, take-off top (already at 60), end
+
+
+def test_smoothed_path_avoids_obstacles_independently():
+    # A corridor: the planner hugs a tall block; the spline would cut its corner.
+    world = World.of([rectangle((120.0, 60.0), (80.0, 80.0), 200.0), Cylinder((260.0, 10.0), 15.0, 200.0)], Clearance(5, 5))
+    planned = np.array([[0, 0, 10.0], [60, 0, 44.6], [75, 0, 53], [165, 0, 60], [170, 40, 60], [175, 110, 60], [300, 120, 60]])
+    assert not world.path_blocked(planned)
+    traj = build_trajectory(planned, world, TrajectoryOptions(smoothing_m=20))
+    assert collisions(world, traj.path_enu) == []
+    assert not world.path_blocked(traj.path_enu)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=2, max_size=7), st.floats(0.3, 4))
+def test_random_planned_paths_give_clear_paths_ending_at_the_endpoint(offsets, tol):
+    world = World.of([Cylinder((150.0, 30.0), 20.0, 100.0), Cylinder((300.0, -30.0), 20.0, 100.0)], Clearance(5, 5))
+    nodes = [np.array([0.0, 0.0, 10.0])]
+    for k, (dx, dy) in enumerate(offsets, start=1):
+        nodes.append(np.array([k * 70.0 + dx, dy, 60.0]))
+    planned = np.array(nodes)
+    planned[:, 2] = np.minimum(60, 10 + np.concatenate([[0], np.cumsum(np.hypot(*np.diff(planned[:, :2], axis=0).T))]) * math.tan(math.radians(30)))
+    if world.path_blocked(planned):
+        return
+    traj = build_trajectory(planned, world, TrajectoryOptions(tolerance_m=tol))
+    assert collisions(world, traj.path_enu) == []
+    assert np.array_equal(traj.path_enu[-1], planned[-1])
+
+
+def test_simplify_keeps_every_point_within_tolerance():
+    rng = np.random.default_rng(3)
+    pts = np.cumsum(rng.normal(size=(300, 3)), axis=0)
+    keep = simplify(pts, 0.7)
+    kept = pts[keep]
+    from pso_mission.trajectory import max_deviation_m
+    assert keep[0] == 0 and keep[-1] == len(pts) - 1
+    assert max_deviation_m(kept, pts) <= 0.7 + 1e-9
+
+
+def test_ramp_is_capped_by_the_limit_and_reaches_the_target():
+    arc = np.linspace(0, 200, 11)
+    z = altitude_ramp(arc, 10.0, 60.0, 30.0)
+    assert z[0] == 10 and z[-1] == 60
+    assert np.all(np.diff(z) <= np.diff(arc) * math.tan(math.radians(30)) + 1e-9)
+
+
+def test_short_path_takes_off_higher_to_keep_the_climb_limit():
+    planned = np.array([[0, 0, 10.0], [20, 0, 60.0]])
+    traj = build_trajectory(planned, OPEN)
+    assert traj.takeoff_alt_m >= 60 - 20 * math.tan(math.radians(30)) - 1e-9
+    assert climb_angles_deg(traj.path_enu[1:]).max() <= 30 + 1e-6
+
+
+def test_where_the_spline_cuts_the_corner_the_planner_leg_is_kept():
+    # The planner runs 1 m outside the clearance band along two faces of a block.
+    world = World.of([rectangle((50, 55), (90, 90), 200)], Clearance(5, 5))
+    planned = np.array([[-50, 0, 60.0], [50, 0, 60], [101, 0, 60], [101, 60, 60], [101, 150, 60]])
+    assert not world.path_blocked(planned)
+    traj = build_trajectory(planned, world, TrajectoryOptions(smoothing_m=5))
+    assert traj.method in ("hybrid", "polyline")
+    assert collisions(world, traj.path_enu) == []
+    # The corner node itself is flown.
+    assert np.any(np.all(np.isclose(traj.path_enu[:, :2], [101, 0]), axis=1))
