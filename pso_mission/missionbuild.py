@@ -123,8 +123,11 @@ def build_mission(
     path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
     if len(path) < 2 or not np.all(np.isfinite(path)):
         raise InputError("a mission needs a finite path of at least a home and a take-off point")
-    home_lat, home_lon, home_alt = enu_to_geodetic(path[:1], origin)[0]
-    home = GeoPoint(float(home_lat), float(home_lon), round(float(home_alt), 3))
+    if not np.any(path[0]):
+        home = origin  # exactly: no round-off from the projection
+    else:
+        home_lat, home_lon, home_alt = enu_to_geodetic(path[:1], origin)[0]
+        home = GeoPoint(float(home_lat), float(home_lon), round(float(home_alt), 3))
     positions = _geo(path, origin, home)
     autopilot = options.autopilot
     yaw = 0.0 if autopilot is Autopilot.ARDUPILOT else math.nan

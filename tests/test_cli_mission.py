@@ -1,0 +1,183 @@
+"""``pso-mission plan --home/--user --out``: one command from two coordinates to a mission."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from independent import collisions
+from pso_mission.cli import main
+from pso_mission.files import read_mission, sidecar_path
+from pso_mission.geodesy import enu_to_geodetic, geodetic_to_enu
+from pso_mission.geojson import load_obstacles
+from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.world import Clearance, World
+
+ROOT = Path(__file__).resolve().parent.parent
+CITY = ROOT / "missions" / "city"
+HOME = GeoPoint(47.397742, 8.545594, 488.0)
+HOME_ARG = "47.397742,8.545594,488"
+
+
+def user_arg(x, y):
+    lat, lon, _ = enu_to_geodetic(np.array([[x, y, 0.0]]), HOME)[0]
+    return f"{lat:.7f},{lon:.7f}"
+
+
+USER_ARG = user_arg(330, 345)
+
+
+def run(capsys, *argv):
+    try:
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def flown_enu(mission):
+    """Local positions of the nav items (take-off first), from the file's integers."""
+    flown = (MavCmd.NAV_TAKEOFF, MavCmd.NAV_WAYPOINT, MavCmd.NAV_SPLINE_WAYPOINT, MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME)
+    nav = [i for i in mission.items if i.command in flown]
+    assert all(i.frame is MavFrame.GLOBAL_RELATIVE_ALT for i in nav)
+    geo = np.array([[i.lat_deg, i.lon_deg, mission.home.alt_m + i.z] for i in nav])
+    return geodetic_to_enu(geo, HOME)
+
+
+def test_two_coordinates_give_a_valid_mission_and_state_the_defaults(capsys, tmp_path):
+    out = tmp_path / "m.plan"
+    code, stdout, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--out", out)
+    assert code == 0, err
+    for needle in ("altitude 60 m", "clearance 5 m", "speed 10 m/s", "climb limit 30 deg", "P_LoS >= 0.75"):
+        assert needle in stdout
+    mission = read_mission(out)
+    assert mission.autopilot is Autopilot.PX4
+    assert mission.items[0].command is MavCmd.NAV_TAKEOFF and mission.items[-1].command is MavCmd.NAV_LOITER_UNLIM
+    assert (mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m) == (HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+    meta = mission.metadata
+    for key in ("user", "requirement", "channel", "origin", "altitude_m", "clearance_m", "obstacles", "speed_m_s"):
+        assert key in meta
+    assert meta["requirement"] == {"min_plos": 0.75} and meta["altitude_m"] == 60
+    assert meta["user"]["lat_deg"] == pytest.approx(float(USER_ARG.split(",")[0]), abs=1e-7)
+
+
+def test_city_mission_avoids_every_building_and_the_report_is_what_is_flown(capsys, tmp_path):
+    out, report = tmp_path / "city.plan", tmp_path / "r.json"
+    geojson = CITY / "city.geojson"
+    code, _, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", geojson,
+                       "--fence", "--out", out, "--report", report)
+    assert code == 0, err
+    data = json.loads(report.read_text())
+    path = np.array(data["path_enu"])
+    world = World.of(load_obstacles(geojson, HOME), Clearance(5, 5))
+    assert collisions(world, path) == []
+    assert collisions(World.of(world.obstacles), path[[1, -1]]) != []  # the straight line would hit
+    mission = read_mission(out)
+    assert np.allclose(flown_enu(mission), path[1:], atol=0.03)
+    assert data["plos_endpoint"] >= 0.75 and mission.fence
+    assert len(mission.metadata["obstacles"]) == len(world.obstacles)
+
+
+def test_waypoints_output_defaults_to_ardupilot_with_sidecar(capsys, tmp_path):
+    out = tmp_path / "m.waypoints"
+    code, stdout, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--out", out,
+                            "--hold-s", "30", "--then", "rtl")
+    assert code == 0, err
+    mission = read_mission(out)
+    assert mission.autopilot is Autopilot.ARDUPILOT and sidecar_path(out).is_file()
+    assert [i.command for i in mission.items[-2:]] == [MavCmd.NAV_LOITER_TIME, MavCmd.NAV_RETURN_TO_LAUNCH]
+    assert mission.metadata["user"]
+
+
+def test_same_seed_same_file(capsys, tmp_path):
+    texts = []
+    for name in ("a.plan", "b.plan"):
+        path = tmp_path / name
+        assert run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", CITY / "city.geojson",
+                   "--seed", "5", "--out", path)[0] == 0
+        texts.append(path.read_text())
+    assert texts[0] == texts[1]
+
+
+def test_scenario_out_uses_the_scenario_origin(capsys, tmp_path):
+    out = tmp_path / "p2.plan"
+    code, stdout, err = run(capsys, "plan", "--scenario", "paper-2", "--out", out)
+    assert code == 0, err
+    assert "energy (J)" in stdout and "mission:" in stdout
+    mission = read_mission(out)
+    from pso_mission.scenario import load_scenario
+
+    scenario = load_scenario("paper-2")
+    home_enu = geodetic_to_enu(np.array([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m]]), scenario.origin)[0]
+    assert np.allclose(home_enu, [scenario.start_enu[0], scenario.start_enu[1], 0], atol=0.01)
+
+
+def _city_file(tmp_path, features):
+    path = tmp_path / "c.geojson"
+    path.write_text(json.dumps({"type": "FeatureCollection", "features": features}))
+    return path
+
+
+def _box(x, y, half, height):
+    ring = [[x - half, y - half], [x + half, y - half], [x + half, y + half], [x - half, y + half]]
+    geo = enu_to_geodetic(np.array([[a, b, 0.0] for a, b in ring]), HOME)
+    coords = [[float(lon), float(lat)] for lat, lon, _ in geo]
+    return {"type": "Feature", "properties": {"height": height},
+            "geometry": {"type": "Polygon", "coordinates": [coords + coords[:1]]}}
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["--out", "x.plan", "--spline"], "ArduPilot only"),
+        (["--out", "x.plan", "--then", "rtl"], "--hold-s"),
+        (["--out", "x.kml"], ".plan"),
+        (["--fence"], "--out"),
+        (["--min-plos", "0.8", "--min-rate-mbps", "3"], "not allowed"),
+    ],
+)
+def test_bad_mission_options_are_one_line_exit_2(capsys, tmp_path, argv, needle):
+    argv = [a if not a.startswith("x.") else str(tmp_path / a) for a in argv]
+    code, _, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, *argv)
+    assert code == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_home_or_user_inside_a_building_is_a_clear_error(capsys, tmp_path):
+    geojson = _city_file(tmp_path, [_box(0, 0, 10, 20), _box(300, 300, 10, 20)])
+    code, _, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", geojson)
+    assert code == 2 and "--home is inside obstacle 0" in err
+    geojson = _city_file(tmp_path, [_box(330, 345, 10, 20)])
+    code, _, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", geojson)
+    assert code == 2 and "--user is inside obstacle 0" in err
+    geojson = _city_file(tmp_path, [_box(13, 0, 10, 20)])
+    code, _, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", geojson)
+    assert code == 2 and "clearance" in err
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["plan", "--home", HOME_ARG], "--user"),
+        (["plan", "--scenario", "paper-1", "--obstacles", "x.geojson"], "--obstacles"),
+        (["plan", "--scenario", "paper-1", "--home", HOME_ARG], "not allowed"),
+        (["plan", "--home", "147.3,8.5", "--user", USER_ARG], "swap"),
+        (["plan", "--home", HOME_ARG, "--user", HOME_ARG.rsplit(",", 1)[0]], "same position"),
+    ],
+)
+def test_bad_positions_and_combinations(capsys, argv, needle):
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and needle in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("name", ["open.plan", "city-px4.plan", "city-ardupilot.waypoints", "city-ardupilot-spline.plan"])
+def test_committed_examples_read_and_avoid_the_city(name):
+    mission = read_mission(CITY / name)
+    world = World.of(load_obstacles(CITY / "city.geojson", HOME), Clearance(5, 5))
+    path = np.array(mission.metadata["path_enu"])
+    if mission.metadata["obstacles"]:
+        assert collisions(world, path) == []
+    else:  # open.plan: planned without obstacles
+        assert name == "open.plan"
+    assert np.allclose(flown_enu(mission), path[1:], atol=0.03)
