@@ -42,7 +42,8 @@ DEFAULT_CLIMB_LIMIT_DEG = 30.0  # steepest climb after the vertical take-off
 DEFAULT_TAKEOFF_ALT_M = 10.0  # vertical take-off height before the climb ramp
 DEFAULT_TOLERANCE_M = 1.0  # waypoint polyline within this distance of the spline
 DEFAULT_CHANNEL = "default"
-#: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B.
+#: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B,
+#: at whose edge the rate is 89 % of the rate at B (default channel).
 #: The paper's 0.83 (68 deg) leaves only ~24 m at 60 m: hardly shorter than flying to B.
 DEFAULT_REQUIREMENT = Requirement("min_plos", 0.75)
 
