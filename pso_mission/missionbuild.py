@@ -157,9 +157,10 @@ def build_mission(
     elif options.then == ThenAction.LAND:
         if world is not None:
             below = np.array([[path[-1, 0], path[-1, 1], 0.0]])
-            under = World(world.obstacles).points_blocked(below)[0]
-            if under:
-                raise InputError("--then land would land on an obstacle below the serving point: use --then rtl")
+            if world.points_blocked(below)[0]:
+                raise InputError(
+                    "--then land would land on or within the clearance of an obstacle below the serving point: use --then rtl"
+                )
         add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
     fence = fence_zones(world, origin, path) if (options.fence and world is not None) else ()
     return Mission(

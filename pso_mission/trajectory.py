@@ -192,12 +192,37 @@ def _profile(samples_xy: np.ndarray, start: np.ndarray, end_z: float, options: T
     return np.column_stack([samples_xy, z]), top
 
 
-def _assemble(start: np.ndarray, curve: np.ndarray, tolerance_m: float) -> tuple[np.ndarray, float]:
+def _reramp(waypoints: np.ndarray, ground_z: float, end_z: float, options: TrajectoryOptions) -> np.ndarray:
+    """The ramp again, along the waypoints' own chords ``(m, 3)``.
+
+    A chord is shorter than the arc it cuts, so a ramp laid along the arc would make
+    chords climb a little steeper than the limit; laid along the chords it cannot.
+    """
+    arc = _arc(waypoints)
+    top = _takeoff_alt(ground_z, end_z, float(arc[-1]), options)
+    out = waypoints.copy()
+    out[:, 2] = altitude_ramp(arc, top, end_z, options.climb_limit_deg)
+    return out
+
+
+def _pick(curve: np.ndarray, select, ground_z: float, end_z: float, options: TrajectoryOptions):
+    """Waypoints ``select(curve, tol)`` re-ramped, tightening until within the tolerance."""
+    tolerance = options.tolerance_m
+    for _ in range(12):
+        kept = select(curve, tolerance)
+        waypoints = _reramp(curve[kept], ground_z, end_z, options)
+        deviation = max_deviation_m(waypoints, curve)
+        if deviation <= options.tolerance_m:
+            break
+        tolerance *= 0.7
+    return kept, waypoints, deviation
+
+
+def _assemble(start: np.ndarray, curve: np.ndarray, end_z: float, options: TrajectoryOptions) -> tuple[np.ndarray, float, float]:
     """Ground start + waypoints of the curve (its first point is the take-off top)."""
-    keep = simplify(curve, tolerance_m)
-    waypoints = curve[keep]
+    _, waypoints, deviation = _pick(curve, simplify, float(start[2]), end_z, options)
     path = _dedupe(np.vstack([start[None, :], waypoints]))
-    return path, max_deviation_m(waypoints, curve)
+    return path, float(waypoints[0, 2]), deviation
 
 
 def _clear(world: World, path: np.ndarray) -> bool:
@@ -227,15 +252,18 @@ def _hybrid(nodes: np.ndarray, start_ground: np.ndarray, end_z: float, options: 
             pieces.append(piece)
             owners.append(np.full(len(piece), i))
         track, owner = np.vstack(pieces), np.concatenate(owners)
-        curve, top = _profile(track, start_ground, end_z, options)
+        curve, _ = _profile(track, start_ground, end_z, options)
         # Simplify each leg on its own, so that a kept straight leg stays exactly straight.
         ends = [0] + [int(np.nonzero(owner == i)[0].max()) for i in range(n_legs)]
-        kept = sorted({a + int(k) for a, b in zip(ends[:-1], ends[1:]) for k in simplify(curve[a : b + 1], options.tolerance_m)})
-        waypoints = curve[kept]
+
+        def per_leg(points, tolerance):
+            return sorted({a + int(k) for a, b in zip(ends[:-1], ends[1:]) for k in simplify(points[a : b + 1], tolerance)})
+
+        kept, waypoints, deviation = _pick(curve, per_leg, float(start_ground[2]), end_z, options)
         path = np.vstack([start_ground[None, :], waypoints])
         ok = _segment_clear(world, path)
         if np.all(ok):
-            return path, top, max_deviation_m(waypoints, curve)
+            return path, float(waypoints[0, 2]), deviation
         # Segment j (path[j] -> path[j + 1], j >= 1) lies on the leg of its end point.
         blamed = {int(owner[kept[j]]) for j in np.nonzero(~ok)[0] if j >= 1}
         newly = [i for i in blamed if not straight[i]]
@@ -270,8 +298,8 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
     candidates.append(("spline-interpolating", 0.0))
     for method, smoothing in candidates:
         track = _spline_xy(nodes[:, :2], smoothing, options.sample_spacing_m)
-        curve, top = _profile(track, ground, end_z, options)
-        path, deviation = _assemble(ground, curve, options.tolerance_m)
+        curve, _ = _profile(track, ground, end_z, options)
+        path, top, deviation = _assemble(ground, curve, end_z, options)
         if _clear(world, path):
             return Trajectory(path, top, method if len(nodes) > 2 else "polyline", deviation)
     if len(nodes) > 2:

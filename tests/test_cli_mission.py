@@ -181,3 +181,19 @@ def test_committed_examples_read_and_avoid_the_city(name):
     else:  # open.plan: planned without obstacles
         assert name == "open.plan"
     assert np.allclose(flown_enu(mission), path[1:], atol=0.03)
+
+
+def test_scenario_starting_in_the_air_takes_off_to_the_start(capsys, tmp_path):
+    out, report = tmp_path / "p1.waypoints", tmp_path / "r.json"
+    code, _, err = run(capsys, "plan", "--scenario", "paper-1", "--out", out, "--report", report)
+    assert code == 0, err
+    mission = read_mission(out)
+    data = json.loads(report.read_text())
+    path = np.array(data["path_enu"])
+    assert np.allclose(path[0], [50, 50, 0]) and np.allclose(path[1], [50, 50, 800])
+    assert mission.items[0].command is MavCmd.NAV_TAKEOFF and mission.items[0].z == pytest.approx(800, abs=0.01)
+    from pso_mission.scenario import load_scenario
+
+    world = load_scenario("paper-1").world
+    assert collisions(world, path) == []
+    assert data["plos_endpoint"] >= 0.83 - 1e-9

@@ -37,7 +37,7 @@ def test_path_starts_on_the_ground_with_a_vertical_takeoff_and_ends_at_the_endpo
 
 def test_climb_never_exceeds_the_limit_and_reaches_cruise():
     traj = build_trajectory(zigzag(), OPEN, TrajectoryOptions(climb_limit_deg=20))
-    assert climb_angles_deg(traj.path_enu[1:]).max() <= 20 + 0.5  # chords of a curved ramp
+    assert climb_angles_deg(traj.path_enu[1:]).max() <= 20 + 1e-6
     assert traj.path_enu[-1, 2] == 60
 
 
@@ -82,6 +82,8 @@ def test_random_planned_paths_give_clear_paths_ending_at_the_endpoint(offsets, t
     traj = build_trajectory(planned, world, TrajectoryOptions(tolerance_m=tol))
     assert collisions(world, traj.path_enu) == []
     assert np.array_equal(traj.path_enu[-1], planned[-1])
+    assert climb_angles_deg(traj.path_enu[1:]).max() <= 30 + 1e-6
+    assert traj.max_deviation_m <= tol + 1e-9
 
 
 def test_simplify_keeps_every_point_within_tolerance():
