@@ -26,6 +26,7 @@ last-resort path uses that fact.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -176,7 +177,10 @@ def _spline_xy(nodes_xy: np.ndarray, smoothing_m: float, spacing_m: float) -> np
     weights = np.ones(len(nodes_xy))
     weights[[0, -1]] = 1e4
     s = len(nodes_xy) * smoothing_m**2
-    tck, _ = splprep([nodes_xy[:, 0], nodes_xy[:, 1]], u=u, w=weights, k=k, s=s)
+    with warnings.catch_warnings():
+        # FITPACK warns when it cannot meet ``s``; the result is then re-checked like any.
+        warnings.simplefilter("ignore")
+        tck, _ = splprep([nodes_xy[:, 0], nodes_xy[:, 1]], u=u, w=weights, k=k, s=s)
     n = max(int(math.ceil(u[-1] / spacing_m)) + 1, 2)
     x, y = splev(np.linspace(0.0, u[-1], n), tck)
     samples = np.column_stack([x, y])
@@ -292,18 +296,21 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
             raise InfeasibleError("the vertical take-off at the start is blocked: move the start")
         return Trajectory(path, top, "polyline", 0.0)
 
+    # The spline needs strictly increasing arc length: merge nodes on one vertical.
+    track_nodes = nodes[np.concatenate([[True], np.hypot(*np.diff(nodes[:, :2], axis=0).T) > 1e-6])]
+    track_nodes[-1] = nodes[-1]
     candidates = []
-    if len(nodes) > 2 and options.smoothing_m > 0:
+    if len(track_nodes) > 2 and options.smoothing_m > 0:
         candidates += [("spline", options.smoothing_m), ("spline-tightened", options.smoothing_m / 4)]
     candidates.append(("spline-interpolating", 0.0))
     for method, smoothing in candidates:
-        track = _spline_xy(nodes[:, :2], smoothing, options.sample_spacing_m)
+        track = _spline_xy(track_nodes[:, :2], smoothing, options.sample_spacing_m)
         curve, _ = _profile(track, ground, end_z, options)
         path, top, deviation = _assemble(ground, curve, end_z, options)
         if _clear(world, path):
-            return Trajectory(path, top, method if len(nodes) > 2 else "polyline", deviation)
-    if len(nodes) > 2:
-        hybrid = _hybrid(nodes, ground, end_z, options, world)
+            return Trajectory(path, top, method if len(track_nodes) > 2 else "polyline", deviation)
+    if len(track_nodes) > 2:
+        hybrid = _hybrid(track_nodes, ground, end_z, options, world)
         if hybrid is not None:
             path, top, deviation = hybrid
             return Trajectory(path, top, "hybrid", deviation)

@@ -120,3 +120,18 @@ def test_where_the_spline_cuts_the_corner_the_planner_leg_is_kept():
     assert collisions(world, traj.path_enu) == []
     # The corner node itself is flown.
     assert np.any(np.all(np.isclose(traj.path_enu[:, :2], [101, 0]), axis=1))
+
+
+def test_vertical_planner_legs_are_merged_for_the_spline():
+    planned = np.array([[0, 0, 0.0], [0, 0, 30], [50, 0, 60], [50, 0, 70], [100, 30, 70], [150, 30, 60]])
+    traj = build_trajectory(planned, OPEN)
+    assert traj.method.startswith("spline") and np.array_equal(traj.path_enu[-1], planned[-1])
+
+
+def test_a_planner_that_climbs_over_a_block_is_flown_as_planned():
+    # Only flying at 80 m clears the block; the ramp to the 60 m endpoint would not.
+    world = World.of([rectangle((100.0, 0.0), (40.0, 400.0), 70.0)], Clearance(5, 5))
+    planned = np.array([[0, 0, 10.0], [40, 0, 33], [75, 0, 80], [125, 0, 80], [200, 0, 60]])
+    traj = build_trajectory(planned, world, TrajectoryOptions(climb_limit_deg=90))
+    assert collisions(world, traj.path_enu) == []
+    assert traj.method == "polyline"
