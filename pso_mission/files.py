@@ -212,7 +212,6 @@ def plan_to_dict(mission: Mission) -> dict:
         "vehicleType": VEHICLE_TYPE[mission.vehicle_type],
         "cruiseSpeed": speed if speed is not None else 15,
         "hoverSpeed": hover if hover is not None else 5,
-        "globalPlanAltitudeMode": 1,  # relative to home, as the items' frame 3
         "plannedHomePosition": [mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m],
         "items": [_item_to_plan(item, index + 1) for index, item in enumerate(mission.items)],
     }

@@ -201,11 +201,12 @@ def fence_zones(world: World, origin: GeoPoint, path_enu: np.ndarray | None = No
             continue
         if isinstance(obstacle, Cylinder):
             lat, lon, _ = enu_to_geodetic(np.array([[*obstacle.center_m, 0.0]]), origin)[0]
-            zones.append(FenceZone(False, center_deg=(float(lat), float(lon)), radius_m=obstacle.radius_m + grow_m))
+            zones.append(FenceZone(False, center_deg=(round(float(lat), 7), round(float(lon), 7)), radius_m=obstacle.radius_m + grow_m))
             continue
         ring = np.asarray(shapely.get_coordinates(shape.exterior))[:-1]
         geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)
-        zones.append(FenceZone(False, vertices_deg=tuple((float(a), float(b)) for a, b, _ in geo)))
+        # 1e-7 degrees (< 1 cm) as the mission items; the zone stays well inside the clearance.
+        zones.append(FenceZone(False, vertices_deg=tuple((round(float(a), 7), round(float(b), 7)) for a, b, _ in geo)))
     return tuple(sorted(zones, key=lambda zone: zone.is_circle))
 
 
