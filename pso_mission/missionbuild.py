@@ -63,6 +63,9 @@ class MissionOptions:
       never ends).
     spline: NAV_SPLINE_WAYPOINT instead of NAV_WAYPOINT (ArduPilot only).
     fence: add exclusion zones for the obstacles.
+    acceptance_radius_m: NAV_WAYPOINT param2. Autopilots switch to the next waypoint
+      within this distance and round the corner inside it (PX4's default NAV_ACC_RAD is
+      10 m): a small explicit radius keeps the flown corner near the checked one.
     """
 
     autopilot: Autopilot = Autopilot.GENERIC
@@ -72,6 +75,7 @@ class MissionOptions:
     spline: bool = False
     fence: bool = False
     vehicle_type: VehicleType = VehicleType.MULTIROTOR
+    acceptance_radius_m: float = 2.0
 
     def __post_init__(self) -> None:
         try:
@@ -81,6 +85,8 @@ class MissionOptions:
             raise InputError(f"--autopilot {self.autopilot!r} is unknown: use one of {valid}") from None
         if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
             raise InputError(f"speed {self.speed_m_s!r} m/s must be positive")
+        if not (math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m >= 0):
+            raise InputError(f"acceptance radius {self.acceptance_radius_m!r} m must be zero or positive")
         if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s > 0):
             raise InputError(f"--hold-s {self.hold_s!r} must be a positive number of seconds")
         if self.then is not None:
@@ -144,8 +150,9 @@ def build_mission(
     # param1 1 = ground speed; param3 -1 = throttle unchanged; param4 0 = absolute speed.
     add(MavCmd.DO_CHANGE_SPEED, _frame_for_do(autopilot), 1.0, options.speed_m_s, -1.0, 0.0)
     waypoint = MavCmd.NAV_SPLINE_WAYPOINT if options.spline else MavCmd.NAV_WAYPOINT
+    radius = options.acceptance_radius_m if waypoint is MavCmd.NAV_WAYPOINT else 0.0
     for position in positions[2:-1]:
-        add(waypoint, rel, 0.0, 0.0, 0.0, yaw, at=position)
+        add(waypoint, rel, 0.0, radius, 0.0, yaw, at=position)
     hold = positions[-1]
     if options.hold_s is None:
         add(MavCmd.NAV_LOITER_UNLIM, rel, 0.0, 0.0, 0.0, yaw, at=hold)

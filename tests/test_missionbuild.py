@@ -128,3 +128,11 @@ def test_fence_zones_are_grown_obstacles_outside_the_flown_track():
 
 def test_fence_is_empty_without_the_option():
     assert build_mission(PATH, ORIGIN, world=WORLD).fence == ()
+
+
+def test_waypoints_carry_an_explicit_acceptance_radius_below_the_clearance():
+    mission = build_mission(PATH, ORIGIN, MissionOptions(autopilot="px4"), world=WORLD)
+    radii = {i.param2 for i in mission.items if i.command is MavCmd.NAV_WAYPOINT}
+    assert radii == {2.0} and 2.0 < WORLD.clearance.horizontal_m
+    with pytest.raises(InputError, match="acceptance radius"):
+        MissionOptions(acceptance_radius_m=-1)
