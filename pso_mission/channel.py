@@ -166,7 +166,7 @@ def link_quality(
     """
     points = _as_points(uav_enu)
     user = np.asarray(user_enu, dtype=float).reshape(3)
-    point_b = user + np.array([0.0, 0.0, reference_alt_m])
+    point_b = np.array([user[0], user[1], reference_alt_m])
     rate = rate_mbps(points, user, params)
     rate_b = rate_mbps(point_b, user, params)[0]
     return LinkQuality(

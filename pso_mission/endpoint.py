@@ -1,7 +1,8 @@
 """The serving region (SPEC §3): where the link meets the user's requirement.
 
 A requirement is one of: minimum P_LoS, minimum fraction of the rate at B (the point
-``reference_alt_m`` above the user), or minimum rate in Mbit/s. At a fixed altitude
+straight above the user at local altitude ``reference_alt_m``), or minimum rate in
+Mbit/s. Altitudes are local z (metres above the origin), like every ENU coordinate. At a fixed altitude
 the region is a disc around B; :meth:`ServingRegion.radius_at` gives its radius.
 """
 
@@ -73,7 +74,10 @@ class Requirement:
 
 @dataclass(frozen=True)
 class ServingRegion:
-    """The set of UAV positions whose link to ``user_enu`` meets ``requirement``."""
+    """The set of UAV positions whose link to ``user_enu`` meets ``requirement``.
+
+    ``reference_alt_m`` is the local z of B, the point straight above the user.
+    """
 
     user_enu: tuple[float, float, float]
     channel: ch.ChannelParams
@@ -86,8 +90,8 @@ class ServingRegion:
 
     @property
     def point_b(self) -> np.ndarray:
-        """B: ``reference_alt_m`` straight above the user."""
-        return self.user + np.array([0.0, 0.0, self.reference_alt_m])
+        """B: straight above the user, at local altitude ``reference_alt_m``."""
+        return np.array([self.user[0], self.user[1], self.reference_alt_m])
 
     @property
     def rate_b_mbps(self) -> float:

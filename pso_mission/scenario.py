@@ -9,7 +9,7 @@ z up) whose (0, 0, 0) is ``origin``::
       "origin": {"lat_deg": 47.397742, "lon_deg": 8.545594, "alt_m": 488.0},
       "area_m": [[0, 2000], [0, 2000]],
       "start_enu": [50, 50, 800], "user_enu": [1950, 1950, 0],
-      "altitude_m": 800,                      # serving altitude (B is this far above the user)
+      "altitude_m": 800,                      # serving altitude, local z of B (above the user)
       "altitude_limits_m": [800, 800],        # optional: endpoint altitude search range
       "channel": "paper" | {"preset": "default", "tx_power_w": 0.5, ...},
       "requirement": {"min_plos": 0.83} | {"min_rate_fraction": 0.97} | {"min_rate_mbps": 10},

@@ -19,7 +19,7 @@ def test_start_inside_obstacle(scenario):
 
 def test_user_inside_obstacle(scenario):
     problem = problem_from_scenario(scenario, user_enu=(1700.0, 1600.0, 0.0))
-    with pytest.raises(InputError, match="user position is inside obstacle 7"):
+    with pytest.raises(InputError, match="user position is inside obstacle 7: move"):
         plan(problem, "paper")
 
 
@@ -37,3 +37,23 @@ def test_region_outside_area(scenario):
     )
     with pytest.raises(InfeasibleError, match="outside"):
         plan(problem, "paper")
+
+
+def test_user_beside_a_wall_within_the_uav_clearance_is_fine(scenario):
+    from pso_mission.world import Clearance
+
+    world = scenario.world.with_clearance(Clearance(10.0, 10.0))
+    # obstacle 7 spans x 1500..1900; the user stands 3 m east of its wall
+    problem = problem_from_scenario(scenario, world=world, user_enu=(1903.0, 1600.0, 0.0))
+    problem.validate()
+
+
+def test_serving_altitude_is_local_z_when_the_user_is_raised(scenario):
+    """B sits at the serving altitude, whatever the user's own height (a rooftop user)."""
+    import numpy as np
+
+    problem = problem_from_scenario(scenario, user_enu=(1950.0, 1950.0, 100.0), world=World.of([]))
+    assert np.allclose(problem.region.point_b, [1950.0, 1950.0, 800.0])
+    result = plan(problem, "direct", rng=0)
+    assert np.allclose(result.path_enu[-1], [1950.0, 1950.0, 800.0])
+    assert abs(problem.region.radius_at(800.0) - 700.0 / np.tan(np.radians(15 + (0.83 / 0.36) ** (1 / 0.21)))) < 1e-6

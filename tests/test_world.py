@@ -103,7 +103,8 @@ def test_segment_along_internal_diagonal_of_concave_polygon():
 def test_cylinder_segment_distance_property(cx, cy, r, c, ax, ay, bx, by):
     world = World.of([Cylinder((cx, cy), r, 100)], Clearance(c, 0))
     blocked = world.segments_blocked(np.array([[ax, ay, 5.0]]), np.array([[bx, by, 5.0]]))[0]
-    distance = LineString([(ax, ay), (bx, by)]).distance(Point(cx, cy)) if (ax, ay) != (bx, by) else Point(ax, ay).distance(Point(cx, cy))
+    short = np.hypot(bx - ax, by - ay) < 1e-6  # shapely returns inf for vanishing segments
+    distance = Point(ax, ay).distance(Point(cx, cy)) if short else LineString([(ax, ay), (bx, by)]).distance(Point(cx, cy))
     if distance < r + c - 1e-6:
         assert blocked
     elif distance > r + c + 1e-6:

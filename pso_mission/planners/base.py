@@ -13,7 +13,7 @@ from .. import channel as ch
 from ..endpoint import Requirement, ServingRegion
 from ..energy import EnergyParams, PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
-from ..world import World
+from ..world import Clearance, World
 
 __all__ = ["PlanProblem", "PlanResult", "PLANNERS", "register", "plan", "planner_names", "problem_from_scenario"]
 
@@ -62,11 +62,11 @@ class PlanProblem:
             raise InputError("the start point is inside an obstacle (with clearance): move it or lower the clearance")
         if not self.world.points_in_area(start)[0]:
             raise InputError("the start point lies outside the planning area")
-        user_hits = self.world.blocking_obstacles(self.user)
+        # The clearance is the UAV's margin: a user on the pavement beside a wall is fine.
+        user_hits = self.world.with_clearance(Clearance()).blocking_obstacles(self.user)
         if user_hits:
             raise InputError(
-                f"the user position is inside obstacle {user_hits[0]} (with clearance): "
-                "move the user outside it or lower the clearance"
+                f"the user position is inside obstacle {user_hits[0]}: move the user outside its footprint"
             )
         low, high = self.altitude_range_m
         if not low <= high:
