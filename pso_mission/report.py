@@ -4,7 +4,9 @@ Keys (issue #2): ``origin`` {lat_deg, lon_deg, alt_m}, ``start_enu``, ``user_enu
 ``endpoint_enu``, ``path_enu`` (the polyline flown, [[x, y, z], ...] metres),
 ``distance_m``, ``energy_j``, ``time_s``, ``plos_endpoint``, ``rate_mbps_endpoint``,
 ``rate_fraction_endpoint``, ``planner``, ``seed``, ``planning_time_s``, plus the
-problem's parameters so that the run can be repeated.
+problem's parameters so that the run can be repeated, and the world it was planned in
+(``obstacles`` in the scenario JSON obstacle format, ``area_m`` or None) so that a
+report can be drawn on its own (``pso-mission plot``).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from .atomic import atomic_write_text
 from .energy import path_metrics
 from .mission import GeoPoint
 from .planners.base import PlanProblem, PlanResult
+from .scenario import _obstacle_to_dict
 
 __all__ = ["build_report", "write_report", "endpoint_link"]
 
@@ -76,6 +79,8 @@ def build_report(
             "horizontal": problem.world.clearance.horizontal_m,
             "vertical": problem.world.clearance.vertical_m,
         },
+        "area_m": [list(axis) for axis in problem.world.area_m] if problem.world.area_m is not None else None,
+        "obstacles": [_obstacle_to_dict(o) for o in problem.world.obstacles],
         "speed_m_s": problem.speed_m_s,
         "climb_limit_deg": problem.climb_limit_deg,
         "channel": asdict(problem.channel),

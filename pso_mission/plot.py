@@ -1,0 +1,761 @@
+"""Figures: the plan (from a report), the flight (from a telemetry CSV) and sweeps.
+
+Everything here draws on a bare :class:`matplotlib.figure.Figure` (the Agg canvas),
+never through ``pyplot``: no GUI backend, no global figure state, so it runs headless
+and in worker processes. matplotlib is imported lazily (``pip install
+"pso-mission[plot]"``): the rest of the package does not need it.
+
+The computations behind the figures (:func:`path_link_profile`, :func:`load_report`,
+:func:`load_flight_log`) need only numpy, so they are testable without matplotlib.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from . import channel as ch
+from .atomic import atomic_write_bytes
+from .endpoint import Requirement, RequirementKind, ServingRegion
+from .errors import FileFormatError, InputError
+from .world import Cylinder, Prism, World
+
+__all__ = [
+    "FIGURE_FORMATS",
+    "FLIGHT_COLUMNS",
+    "FlightLog",
+    "PathProfile",
+    "load_report",
+    "load_flight_log",
+    "parse_requirement",
+    "report_obstacles",
+    "path_link_profile",
+    "report_figure",
+    "flight_figure",
+    "sweep_figure",
+    "save_figure",
+    "require_matplotlib",
+]
+
+#: Output formats by file suffix.
+FIGURE_FORMATS = ("png", "svg", "pdf")
+#: Columns a flight CSV must have (others, e.g. ``ray_blocked``, are used when present).
+FLIGHT_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_rel_m", "plos", "rate_mbps")
+REPORT_KEYS = (
+    "start_enu",
+    "user_enu",
+    "point_b_enu",
+    "endpoint_enu",
+    "path_enu",
+    "serving_radius_m",
+    "requirement",
+    "altitude_m",
+    "channel",
+)
+
+# One colour per role, used in every figure.
+COLOR_PATH = "#1f5fbf"
+COLOR_PLANNER_PATH = "#7f7f7f"
+COLOR_REGION = "#2ca02c"
+COLOR_REQUIREMENT = "#d62728"
+COLOR_B = "#9467bd"
+COLOR_BLOCKED = "#ff7f0e"
+
+
+def require_matplotlib():
+    """Import matplotlib (Agg canvas) or raise a clear InputError telling how to install it."""
+    try:
+        import matplotlib
+        from matplotlib.figure import Figure  # noqa: F401
+    except ImportError as exc:
+        raise InputError('plotting needs matplotlib: pip install "pso-mission[plot]"') from exc
+    return matplotlib
+
+
+# -- inputs ------------------------------------------------------------------------
+
+
+def load_report(path: str | Path) -> dict[str, Any]:
+    """Read a plan report (``pso-mission plan --report``) and check the keys a figure needs."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"report file {path} does not exist: check the path") from None
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"report file {path} is not UTF-8 text: {exc.reason}") from exc
+    except json.JSONDecodeError as exc:
+        raise FileFormatError(f"report file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from exc
+    except OSError as exc:
+        raise InputError(f"cannot read report file {path}: {exc.strerror}") from exc
+    if not isinstance(data, dict) or data.get("format") != "pso-mission-report":
+        raise FileFormatError(f"{path} is not a pso-mission report: write one with 'pso-mission plan --report FILE.json'")
+    missing = [key for key in REPORT_KEYS if key not in data]
+    if missing:
+        raise FileFormatError(f"report {path} lacks {', '.join(missing)}: re-run 'pso-mission plan --report'")
+    try:
+        path_enu = np.asarray(data["path_enu"], dtype=float)
+    except (TypeError, ValueError):
+        path_enu = np.zeros((0,))
+    if path_enu.ndim != 2 or path_enu.shape[1] != 3 or len(path_enu) < 1 or not np.all(np.isfinite(path_enu)):
+        raise FileFormatError(f"report {path}: 'path_enu' must be a non-empty list of [x, y, z] numbers")
+    return data
+
+
+def parse_requirement(text: str) -> Requirement:
+    """``"min_plos=0.83"`` (or ``min_rate_fraction=0.97``, ``min_rate_mbps=10``) to a Requirement."""
+    kind, sep, value = str(text).partition("=")
+    try:
+        number = float(value)
+    except ValueError:
+        number = math.nan
+    if not sep or not math.isfinite(number):
+        valid = ", ".join(k.value for k in RequirementKind)
+        raise InputError(f"requirement {text!r} is not KIND=VALUE: use one of {valid}, e.g. min_plos=0.83")
+    return Requirement(kind.strip(), number)
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """A telemetry log: one array ``(n,)`` per CSV column, in time order.
+
+    requirement: from the ``# requirement: KIND=VALUE`` header (or None).
+    rate_b_mbps: from a ``# rate_b_mbps: VALUE`` header (or None); needed to draw a
+    ``min_rate_fraction`` requirement line.
+    """
+
+    columns: Mapping[str, np.ndarray]
+    requirement: Requirement | None = None
+    rate_b_mbps: float | None = None
+    source: str = ""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def __len__(self) -> int:
+        return len(self.columns["time_s"])
+
+
+def load_flight_log(path: str | Path) -> FlightLog:
+    """Read a flight telemetry CSV (``pso-mission fly``); extra columns are kept.
+
+    Lines starting with ``#`` are comments; ``# requirement: min_plos=0.83`` and
+    ``# rate_b_mbps: 25.6`` are read as headers. Missing required columns (see
+    :data:`FLIGHT_COLUMNS`) raise a FileFormatError naming them.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"flight log {path} does not exist: check the path") from None
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"flight log {path} is not UTF-8 text: {exc.reason}") from exc
+    except OSError as exc:
+        raise InputError(f"cannot read flight log {path}: {exc.strerror}") from exc
+    headers: dict[str, str] = {}
+    body: list[str] = []
+    for line in text.splitlines():
+        if line.lstrip().startswith("#"):
+            key, sep, value = line.lstrip()[1:].partition(":")
+            if sep:
+                headers[key.strip().lower()] = value.strip()
+        elif line.strip():
+            body.append(line)
+    rows = list(csv.reader(body))
+    if not rows:
+        raise FileFormatError(f"flight log {path} has no header row: expected columns {', '.join(FLIGHT_COLUMNS)}")
+    names = [name.strip() for name in rows[0]]
+    missing = [name for name in FLIGHT_COLUMNS if name not in names]
+    if missing:
+        raise FileFormatError(f"flight log {path} lacks column(s) {', '.join(missing)}")
+    if len(rows) < 2:
+        raise FileFormatError(f"flight log {path} has no data rows")
+    columns: dict[str, np.ndarray] = {}
+    for index, name in enumerate(names):
+        values = []
+        for line_no, row in enumerate(rows[1:], start=2):
+            cell = row[index].strip() if index < len(row) else ""
+            try:
+                values.append(float(cell) if cell else math.nan)
+            except ValueError:
+                if name in FLIGHT_COLUMNS:
+                    raise FileFormatError(f"flight log {path}: data row {line_no - 1}, column {name}: {cell!r} is not a number") from None
+                values = None  # a text column we do not use
+                break
+        if values is not None:
+            columns[name] = np.asarray(values, dtype=float)
+    order = np.argsort(columns["time_s"], kind="stable")
+    columns = {name: values[order] for name, values in columns.items()}
+    requirement = None
+    if "requirement" in headers:
+        try:
+            requirement = parse_requirement(headers["requirement"])
+        except InputError as exc:
+            raise FileFormatError(f"flight log {path}: '# requirement:' header: {exc}") from None
+    rate_b = None
+    if "rate_b_mbps" in headers:
+        try:
+            rate_b = float(headers["rate_b_mbps"])
+        except ValueError:
+            raise FileFormatError(f"flight log {path}: '# rate_b_mbps:' header {headers['rate_b_mbps']!r} is not a number") from None
+    return FlightLog(columns, requirement, rate_b, str(path))
+
+
+def report_obstacles(report: Mapping[str, Any]) -> tuple[Cylinder | Prism, ...]:
+    """The obstacles a report was planned with (empty for reports written before they were stored)."""
+    from .scenario import _obstacle  # the scenario file's obstacle parser, shared on purpose
+
+    specs = report.get("obstacles") or []
+    try:
+        return tuple(_obstacle(i, spec) for i, spec in enumerate(specs))
+    except FileFormatError as exc:
+        raise FileFormatError(f"report: {exc}") from None
+
+
+def _report_world(report: Mapping[str, Any]) -> World:
+    from .world import Clearance
+
+    clearance = report.get("clearance_m") or {}
+    return World(
+        report_obstacles(report),
+        Clearance(float(clearance.get("horizontal", 0.0)), float(clearance.get("vertical", 0.0))),
+    )
+
+
+def _report_region(report: Mapping[str, Any]) -> ServingRegion:
+    try:
+        params = ch.ChannelParams(**report["channel"])
+        requirement = Requirement.from_dict(report["requirement"])
+    except TypeError as exc:
+        raise FileFormatError(f"report: bad 'channel' parameters ({exc})") from None
+    return ServingRegion(tuple(report["user_enu"]), params, requirement, float(report["altitude_m"]))
+
+
+# -- computations --------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PathProfile:
+    """The link along a path sampled every few metres.
+
+    s_m: (n,) distance flown from the start (3D arc length); points_enu: (n, 3);
+    plos, rate_mbps, rate_fraction: (n,); meets: (n,) bool, the requirement is met;
+    vertex_s_m: (k,) arc length at each waypoint of the path.
+    """
+
+    s_m: np.ndarray
+    points_enu: np.ndarray
+    plos: np.ndarray
+    rate_mbps: np.ndarray
+    rate_fraction: np.ndarray
+    meets: np.ndarray
+    vertex_s_m: np.ndarray
+
+
+def densify(path_enu: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points every ``spacing_m`` or closer along a polyline ``(k, 3)``, waypoints included.
+
+    Returns (points (n, 3), arc length (n,), arc length at the waypoints (k,)).
+    """
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    vertex_s = np.concatenate([[0.0], np.cumsum(seg)])
+    if len(path) == 1:
+        return path.copy(), vertex_s, vertex_s
+    pieces, s_pieces = [], []
+    for i, length in enumerate(seg):
+        n = max(int(math.ceil(length / spacing_m)), 1)
+        t = np.arange(n) / n
+        pieces.append(path[i] + t[:, None] * (path[i + 1] - path[i]))
+        s_pieces.append(vertex_s[i] + t * length)
+    pieces.append(path[-1:])
+    s_pieces.append(vertex_s[-1:])
+    return np.concatenate(pieces), np.concatenate(s_pieces), vertex_s
+
+
+def path_link_profile(report: Mapping[str, Any], spacing_m: float = 5.0, key: str = "path_enu") -> PathProfile:
+    """P_LoS, rate and the requirement along a report's path, with its channel parameters."""
+    region = _report_region(report)
+    points, s_m, vertex_s = densify(np.asarray(report[key], dtype=float), spacing_m)
+    link = ch.link_quality(points, region.user, region.channel, region.reference_alt_m)
+    return PathProfile(s_m, points, link.plos, link.rate_mbps, link.rate_fraction, region.satisfied(points), vertex_s)
+
+
+def obstacle_height_under(obstacles: Sequence[Cylinder | Prism], points_enu: np.ndarray) -> np.ndarray:
+    """The tallest obstacle whose footprint contains each point's (x, y), 0 if none: ``(n, 3) -> (n,)``."""
+    points = np.asarray(points_enu, dtype=float).reshape(-1, 3)
+    ground = np.column_stack([points[:, :2], np.zeros(len(points))])
+    heights = np.zeros(len(points))
+    for obstacle in obstacles:
+        if obstacle.height_m <= 0:
+            continue
+        inside = World((obstacle,)).points_blocked(ground)
+        heights = np.where(inside, np.maximum(heights, obstacle.height_m), heights)
+    return heights
+
+
+def _requirement_lines(region: ServingRegion) -> tuple[float | None, float | None, str]:
+    """(P_LoS line, rate line in Mbit/s, label) for a requirement."""
+    req = region.requirement
+    label = f"requirement: {req.describe()}"
+    if req.kind is RequirementKind.MIN_PLOS:
+        return req.value, None, label
+    if req.kind is RequirementKind.MIN_RATE_FRACTION:
+        return None, req.value * region.rate_b_mbps, label
+    return None, req.value, label
+
+
+# -- drawing helpers -------------------------------------------------------------------
+
+
+def _new_figure(width_in: float, height_in: float):
+    require_matplotlib()
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width_in, height_in), layout="constrained")
+
+
+def _height_colormap():
+    from matplotlib import colormaps
+    from matplotlib.colors import ListedColormap
+
+    # Greys without the white end, so that a low obstacle still shows on white paper.
+    return ListedColormap(colormaps["Greys"](np.linspace(0.25, 0.85, 256)), name="obstacle_heights")
+
+
+def _extent_m(obstacle: Cylinder | Prism) -> float:
+    """The smaller side of an obstacle's bounding box (is there room for a label?)."""
+    if isinstance(obstacle, Cylinder):
+        return 2 * obstacle.radius_m
+    vertices = np.asarray(obstacle.vertices_m, dtype=float)
+    return float(np.min(vertices.max(axis=0) - vertices.min(axis=0)))
+
+
+def _draw_obstacles_top(ax, obstacles, clearance_m: float, *, label_heights: bool = True):
+    """Footprints shaded by height (plus dashed clearance outlines); returns the ScalarMappable."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.patches import Circle, Polygon
+
+    cmap = _height_colormap()
+    top = max((o.height_m for o in obstacles), default=1.0) or 1.0
+    norm = Normalize(0.0, top)
+    for obstacle in obstacles:
+        color = cmap(norm(obstacle.height_m))
+        if isinstance(obstacle, Cylinder):
+            patch = Circle(obstacle.center_m, obstacle.radius_m, facecolor=color, edgecolor="black", linewidth=0.6)
+            centre = obstacle.center_m
+        else:
+            patch = Polygon(np.asarray(obstacle.vertices_m), closed=True, facecolor=color, edgecolor="black", linewidth=0.6)
+            centre = np.asarray(obstacle.vertices_m).mean(axis=0)
+        ax.add_patch(patch)
+        if clearance_m > 0:
+            from shapely.geometry import Point, Polygon as ShapelyPolygon
+
+            shape = Point(obstacle.center_m).buffer(obstacle.radius_m) if isinstance(obstacle, Cylinder) else ShapelyPolygon(obstacle.vertices_m)
+            xs, ys = shape.buffer(clearance_m).exterior.xy
+            ax.plot(xs, ys, color="black", linewidth=0.6, linestyle=":")
+        if label_heights and len(obstacles) <= 40 and _extent_m(obstacle) >= 80:
+            ax.annotate(
+                f"{obstacle.height_m:.0f}", centre, ha="center", va="center", fontsize=7,
+                color="white" if norm(obstacle.height_m) > 0.55 else "black",
+            )
+    return ScalarMappable(norm=norm, cmap=cmap)
+
+
+def _mark(ax, xy, letter: str, marker: str, color: str, label: str, *, size: float = 90, offset=(6, 6)):
+    ax.scatter(xy[0], xy[1], s=size, marker=marker, color=color, edgecolor="black", linewidth=0.8, zorder=6, label=label)
+    ax.annotate(letter, (xy[0], xy[1]), xytext=offset, textcoords="offset points", fontsize=11, fontweight="bold",
+                ha="left" if offset[0] >= 0 else "right", va="bottom" if offset[1] >= 0 else "top", zorder=7)
+
+
+def _draw_plan_top(ax, report: Mapping[str, Any], obstacles, *, with_path: bool = True, with_colorbar: bool = True):
+    """The top view of a plan: obstacles, serving region, S, U, B, D and the path."""
+    from matplotlib.patches import Circle
+
+    clearance = float((report.get("clearance_m") or {}).get("horizontal", 0.0))
+    mappable = _draw_obstacles_top(ax, obstacles, clearance)
+    b = np.asarray(report["point_b_enu"], dtype=float)
+    radius = float(report["serving_radius_m"])
+    if radius >= 0:
+        ax.add_patch(
+            Circle(b[:2], max(radius, 1.0), facecolor=COLOR_REGION, alpha=0.18, edgecolor=COLOR_REGION, linewidth=1.5,
+                   label=f"serving region (r = {radius:.0f} m at {float(report['altitude_m']):.0f} m)")
+        )
+    path = np.asarray(report["path_enu"], dtype=float)
+    planner_path = np.asarray(report.get("planner_path_enu") or report["path_enu"], dtype=float)
+    if with_path:
+        if planner_path.shape != path.shape or not np.allclose(planner_path, path):
+            ax.plot(planner_path[:, 0], planner_path[:, 1], color=COLOR_PLANNER_PATH, linestyle="--", linewidth=1.0,
+                    label="planner's path")
+        ax.plot(path[:, 0], path[:, 1], color=COLOR_PATH, linewidth=2.0, marker="o", markersize=3.5,
+                label=f"path ({len(path)} waypoints)")
+    _mark(ax, report["start_enu"], "S", "^", "#ffdd57", "start S")
+    _mark(ax, report["user_enu"], "U", "v", COLOR_REQUIREMENT, "user U (B is above it)", size=70, offset=(-6, -6))
+    _mark(ax, b, "B", "*", COLOR_B, "B", size=160)
+    if with_path:
+        _mark(ax, report["endpoint_enu"], "D", "s", COLOR_REGION, "endpoint D", size=70)
+    (x0, x1), (y0, y1) = _plan_extent(report, obstacles)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.grid(True, linewidth=0.3, alpha=0.6)
+    if with_colorbar and obstacles:
+        ax.figure.colorbar(mappable, ax=ax, shrink=0.6, pad=0.02, label="obstacle height (m)")
+    return mappable
+
+
+def _plan_extent(report: Mapping[str, Any], obstacles) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The planning area, or the box around the path, the points and the obstacles (5 % margin)."""
+    area = report.get("area_m")
+    if area:
+        return (float(area[0][0]), float(area[0][1])), (float(area[1][0]), float(area[1][1]))
+    xy = [np.asarray(report["path_enu"], dtype=float)[:, :2]]
+    for key in ("start_enu", "user_enu", "point_b_enu"):
+        xy.append(np.asarray(report[key], dtype=float)[None, :2])
+    radius = max(float(report["serving_radius_m"]), 0.0)
+    b = np.asarray(report["point_b_enu"], dtype=float)[:2]
+    xy.append(np.array([b - radius, b + radius]))
+    if obstacles:
+        bounds = World(tuple(obstacles)).bounds_xy
+        xy.append(bounds[:, :2])
+        xy.append(bounds[:, 2:])
+    points = np.concatenate(xy)
+    low, high = points.min(axis=0), points.max(axis=0)
+    pad = 0.05 * max(float(np.max(high - low)), 1.0)
+    return (low[0] - pad, high[0] + pad), (low[1] - pad, high[1] + pad)
+
+
+def _prism_faces(vertices: np.ndarray, height_m: float) -> list[np.ndarray]:
+    bottom = np.column_stack([vertices, np.zeros(len(vertices))])
+    top = np.column_stack([vertices, np.full(len(vertices), height_m)])
+    sides = [np.array([bottom[i], bottom[i - 1], top[i - 1], top[i]]) for i in range(len(vertices))]
+    return [top] + sides
+
+
+def _draw_3d(ax, report: Mapping[str, Any], obstacles, max_obstacles: int = 300):
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    cmap = _height_colormap()
+    top = max((o.height_m for o in obstacles), default=1.0) or 1.0
+    path = np.asarray(report["path_enu"], dtype=float)
+    # With very many obstacles draw those nearest the path: the rest is clutter.
+    if len(obstacles) > max_obstacles:
+        centres = np.array([o.center_m if isinstance(o, Cylinder) else np.mean(o.vertices_m, axis=0) for o in obstacles])
+        dist = np.min(np.linalg.norm(centres[:, None, :] - path[None, :, :2], axis=2), axis=1)
+        obstacles = [obstacles[i] for i in np.argsort(dist)[:max_obstacles]]
+    faces, colors = [], []
+    for obstacle in obstacles:
+        if isinstance(obstacle, Cylinder):
+            angle = np.linspace(0, 2 * np.pi, 25)[:-1]
+            vertices = np.column_stack([obstacle.center_m[0] + obstacle.radius_m * np.cos(angle),
+                                        obstacle.center_m[1] + obstacle.radius_m * np.sin(angle)])
+        else:
+            vertices = np.asarray(obstacle.vertices_m, dtype=float)
+        new = _prism_faces(vertices, obstacle.height_m)
+        faces.extend(new)
+        colors.extend([cmap(obstacle.height_m / top)] * len(new))
+    if faces:
+        # autolim=False: matplotlib's 3D autoscaling overflows on collections; limits are set below.
+        ax.add_collection3d(
+            Poly3DCollection(faces, facecolors=colors, edgecolors=(0, 0, 0, 0.25), linewidths=0.3, alpha=0.45),
+            autolim=False,
+        )
+    b = np.asarray(report["point_b_enu"], dtype=float)
+    radius = float(report["serving_radius_m"])
+    if radius > 0:
+        angle = np.linspace(0, 2 * np.pi, 73)
+        ax.plot(b[0] + radius * np.cos(angle), b[1] + radius * np.sin(angle), np.full_like(angle, b[2]),
+                color=COLOR_REGION, linewidth=1.5, label="serving region edge")
+    ax.plot(path[:, 0], path[:, 1], path[:, 2], color=COLOR_PATH, linewidth=2.0, marker="o", markersize=2.5, label="path")
+    user = np.asarray(report["user_enu"], dtype=float)
+    ax.plot([user[0], b[0]], [user[1], b[1]], [user[2], b[2]], color=COLOR_B, linestyle=":", linewidth=1.0)
+    for point, marker, color, label in (
+        (report["start_enu"], "^", "#ffdd57", "S"),
+        (user, "v", COLOR_REQUIREMENT, "U"),
+        (b, "*", COLOR_B, "B"),
+        (report["endpoint_enu"], "s", COLOR_REGION, "D"),
+    ):
+        ax.scatter(point[0], point[1], point[2], marker=marker, s=60, color=color, edgecolor="black", depthshade=False)
+        ax.text(point[0], point[1], point[2] + 40, label, fontsize=10, fontweight="bold")
+    (x0, x1), (y0, y1) = _plan_extent(report, obstacles)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    z_top = max(float(np.max(path[:, 2])), float(b[2]), top) * 1.05
+    ax.set_zlim(0, z_top)
+    ax.set_xlabel("x east (m)", labelpad=6)
+    ax.set_ylabel("y north (m)", labelpad=6)
+    ax.set_zlabel("z up (m)", labelpad=6)
+    ax.view_init(elev=28, azim=-62)
+    ax.tick_params(labelsize=7)
+
+
+def _shade_runs(ax, x: np.ndarray, mask: np.ndarray, color: str, label: str, alpha: float = 0.15) -> None:
+    """Shade the x-intervals where ``mask`` holds (one legend entry)."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(int), [0]])))
+    first = True
+    for start, stop in zip(edges[::2], edges[1::2]):
+        x0 = x[start]
+        x1 = x[min(stop, len(x) - 1)]
+        ax.axvspan(x0, x1, color=color, alpha=alpha, linewidth=0, label=label if first else None)
+        first = False
+
+
+# -- figures ---------------------------------------------------------------------------
+
+
+def report_figure(report: Mapping[str, Any], *, spacing_m: float = 5.0):
+    """The plan: top view, 3D view, altitude profile, and P_LoS and rate along the path."""
+    obstacles = report_obstacles(report)
+    region = _report_region(report)
+    profile = path_link_profile(report, spacing_m)
+    plos_line, rate_line, req_label = _requirement_lines(region)
+
+    fig = _new_figure(17, 9.5)
+    fig.get_layout_engine().set(wspace=0.06)
+    grid = fig.add_gridspec(2, 3, width_ratios=[1.3, 1, 1])
+    title = report.get("scenario") or "plan"
+    fig.suptitle(
+        f"{title}: planner {report.get('planner')}, seed {report.get('seed')} — "
+        f"{report.get('distance_m', float('nan')):.0f} m, {report.get('energy_j', float('nan')):.0f} J, "
+        f"{report.get('time_s', float('nan')):.1f} s; endpoint P_LoS {report.get('plos_endpoint', float('nan')):.3f}, "
+        f"{report.get('rate_mbps_endpoint', float('nan')):.2f} Mbit/s",
+        fontsize=13,
+    )
+
+    ax_top = fig.add_subplot(grid[:, 0])
+    _draw_plan_top(ax_top, report, obstacles)
+    ax_top.set_title("top view")
+    ax_top.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8, framealpha=0.9)
+
+    ax3d = fig.add_subplot(grid[0, 1], projection="3d")
+    _draw_3d(ax3d, report, obstacles)
+    ax3d.set_title("3D view")
+
+    ax_alt = fig.add_subplot(grid[0, 2])
+    under = obstacle_height_under(obstacles, profile.points_enu)
+    ax_alt.fill_between(profile.s_m, 0, under, color="0.55", alpha=0.7, step="mid", label="obstacles under the path")
+    ax_alt.plot(profile.s_m, profile.points_enu[:, 2], color=COLOR_PATH, linewidth=2, label="path altitude")
+    ax_alt.plot(profile.vertex_s_m, np.asarray(report["path_enu"])[:, 2], "o", color=COLOR_PATH, markersize=3)
+    ax_alt.axhline(float(report["altitude_m"]), color=COLOR_B, linestyle="--", linewidth=1,
+                   label=f"serving altitude {float(report['altitude_m']):.0f} m")
+    ax_alt.set_xlabel("distance flown (m)")
+    ax_alt.set_ylabel("altitude z (m)")
+    ax_alt.set_title("altitude profile")
+    ax_alt.set_ylim(0, max(float(np.max(profile.points_enu[:, 2])), float(np.max(under, initial=0))) * 1.15 + 1)
+    ax_alt.grid(True, linewidth=0.3)
+    ax_alt.legend(loc="lower right", fontsize=8)
+
+    ax_plos = fig.add_subplot(grid[1, 1])
+    _shade_runs(ax_plos, profile.s_m, profile.meets, COLOR_REGION, "requirement met")
+    ax_plos.plot(profile.s_m, profile.plos, color=COLOR_PATH, linewidth=2, label="P_LoS")
+    if plos_line is not None:
+        ax_plos.axhline(plos_line, color=COLOR_REQUIREMENT, linestyle="--", linewidth=1.2, label=req_label)
+    ax_plos.plot(profile.s_m[-1], profile.plos[-1], "s", color=COLOR_REGION, markeredgecolor="black",
+                 label=f"endpoint D: {profile.plos[-1]:.3f}")
+    ax_plos.set_xlabel("distance flown (m)")
+    ax_plos.set_ylabel("LoS probability P_LoS")
+    ax_plos.set_ylim(0, 1.0)
+    ax_plos.set_title("P_LoS along the path")
+    ax_plos.grid(True, linewidth=0.3)
+    ax_plos.legend(loc="upper left", fontsize=8)
+
+    ax_rate = fig.add_subplot(grid[1, 2])
+    _shade_runs(ax_rate, profile.s_m, profile.meets, COLOR_REGION, "requirement met")
+    ax_rate.plot(profile.s_m, profile.rate_mbps, color=COLOR_PATH, linewidth=2, label="rate")
+    ax_rate.axhline(region.rate_b_mbps, color=COLOR_B, linestyle=":", linewidth=1.2, label=f"rate at B {region.rate_b_mbps:.2f} Mbit/s")
+    if rate_line is not None:
+        ax_rate.axhline(rate_line, color=COLOR_REQUIREMENT, linestyle="--", linewidth=1.2, label=req_label)
+    ax_rate.plot(profile.s_m[-1], profile.rate_mbps[-1], "s", color=COLOR_REGION, markeredgecolor="black",
+                 label=f"endpoint D: {profile.rate_mbps[-1]:.2f} Mbit/s")
+    ax_rate.set_xlabel("distance flown (m)")
+    ax_rate.set_ylabel("downlink rate (Mbit/s)")
+    ax_rate.set_title("rate along the path")
+    ax_rate.grid(True, linewidth=0.3)
+    ax_rate.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def _flight_enu(log: FlightLog, report: Mapping[str, Any] | None) -> tuple[np.ndarray, str]:
+    """Local east/north/up of the track: in the report's frame, else around the first fix."""
+    from .geodesy import geodetic_to_enu
+    from .mission import GeoPoint
+
+    lat, lon, alt = log["lat_deg"], log["lon_deg"], log["alt_rel_m"]
+    if report is not None and report.get("origin"):
+        origin = report["origin"]
+        geo_origin = GeoPoint(float(origin["lat_deg"]), float(origin["lon_deg"]), float(origin.get("alt_m", 0.0)))
+        frame = "the plan's local frame"
+    else:
+        finite = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
+        if not len(finite):
+            raise FileFormatError(f"flight log {log.source} has no valid lat/lon fix")
+        geo_origin = GeoPoint(float(lat[finite[0]]), float(lon[finite[0]]), 0.0)
+        frame = "metres from the first fix"
+    enu = geodetic_to_enu(np.column_stack([lat, lon, geo_origin.alt_m + np.nan_to_num(alt)]), geo_origin)
+    enu[:, 2] = alt  # relative altitude is what the vehicle flew
+    return enu, frame
+
+
+def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, requirement: Requirement | None = None):
+    """The flight: the track on the map, position vs time, rate and P_LoS vs time with the requirement."""
+    from matplotlib.collections import LineCollection
+
+    requirement = requirement or log.requirement
+    if requirement is None and report is not None:
+        requirement = Requirement.from_dict(report["requirement"])
+    rate_b = log.rate_b_mbps if log.rate_b_mbps is not None else (report or {}).get("rate_mbps_b")
+    t = log["time_s"]
+    enu, frame = _flight_enu(log, report)
+    blocked = log.columns.get("ray_blocked")
+    blocked = np.nan_to_num(blocked) > 0.5 if blocked is not None else np.zeros(len(t), dtype=bool)
+
+    fig = _new_figure(15, 9)
+    grid = fig.add_gridspec(2, 2, width_ratios=[1.1, 1])
+    met_text = ""
+    if "requirement_met" in log.columns:
+        met = np.nan_to_num(log["requirement_met"]) > 0.5
+        met_text = f", requirement met {100 * met.mean():.0f} % of the time"
+    fig.suptitle(f"flight {Path(log.source).name}: {t[-1] - t[0]:.0f} s, {len(t)} samples{met_text}", fontsize=13)
+
+    ax_map = fig.add_subplot(grid[:, 0])
+    if report is not None:
+        _draw_plan_top(ax_map, report, report_obstacles(report), with_path=False)
+        plan_path = np.asarray(report["path_enu"], dtype=float)
+        ax_map.plot(plan_path[:, 0], plan_path[:, 1], color=COLOR_PLANNER_PATH, linestyle="--", linewidth=1.2, label="planned path")
+    segments = np.stack([enu[:-1, :2], enu[1:, :2]], axis=1)
+    rate = log["rate_mbps"]
+    lines = LineCollection(segments, cmap="viridis", linewidths=3)
+    lines.set_array(0.5 * (rate[:-1] + rate[1:]))
+    ax_map.add_collection(lines)
+    fig.colorbar(lines, ax=ax_map, shrink=0.7, label="rate along the track (Mbit/s)")
+    ax_map.plot([], [], color="#21918c", linewidth=3, label="flown track (colour: rate)")
+    ax_map.scatter(enu[0, 0], enu[0, 1], marker="o", s=50, color="white", edgecolor="black", zorder=6, label="track start")
+    ax_map.scatter(enu[-1, 0], enu[-1, 1], marker="X", s=70, color="black", zorder=6, label="track end")
+    if report is None:
+        ax_map.set_aspect("equal", adjustable="datalim")
+        ax_map.autoscale_view()
+        ax_map.set_xlabel(f"east (m, {frame})")
+        ax_map.set_ylabel("north (m)")
+        ax_map.grid(True, linewidth=0.3)
+    ax_map.set_title("track on the map")
+    ax_map.legend(loc="upper left", fontsize=8, framealpha=0.9)
+
+    ax_pos = fig.add_subplot(grid[0, 1])
+    ax_pos.plot(t, enu[:, 0], label="x east (m)", color="#1f77b4")
+    ax_pos.plot(t, enu[:, 1], label="y north (m)", color="#ff7f0e")
+    ax_pos.plot(t, enu[:, 2], label="altitude above home (m)", color="#2ca02c")
+    ax_pos.set_xlabel("time (s)")
+    ax_pos.set_ylabel("position (m)")
+    ax_pos.set_title("position against time")
+    ax_pos.grid(True, linewidth=0.3)
+    ax_pos.legend(loc="best", fontsize=8)
+
+    sub = grid[1, 1].subgridspec(2, 1, hspace=0.05)
+    ax_rate = fig.add_subplot(sub[0])
+    ax_plos = fig.add_subplot(sub[1], sharex=ax_rate)
+    label = f"requirement: {requirement.describe()}" if requirement else ""
+    for ax in (ax_rate, ax_plos):
+        _shade_runs(ax, t, blocked, COLOR_BLOCKED, "ray to the user blocked", alpha=0.25)
+    ax_rate.plot(t, rate, color=COLOR_PATH, linewidth=1.8, label="rate")
+    if requirement is not None and requirement.kind is RequirementKind.MIN_RATE_MBPS:
+        ax_rate.axhline(requirement.value, color=COLOR_REQUIREMENT, linestyle="--", label=label)
+    elif requirement is not None and requirement.kind is RequirementKind.MIN_RATE_FRACTION and rate_b:
+        ax_rate.axhline(requirement.value * float(rate_b), color=COLOR_REQUIREMENT, linestyle="--", label=label)
+    ax_rate.set_ylabel("rate (Mbit/s)")
+    ax_rate.set_title("link against time")
+    ax_rate.grid(True, linewidth=0.3)
+    ax_rate.legend(loc="lower right", fontsize=8)
+    ax_rate.tick_params(labelbottom=False)
+    ax_plos.plot(t, log["plos"], color="#8c564b", linewidth=1.8, label="P_LoS")
+    if requirement is not None and requirement.kind is RequirementKind.MIN_PLOS:
+        ax_plos.axhline(requirement.value, color=COLOR_REQUIREMENT, linestyle="--", label=label)
+    ax_plos.set_ylim(0, 1.0)
+    ax_plos.set_xlabel("time (s)")
+    ax_plos.set_ylabel("P_LoS")
+    ax_plos.grid(True, linewidth=0.3)
+    ax_plos.legend(loc="lower right", fontsize=8)
+    return fig
+
+
+SWEEP_METRICS = (
+    ("rate_mbps", "rate at the endpoint (Mbit/s)"),
+    ("energy_j", "energy (J)"),
+    ("distance_m", "distance (m)"),
+    ("time_s", "time (s)"),
+)
+
+
+def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
+    """Energy, distance, time and rate against user location, one colour per planner (cf. Figs 7–8).
+
+    ``rows`` are :func:`pso_mission.sweep.run_sweep` rows (or the CSV read back). With
+    several seeds per point, bars show the mean and whiskers the min-max.
+    """
+    planners = list(dict.fromkeys(str(r["planner"]) for r in rows))
+    users = list(dict.fromkeys((float(r["user_x_m"]), float(r["user_y_m"])) for r in rows))
+    n_bad = sum(1 for r in rows if r["status"] != "ok")
+    fig = _new_figure(max(10, 0.55 * len(users) * max(len(planners), 1) + 4), 8)
+    axes = fig.subplots(2, 2, sharex=True).ravel()
+    note = f" ({n_bad} of {len(rows)} runs infeasible or skipped: not shown)" if n_bad else ""
+    fig.suptitle(f"{title}: {len(users)} user locations × {len(planners)} planners{note}", fontsize=13)
+    x = np.arange(len(users))
+    width = 0.8 / max(len(planners), 1)
+    colors = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b"]
+    use_bars = len(users) <= 16
+    for ax, (key, label) in zip(axes, SWEEP_METRICS):
+        for k, name in enumerate(planners):
+            mean = np.full(len(users), np.nan)
+            low, high = mean.copy(), mean.copy()
+            for i, user in enumerate(users):
+                values = [float(r[key]) for r in rows
+                          if r["planner"] == name and (float(r["user_x_m"]), float(r["user_y_m"])) == user and r["status"] == "ok"]
+                if values:
+                    mean[i], low[i], high[i] = np.mean(values), np.min(values), np.max(values)
+            err = np.vstack([mean - low, high - mean])
+            color = colors[k % len(colors)]
+            if use_bars:
+                offset = (k - (len(planners) - 1) / 2) * width
+                ax.bar(x + offset, np.nan_to_num(mean), width * 0.95, yerr=np.nan_to_num(err), color=color,
+                       label=name, capsize=2, error_kw={"linewidth": 0.8})
+                missing = np.flatnonzero(np.isnan(mean))
+                ax.plot(x[missing] + offset, np.zeros(len(missing)), "x", color=color, markersize=8)
+            else:
+                ax.errorbar(x, mean, yerr=err, color=color, marker="o", markersize=3, linewidth=1, capsize=2, label=name)
+        ax.set_ylabel(label)
+        ax.grid(True, axis="y", linewidth=0.3)
+        if key == "rate_mbps":
+            finite = [float(r[key]) for r in rows if r["status"] == "ok"]
+            if finite:  # the rates differ by a few per cent: do not start at 0
+                lo, hi = min(finite), max(finite)
+                pad = max(0.15 * (hi - lo), 0.02 * hi)
+                ax.set_ylim(lo - pad, hi + pad)
+    for ax in axes[2:]:
+        ax.set_xticks(x)
+        ax.set_xticklabels([f"({ux:.0f}, {uy:.0f})" for ux, uy in users], rotation=45 if len(users) > 4 else 0,
+                           ha="right" if len(users) > 4 else "center", fontsize=8)
+        ax.set_xlabel("user location (x, y) (m)")
+    axes[0].legend(title="planner (× = no path)", fontsize=9)
+    return fig
+
+
+def save_figure(fig, path: str | Path, *, dpi: int = 110) -> Path:
+    """Render a figure to PNG, SVG or PDF (from the suffix) and write it atomically."""
+    target = Path(path)
+    fmt = target.suffix.lower().lstrip(".")
+    if fmt not in FIGURE_FORMATS:
+        raise InputError(f"figure file {target} must end in {', '.join('.' + f for f in FIGURE_FORMATS)}")
+    buffer = io.BytesIO()
+    metadata = {"Software": None} if fmt == "png" else {"Date": None} if fmt == "svg" else {"CreationDate": None}
+    fig.savefig(buffer, format=fmt, dpi=dpi, metadata=metadata)
+    return atomic_write_bytes(target, buffer.getvalue())
