@@ -621,7 +621,7 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
     blocked = np.nan_to_num(blocked) > 0.5 if blocked is not None else np.zeros(len(t), dtype=bool)
 
     fig = _new_figure(15, 9)
-    grid = fig.add_gridspec(2, 2, width_ratios=[1.1, 1])
+    grid = fig.add_gridspec(3, 2, width_ratios=[1.15, 1])
     met_text = ""
     if "requirement_met" in log.columns:
         met = np.nan_to_num(log["requirement_met"]) > 0.5
@@ -630,7 +630,8 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
 
     ax_map = fig.add_subplot(grid[:, 0])
     if report is not None:
-        _draw_plan_top(ax_map, report, report_obstacles(report), with_path=False)
+        # heights are written on the obstacles: one colour bar (the rate) is enough
+        _draw_plan_top(ax_map, report, report_obstacles(report), with_path=False, with_colorbar=False)
         plan_path = np.asarray(report["path_enu"], dtype=float)
         ax_map.plot(plan_path[:, 0], plan_path[:, 1], color=COLOR_PLANNER_PATH, linestyle="--", linewidth=1.2, label="planned path")
     segments = np.stack([enu[:-1, :2], enu[1:, :2]], axis=1)
@@ -638,7 +639,7 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
     lines = LineCollection(segments, cmap="viridis", linewidths=3)
     lines.set_array(0.5 * (rate[:-1] + rate[1:]))
     ax_map.add_collection(lines)
-    fig.colorbar(lines, ax=ax_map, shrink=0.7, label="rate along the track (Mbit/s)")
+    fig.colorbar(lines, ax=ax_map, shrink=0.6, pad=0.02, label="rate along the track (Mbit/s)")
     ax_map.plot([], [], color="#21918c", linewidth=3, label="flown track (colour: rate)")
     ax_map.scatter(enu[0, 0], enu[0, 1], marker="o", s=50, color="white", edgecolor="black", zorder=6, label="track start")
     ax_map.scatter(enu[-1, 0], enu[-1, 1], marker="X", s=70, color="black", zorder=6, label="track end")
@@ -649,21 +650,20 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
         ax_map.set_ylabel("north (m)")
         ax_map.grid(True, linewidth=0.3)
     ax_map.set_title("track on the map")
-    ax_map.legend(loc="upper left", fontsize=8, framealpha=0.9)
+    ax_map.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8, framealpha=0.9)
 
     ax_pos = fig.add_subplot(grid[0, 1])
     ax_pos.plot(t, enu[:, 0], label="x east (m)", color="#1f77b4")
     ax_pos.plot(t, enu[:, 1], label="y north (m)", color="#ff7f0e")
     ax_pos.plot(t, enu[:, 2], label="altitude above home (m)", color="#2ca02c")
-    ax_pos.set_xlabel("time (s)")
     ax_pos.set_ylabel("position (m)")
+    ax_pos.tick_params(labelbottom=False)
     ax_pos.set_title("position against time")
     ax_pos.grid(True, linewidth=0.3)
     ax_pos.legend(loc="best", fontsize=8)
 
-    sub = grid[1, 1].subgridspec(2, 1, hspace=0.05)
-    ax_rate = fig.add_subplot(sub[0])
-    ax_plos = fig.add_subplot(sub[1], sharex=ax_rate)
+    ax_rate = fig.add_subplot(grid[1, 1], sharex=ax_pos)
+    ax_plos = fig.add_subplot(grid[2, 1], sharex=ax_pos)
     label = f"requirement: {requirement.describe()}" if requirement else ""
     for ax in (ax_rate, ax_plos):
         _shade_runs(ax, t, blocked, COLOR_BLOCKED, "ray to the user blocked", alpha=0.25)
@@ -673,7 +673,6 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
     elif requirement is not None and requirement.kind is RequirementKind.MIN_RATE_FRACTION and rate_b:
         ax_rate.axhline(requirement.value * float(rate_b), color=COLOR_REQUIREMENT, linestyle="--", label=label)
     ax_rate.set_ylabel("rate (Mbit/s)")
-    ax_rate.set_title("link against time")
     ax_rate.grid(True, linewidth=0.3)
     ax_rate.legend(loc="lower right", fontsize=8)
     ax_rate.tick_params(labelbottom=False)
@@ -708,6 +707,12 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
     fig = _new_figure(max(10, 0.55 * len(users) * max(len(planners), 1) + 4), 8)
     axes = fig.subplots(2, 2, sharex=True).ravel()
     note = f" ({n_bad} of {len(rows)} runs infeasible or skipped: not shown)" if n_bad else ""
+    runs: dict[tuple, int] = {}
+    for r in rows:
+        key = (str(r["planner"]), float(r["user_x_m"]), float(r["user_y_m"]))
+        runs[key] = runs.get(key, 0) + 1
+    if max(runs.values(), default=1) > 1:
+        note += f"\nbars: mean of {max(runs.values())} seeds, whiskers: min to max"
     fig.suptitle(f"{title}: {len(users)} user locations × {len(planners)} planners{note}", fontsize=13)
     x = np.arange(len(users))
     width = 0.8 / max(len(planners), 1)
@@ -722,16 +727,19 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
                           if r["planner"] == name and (float(r["user_x_m"]), float(r["user_y_m"])) == user and r["status"] == "ok"]
                 if values:
                     mean[i], low[i], high[i] = np.mean(values), np.min(values), np.max(values)
-            err = np.vstack([mean - low, high - mean])
+            err = np.nan_to_num(np.vstack([mean - low, high - mean]))
+            spread = err if np.any(err > 0) else None  # one seed per point: no whiskers
             color = colors[k % len(colors)]
             if use_bars:
                 offset = (k - (len(planners) - 1) / 2) * width
-                ax.bar(x + offset, np.nan_to_num(mean), width * 0.95, yerr=np.nan_to_num(err), color=color,
+                ax.bar(x + offset, np.nan_to_num(mean), width * 0.95, yerr=spread, color=color,
                        label=name, capsize=2, error_kw={"linewidth": 0.8})
                 missing = np.flatnonzero(np.isnan(mean))
-                ax.plot(x[missing] + offset, np.zeros(len(missing)), "x", color=color, markersize=8)
+                if len(missing):  # at the foot of the axes whatever its limits
+                    ax.plot(x[missing] + offset, np.full(len(missing), 0.03), "x", color=color, markersize=8,
+                            markeredgewidth=2, transform=ax.get_xaxis_transform(), clip_on=False)
             else:
-                ax.errorbar(x, mean, yerr=err, color=color, marker="o", markersize=3, linewidth=1, capsize=2, label=name)
+                ax.errorbar(x, mean, yerr=spread, color=color, marker="o", markersize=3, linewidth=1, capsize=2, label=name)
         ax.set_ylabel(label)
         ax.grid(True, axis="y", linewidth=0.3)
         if key == "rate_mbps":

@@ -1,0 +1,79 @@
+"""``pso-mission plot``: draw a plan report, a flight log or a sweep CSV."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..errors import InputError
+
+KINDS = ("report", "flight", "sweep")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "plot",
+        help="draw a plan report (.json), a flight log (.csv) or a sweep (.csv) as PNG/SVG",
+        description=(
+            "REPORT.json (pso-mission plan --report): top view, 3D view, altitude profile, P_LoS and rate "
+            "along the path. FLIGHT.csv (pso-mission fly): rate and P_LoS against time with the requirement, "
+            "and the track on the map. SWEEP.csv (pso-mission sweep): energy, distance, time and rate "
+            "against user location. Needs matplotlib: pip install \"pso-mission[plot]\"."
+        ),
+    )
+    p.add_argument("input", metavar="REPORT.json|FLIGHT.csv|SWEEP.csv", help="what to draw")
+    p.add_argument("--out", metavar="FILE.png|FILE.svg", help="figure file (default: the input with .png)")
+    p.add_argument("--report", metavar="REPORT.json", help="flight log only: draw the plan's obstacles and path under the track")
+    p.add_argument(
+        "--requirement",
+        metavar="KIND=VALUE",
+        help="flight log only: requirement line, e.g. min_plos=0.83 (default: the log's '# requirement:' header)",
+    )
+    p.add_argument("--title", help="sweep only: figure title (default: the scenario name)")
+    p.set_defaults(func=run)
+
+
+def _kind(path: Path) -> str:
+    if path.suffix.lower() == ".json":
+        return "report"
+    if path.suffix.lower() == ".csv":
+        try:
+            with path.open(encoding="utf-8") as handle:
+                header = next((line for line in handle if line.strip() and not line.startswith("#")), "")
+        except (OSError, UnicodeDecodeError):
+            return "flight"  # the flight reader gives the precise error
+        names = {name.strip() for name in header.split(",")}
+        return "sweep" if {"planner", "user_x_m", "status"} <= names else "flight"
+    raise InputError(f"cannot tell what {path} is: give a report .json, a flight log .csv or a sweep .csv")
+
+
+def run(args: argparse.Namespace) -> int:
+    from .. import plot
+    from ..atomic import check_writable
+
+    plot.require_matplotlib()
+    source = Path(args.input)
+    if not source.is_file():
+        raise InputError(f"{source} does not exist: check the path")
+    out = Path(args.out) if args.out else source.with_suffix(".png")
+    if out.suffix.lower().lstrip(".") not in plot.FIGURE_FORMATS:
+        raise InputError(f"--out {out} must end in {', '.join('.' + f for f in plot.FIGURE_FORMATS)}")
+    check_writable(out)
+    kind = _kind(source)
+    if kind != "flight" and (args.report or args.requirement):
+        raise InputError("--report and --requirement apply to a flight log .csv only")
+    if kind == "report":
+        figure = plot.report_figure(plot.load_report(source))
+    elif kind == "sweep":
+        from ..sweep import read_rows_csv
+
+        rows = read_rows_csv(source)
+        figure = plot.sweep_figure(rows, title=args.title or str(rows[0].get("scenario") or source.stem))
+    else:
+        log = plot.load_flight_log(source)
+        report = plot.load_report(args.report) if args.report else None
+        requirement = plot.parse_requirement(args.requirement) if args.requirement else None
+        figure = plot.flight_figure(log, report=report, requirement=requirement)
+    plot.save_figure(figure, out)
+    print(f"{kind} figure written to {out}")
+    return 0

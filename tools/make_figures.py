@@ -1,0 +1,81 @@
+"""Regenerate the example figures in docs/img/ (run from the repository root).
+
+    python tools/make_figures.py [--out docs/img]
+
+Writes plan-paper-3.png (``pso-mission plot REPORT.json``), flight-paper-3.png
+(``pso-mission plot FLIGHT.csv --report REPORT.json``) and sweep-paper-2.png
+(``pso-mission sweep``). The flight log is *synthetic*: the report's path flown at
+the scenario speed, sampled at 1 Hz, with the link computed from the channel model,
+so the figure shows the format without needing a simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
+
+from pso_mission import channel as ch
+from pso_mission.cli import main
+from pso_mission.geodesy import enu_to_geodetic
+from pso_mission.mission import GeoPoint
+from pso_mission.plot import densify, load_report, report_obstacles
+from pso_mission.world import World
+
+
+def synthetic_flight_csv(report_path: Path, csv_path: Path, dt_s: float = 1.0) -> None:
+    """A telemetry CSV for flying the report's path at its speed (no wind, no noise)."""
+    report = load_report(report_path)
+    speed = float(report.get("speed_m_s", 10.0))
+    points, s_m, _ = densify(np.asarray(report["path_enu"]), speed * dt_s / 10)
+    t_grid = np.arange(0.0, s_m[-1] / speed + dt_s, dt_s)
+    s_at = np.minimum(t_grid * speed, s_m[-1])
+    enu = np.column_stack([np.interp(s_at, s_m, points[:, k]) for k in range(3)])
+    origin = GeoPoint(**report["origin"])
+    geo = enu_to_geodetic(enu, origin)
+    params = ch.ChannelParams(**report["channel"])
+    user = np.asarray(report["user_enu"], dtype=float)
+    link = ch.link_quality(enu, user, params, float(report["altitude_m"]))
+    world = World(report_obstacles(report))
+    blocked = world.segments_blocked(enu, np.repeat(user[None, :] + [0, 0, 1.5], len(enu), axis=0))
+    min_plos = report["requirement"].get("min_plos", 0.0)
+    lines = [f"# requirement: min_plos={min_plos}", "time_s,lat_deg,lon_deg,alt_rel_m,distance_m,elevation_deg,plos,rate_mbps,ray_blocked,requirement_met"]
+    for i in range(len(enu)):
+        lines.append(
+            f"{t_grid[i]:.1f},{geo[i, 0]:.7f},{geo[i, 1]:.7f},{enu[i, 2]:.2f},{link.distance_m[i]:.2f},"
+            f"{link.elevation_deg[i]:.3f},{link.plos[i]:.4f},{link.rate_mbps[i]:.4f},{int(blocked[i])},{int(link.plos[i] >= min_plos)}"
+        )
+    csv_path.write_text("\n".join(lines) + "\n")
+
+
+def run(argv: list[str]) -> int:
+    code = main(argv)
+    if code != 0:
+        raise SystemExit(f"pso-mission {' '.join(argv)} failed with exit code {code}")
+    return code
+
+
+def make(out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        report = Path(tmp) / "paper-3.json"
+        flight = Path(tmp) / "flight-paper-3.csv"
+        run(["plan", "--scenario", "paper-3", "--planner", "paper", "--seed", "0", "--report", str(report)])
+        run(["plot", str(report), "--out", str(out / "plan-paper-3.png")])
+        synthetic_flight_csv(report, flight)
+        run(["plot", str(flight), "--report", str(report), "--out", str(out / "flight-paper-3.png")])
+        run(["sweep", "--scenario", "paper-2", "--grid", "1500:1950:4,1950", "--seeds", "3", "--quiet",
+             "--out", str(Path(tmp) / "sweep-paper-2")])
+        run(["plot", str(Path(tmp) / "sweep-paper-2.csv"), "--out", str(out / "sweep-paper-2.png")])
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=Path("docs/img"))
+    make(parser.parse_args().out)
+    sys.exit(0)
