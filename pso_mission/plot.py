@@ -511,6 +511,19 @@ def _shade_runs(ax, x: np.ndarray, mask: np.ndarray, color: str, label: str, alp
         first = False
 
 
+def _profile_panel(ax, profile: PathProfile, values: np.ndarray, label: str, end_text: str,
+                   requirement_level: float | None, requirement_label: str) -> None:
+    """One quantity against distance flown, with where the requirement is met and its line."""
+    _shade_runs(ax, profile.s_m, profile.meets, COLOR_REGION, "requirement met")
+    ax.plot(profile.s_m, values, color=COLOR_PATH, linewidth=2, label=label)
+    if requirement_level is not None:
+        ax.axhline(requirement_level, color=COLOR_REQUIREMENT, linestyle="--", linewidth=1.2, label=requirement_label)
+    ax.plot(profile.s_m[-1], values[-1], "s", color=COLOR_REGION, markeredgecolor="black", label=f"endpoint D: {end_text}")
+    ax.set_xlabel("distance flown (m)")
+    ax.grid(True, linewidth=0.3)
+    ax.legend(loc="lower right", fontsize=8)  # the link improves along the path: this corner is free
+
+
 # -- figures ---------------------------------------------------------------------------
 
 
@@ -557,32 +570,16 @@ def report_figure(report: Mapping[str, Any], *, spacing_m: float = 5.0):
     ax_alt.legend(loc="lower right", fontsize=8)
 
     ax_plos = fig.add_subplot(grid[1, 1])
-    _shade_runs(ax_plos, profile.s_m, profile.meets, COLOR_REGION, "requirement met")
-    ax_plos.plot(profile.s_m, profile.plos, color=COLOR_PATH, linewidth=2, label="P_LoS")
-    if plos_line is not None:
-        ax_plos.axhline(plos_line, color=COLOR_REQUIREMENT, linestyle="--", linewidth=1.2, label=req_label)
-    ax_plos.plot(profile.s_m[-1], profile.plos[-1], "s", color=COLOR_REGION, markeredgecolor="black",
-                 label=f"endpoint D: {profile.plos[-1]:.3f}")
-    ax_plos.set_xlabel("distance flown (m)")
+    _profile_panel(ax_plos, profile, profile.plos, "P_LoS", f"{profile.plos[-1]:.3f}", plos_line, req_label)
     ax_plos.set_ylabel("LoS probability P_LoS")
     ax_plos.set_ylim(0, 1.0)
     ax_plos.set_title("P_LoS along the path")
-    ax_plos.grid(True, linewidth=0.3)
-    ax_plos.legend(loc="upper left", fontsize=8)
 
     ax_rate = fig.add_subplot(grid[1, 2])
-    _shade_runs(ax_rate, profile.s_m, profile.meets, COLOR_REGION, "requirement met")
-    ax_rate.plot(profile.s_m, profile.rate_mbps, color=COLOR_PATH, linewidth=2, label="rate")
     ax_rate.axhline(region.rate_b_mbps, color=COLOR_B, linestyle=":", linewidth=1.2, label=f"rate at B {region.rate_b_mbps:.2f} Mbit/s")
-    if rate_line is not None:
-        ax_rate.axhline(rate_line, color=COLOR_REQUIREMENT, linestyle="--", linewidth=1.2, label=req_label)
-    ax_rate.plot(profile.s_m[-1], profile.rate_mbps[-1], "s", color=COLOR_REGION, markeredgecolor="black",
-                 label=f"endpoint D: {profile.rate_mbps[-1]:.2f} Mbit/s")
-    ax_rate.set_xlabel("distance flown (m)")
+    _profile_panel(ax_rate, profile, profile.rate_mbps, "rate", f"{profile.rate_mbps[-1]:.2f} Mbit/s", rate_line, req_label)
     ax_rate.set_ylabel("downlink rate (Mbit/s)")
     ax_rate.set_title("rate along the path")
-    ax_rate.grid(True, linewidth=0.3)
-    ax_rate.legend(loc="upper left", fontsize=8)
     return fig
 
 

@@ -71,6 +71,7 @@ class Progress:
         self.min_interval_s = min_interval_s
         self._start = time.monotonic()
         self._last_draw = -float("inf")
+        self._drawn_count = -1
         self._closed = False
 
     def __enter__(self) -> "Progress":
@@ -107,6 +108,7 @@ class Progress:
         if not force and now - self._last_draw < self.min_interval_s:
             return
         self._last_draw = now
+        self._drawn_count = self.count
         self.stream.write("\r" + self.line())
         self.stream.flush()
 
@@ -114,7 +116,8 @@ class Progress:
         """Draw the final state and end the line (idempotent)."""
         if self._closed:
             return
-        self._draw(force=True)
+        if self._drawn_count != self.count:
+            self._draw(force=True)
         self._closed = True
         if self.enabled:
             self.stream.write("\n")

@@ -60,18 +60,29 @@ def run(argv: list[str]) -> int:
     return code
 
 
+def shrink_png(path: Path) -> None:
+    """Quantise to 256 colours: a third of the size, no visible change for line art."""
+    from PIL import Image  # pillow comes with matplotlib
+
+    with Image.open(path) as image:
+        small = image.convert("RGB").quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    small.save(path, optimize=True)
+
+
 def make(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         report = Path(tmp) / "paper-3.json"
         flight = Path(tmp) / "flight-paper-3.csv"
         run(["plan", "--scenario", "paper-3", "--planner", "paper", "--seed", "0", "--report", str(report)])
-        run(["plot", str(report), "--out", str(out / "plan-paper-3.png")])
+        run(["plot", str(report), "--dpi", "80", "--out", str(out / "plan-paper-3.png")])
         synthetic_flight_csv(report, flight)
-        run(["plot", str(flight), "--report", str(report), "--out", str(out / "flight-paper-3.png")])
+        run(["plot", str(flight), "--report", str(report), "--dpi", "80", "--out", str(out / "flight-paper-3.png")])
         run(["sweep", "--scenario", "paper-2", "--grid", "1500:1950:4,1950", "--seeds", "3", "--quiet",
              "--out", str(Path(tmp) / "sweep-paper-2")])
-        run(["plot", str(Path(tmp) / "sweep-paper-2.csv"), "--out", str(out / "sweep-paper-2.png")])
+        run(["plot", str(Path(tmp) / "sweep-paper-2.csv"), "--dpi", "80", "--out", str(out / "sweep-paper-2.png")])
+    for name in ("plan-paper-3.png", "flight-paper-3.png", "sweep-paper-2.png"):
+        shrink_png(out / name)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,16 @@ from pathlib import Path
 
 from ..errors import InputError
 
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive whole number")
+    return value
+
 KINDS = ("report", "flight", "sweep")
 
 
@@ -30,6 +40,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="flight log only: requirement line, e.g. min_plos=0.83 (default: the log's '# requirement:' header)",
     )
     p.add_argument("--title", help="sweep only: figure title (default: the scenario name)")
+    p.add_argument("--dpi", type=positive_int, default=110, help="PNG resolution, dots per inch (default 110)")
     p.set_defaults(func=run)
 
 
@@ -74,6 +85,6 @@ def run(args: argparse.Namespace) -> int:
         report = plot.load_report(args.report) if args.report else None
         requirement = plot.parse_requirement(args.requirement) if args.requirement else None
         figure = plot.flight_figure(log, report=report, requirement=requirement)
-    plot.save_figure(figure, out)
+    plot.save_figure(figure, out, dpi=args.dpi)
     print(f"{kind} figure written to {out}")
     return 0

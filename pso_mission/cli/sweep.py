@@ -44,7 +44,7 @@ def _summary(rows: list[dict], planners: list[str]) -> str:
         by_point.setdefault((row["user_x_m"], row["user_y_m"]), {}).setdefault(row["planner"], []).append(row)
     common = [p for p, runs in by_point.items() if all(any(r["status"] == "ok" for r in runs.get(n, [])) for n in planners)]
     lines = [f"{len(common)} of {len(by_point)} user locations served by every planner; means over those:"]
-    lines.append(f"{'planner':12}{'ok runs':>9}{'failed':>8}{'distance (m)':>14}{'energy (J)':>12}{'time (s)':>10}{'rate (Mbit/s)':>15}")
+    lines.append(f"{'planner':12}{'ok runs':>9}{'no path':>9}{'distance (m)':>14}{'energy (J)':>12}{'time (s)':>10}{'rate (Mbit/s)':>15}")
     for name in planners:
         mine = [r for r in rows if r["planner"] == name]
         ok = [r for r in mine if r["status"] == "ok" and (r["user_x_m"], r["user_y_m"]) in set(common)]
@@ -54,7 +54,7 @@ def _summary(rows: list[dict], planners: list[str]) -> str:
 
         failed = sum(r["status"] != "ok" for r in mine)
         n_ok = len(mine) - failed
-        lines.append(f"{name:12}{n_ok:>9}{failed:>8}{mean('distance_m'):>14}{mean('energy_j'):>12}{mean('time_s'):>10}{mean('rate_mbps'):>15}")
+        lines.append(f"{name:12}{n_ok:>9}{failed:>9}{mean('distance_m'):>14}{mean('energy_j'):>12}{mean('time_s'):>10}{mean('rate_mbps'):>15}")
     reasons: dict[str, int] = {}
     for row in rows:
         if row["status"] != "ok":
@@ -68,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from ..atomic import check_writable
     from ..progress import Progress
     from ..scenario import load_scenario
-    from ..sweep import default_grid, default_planners, make_jobs, parse_grid, rows_to_csv, run_sweep
+    from ..sweep import available_workers, default_grid, default_planners, make_jobs, parse_grid, rows_to_csv, run_sweep
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs {args.jobs} must be at least 1")
@@ -86,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     users = parse_grid(args.grid) if args.grid else default_grid(scenario)
     planners = [p.strip() for p in args.planner.split(",") if p.strip()] if args.planner else default_planners()
     jobs = make_jobs(scenario, users, planners, n_seeds=args.seeds, root_seed=args.seed)
-    where = f"Dask at {args.dask}" if args.dask else f"{args.jobs or 'all'} worker(s)"
+    where = f"Dask at {args.dask}" if args.dask else f"{min(args.jobs or available_workers(), len(jobs))} worker process(es)"
     print(f"{scenario.name}: {len(users)} user locations x {args.seeds} seed(s) x {len(planners)} planner(s) "
           f"= {len(jobs)} runs on {where}")
     sys.stdout.flush()
