@@ -166,7 +166,10 @@ def load_flight_log(path: str | Path) -> FlightLog:
                 headers[key.strip().lower()] = value.strip()
         elif line.strip():
             body.append(line)
-    rows = list(csv.reader(body))
+    try:
+        rows = list(csv.reader(body))
+    except csv.Error as exc:
+        raise FileFormatError(f"flight log {path} is not valid CSV: {exc}") from exc
     if not rows:
         raise FileFormatError(f"flight log {path} has no header row: expected columns {', '.join(FLIGHT_COLUMNS)}")
     names = [name.strip() for name in rows[0]]

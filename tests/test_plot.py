@@ -273,3 +273,37 @@ def test_cli_plot_without_matplotlib_says_how_to_install(capsys, monkeypatch, re
     assert code == 2
     assert 'pip install "pso-mission[plot]"' in err
     assert not report_file.with_suffix(".png").exists()
+
+
+def test_rate_requirement_moves_the_line_to_the_rate_panel(report3):
+    report = dict(report3, requirement={"min_rate_fraction": 0.97})
+    fig = plot.report_figure(report)
+    ax_rate = next(ax for ax in fig.axes if ax.get_title() == "rate along the path")
+    ax_plos = next(ax for ax in fig.axes if ax.get_title() == "P_LoS along the path")
+    level = 0.97 * report3["rate_mbps_b"]
+    assert any(np.allclose(line.get_ydata(), level) for line in ax_rate.get_lines())
+    assert not any(np.allclose(line.get_ydata(), 0.83) for line in ax_plos.get_lines())
+
+
+def test_core_package_does_not_import_matplotlib():
+    import subprocess
+
+    code = (
+        "import sys; from pso_mission.cli import build_parser; build_parser();"
+        "import pso_mission.plot, pso_mission.sweep, pso_mission.progress;"
+        "assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(text=st.text(alphabet=st.sampled_from(list("0123456789.,-#:e \nabcdtimes_latlonplosrate")), max_size=300))
+def test_flight_log_parser_fails_only_with_our_errors(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("f") / "f.csv"
+    path.write_text(text)
+    try:
+        log = plot.load_flight_log(path)
+    except InputError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert len(log) >= 1

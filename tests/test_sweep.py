@@ -220,3 +220,10 @@ def test_dask_local_cluster_gives_the_same_rows(scenario, serial_rows, tmp_path,
     assert code == 0
     with open(f"{prefix}.csv", newline="") as handle:
         assert [r["status"] for r in csv.DictReader(handle)] == ["ok"]
+
+
+def test_dask_bad_address_is_a_clear_input_error(scenario):
+    pytest.importorskip("distributed")
+    jobs = sweep.make_jobs(scenario, USERS[:1], ["paper"])
+    with pytest.raises(InputError, match="Dask scheduler at nonsense"):
+        sweep.run_sweep(scenario, jobs, dask_address="nonsense")
