@@ -29,6 +29,7 @@ from .errors import FileFormatError, InfeasibleError, InputError, PsoMissionErro
 from .planners import plan, planner_names, problem_from_scenario
 from .report import endpoint_link
 from .scenario import Scenario
+from .world import Clearance
 
 __all__ = [
     "SweepJob",
@@ -199,7 +200,8 @@ def _row(scenario: Scenario, job: SweepJob, status: str, message: str, **values:
 def run_job(scenario: Scenario, job: SweepJob) -> dict[str, Any]:
     """Plan one job; failures become a row with ``status`` and ``message``, not an exception."""
     user = np.asarray(job.user_enu, dtype=float)
-    world = scenario.world
+    # The clearance is the UAV's margin: a user may stand right next to a building.
+    world = scenario.world.with_clearance(Clearance())
     if world.points_blocked(user)[0]:
         hits = world.blocking_obstacles(user)
         return _row(scenario, job, "skipped", f"the user stands inside obstacle(s) {hits}")

@@ -227,3 +227,13 @@ def test_dask_bad_address_is_a_clear_input_error(scenario):
     jobs = sweep.make_jobs(scenario, USERS[:1], ["paper"])
     with pytest.raises(InputError, match="Dask scheduler at nonsense"):
         sweep.run_sweep(scenario, jobs, dask_address="nonsense")
+
+
+def test_user_within_the_clearance_margin_is_not_skipped(scenario):
+    from pso_mission.world import Clearance
+
+    wide = scenario.with_(world=scenario.world.with_clearance(Clearance(horizontal_m=30.0)))
+    # 10 m east of obstacle 0's east face (x = 425): inside the UAV's margin, outside the building
+    jobs = sweep.make_jobs(wide, np.array([[435.0, 575.0]]), ["direct"])
+    row = sweep.run_job(wide, jobs[0])
+    assert row["status"] != "skipped", row["message"]
