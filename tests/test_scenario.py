@@ -7,6 +7,8 @@ from pso_mission.errors import FileFormatError, InputError, PsoMissionError
 from pso_mission.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_to_dict
 from pso_mission.world import Cylinder
 
+from strategies import json_values
+
 # SPEC §6 Table 4: (type, centre, radius, heights I, II, III)
 TABLE4 = [
     ("square", (275, 575), 150, (800, 100, 600)),
@@ -74,13 +76,6 @@ def test_bad_files(tmp_path):
     broken = dict(good, obstacles=[{"type": "circle", "center": [0, 0], "radius": 5, "height": -3}])
     with pytest.raises(FileFormatError, match="obstacle 0"):
         scenario_from_dict(broken)
-
-
-json_values = st.recursive(
-    st.none() | st.booleans() | st.floats(allow_nan=True) | st.integers() | st.text(max_size=5),
-    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
-    max_leaves=20,
-)
 
 
 @settings(max_examples=200, deadline=None)
