@@ -74,3 +74,12 @@ def run_or_exit(capsys, argv):
         code = exc.code
     out, err = capsys.readouterr()
     return code, out, err
+
+
+def test_time_limit_bounds_planning_and_writes_nothing(capsys, tmp_path):
+    out = tmp_path / "m.plan"
+    code, _, err = run_or_exit(capsys, ["plan", "--scenario", "paper-2", "--planner", "paper", "--time-limit", "1e-9",
+                                        "--out", str(out), "--report", str(tmp_path / "r.json")])
+    assert code == 3
+    assert "time limit" in err and len(err.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []

@@ -71,6 +71,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(planner_names())} (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
     p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON)")
+    p.add_argument("--time-limit", type=positive_float, metavar="S", help="stop planning after S seconds (default: no limit)")
     m = p.add_argument_group("mission (with --out)")
     m.add_argument("--out", metavar="FILE.plan|FILE.waypoints", help="write the mission; the format follows the extension")
     m.add_argument("--autopilot", choices=[a.value for a in Autopilot],
@@ -233,6 +234,8 @@ def run(args: argparse.Namespace) -> int:
         problem, origin = _real_problem(args)
         name = None
         takeoff_m = problem.start_enu[2]
+    if args.time_limit is not None:
+        problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
     result = plan(problem, args.planner, rng=np.random.default_rng(args.seed), seed=args.seed)
     trajectory = None
