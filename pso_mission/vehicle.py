@@ -1,0 +1,635 @@
+"""The vehicle link: connect, detect the autopilot, adapt, upload, verify, fly, watch.
+
+The only ground-side module that imports ``mavsdk`` (the native binding, 4.x). A
+:class:`~pso_mission.mission.Mission` is autopilot-neutral; :func:`adapt_items` turns
+it into the exact MISSION_ITEM_INT list one autopilot accepts (ArduPilot: seq 0 is
+home, takeoff first; PX4: ``DO_CHANGE_SPEED``/RTL in frame 2, no splines, hold in
+frame 3), and :func:`compare_items` checks a read-back against it field by field,
+looking only at what that autopilot stores (AUTOPILOT-NOTES.md). An upload is
+reported as done only after such a read-back matched.
+
+Example (against ``pso-mission sim``)::
+
+    async with await VehicleLink.connect("udpin://127.0.0.1:14540") as link:
+        report = await link.upload(mission)
+        await link.arm_and_takeoff()
+        await link.start_mission()
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import struct
+import time
+from dataclasses import dataclass, fields, replace
+from typing import AsyncIterator, Sequence
+
+from pso_mission.errors import InputError, VehicleError
+from pso_mission.mission import (
+    Autopilot,
+    FenceZone,
+    GeoPoint,
+    MavCmd,
+    MavFrame,
+    Mission,
+    MissionItem,
+    MissionType,
+    deg_to_e7,
+)
+
+__all__ = [
+    "DEFAULT_CONNECT_URL",
+    "LinkOptions",
+    "UploadReport",
+    "TelemetrySample",
+    "VehicleLink",
+    "adapt_items",
+    "fence_items",
+    "compare_items",
+    "serving_index",
+    "upload_mission",
+    "read_home",
+]
+
+#: Where MAVSDK apps listen for PX4 SITL (and ``pso-mission sim``).
+DEFAULT_CONNECT_URL = "udpin://127.0.0.1:14540"
+
+_POSITIONAL = (
+    MavCmd.NAV_WAYPOINT,
+    MavCmd.NAV_SPLINE_WAYPOINT,
+    MavCmd.NAV_LOITER_UNLIM,
+    MavCmd.NAV_LOITER_TIME,
+    MavCmd.NAV_LOITER_TURNS,
+    MavCmd.NAV_TAKEOFF,
+    MavCmd.NAV_LAND,
+)
+_ITEM_FIELDS = tuple(f.name for f in fields(MissionItem))
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """Timeouts (seconds, wall clock) and retry counts of the vehicle link."""
+
+    connect_timeout_s: float = 20.0
+    transfer_timeout_s: float = 60.0
+    retries: int = 3
+    retry_delay_s: float = 1.0
+    arm_timeout_s: float = 60.0
+    takeoff_timeout_s: float = 60.0
+    mode_timeout_s: float = 10.0
+
+    def __post_init__(self) -> None:
+        for name in ("connect_timeout_s", "transfer_timeout_s", "arm_timeout_s", "takeoff_timeout_s", "mode_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.retries < 1:
+            raise InputError(f"retries must be at least 1, got {self.retries}")
+
+
+@dataclass(frozen=True)
+class UploadReport:
+    """What was uploaded and read back; only built once the read-back matched."""
+
+    autopilot: Autopilot
+    items: tuple[MissionItem, ...]
+    read_back: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...]
+    fence_read_back: tuple[MissionItem, ...]
+    attempts: int
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class TelemetrySample:
+    """One position report with the state around it. ``time_s`` is wall clock since the watch began."""
+
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_rel_m: float
+    alt_amsl_m: float
+    mission_current: int
+    mission_total: int
+    armed: bool
+    in_air: bool
+    flight_mode: str
+
+
+# ---------------------------------------------------------------------- pure part
+def _positional(item: MissionItem) -> bool:
+    return item.command in _POSITIONAL and not (item.x == 0 and item.y == 0)
+
+
+def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ...]:
+    """The MISSION_ITEM_INT list to upload to ``autopilot``: seq 0..n-1, first item current.
+
+    ArduPilot: a home item (frame 0, AMSL) is seq 0, and a takeoff item comes first after
+    it (one is inserted at the first waypoint's altitude if the mission has none).
+    PX4 and generic: ``DO_CHANGE_SPEED`` and RTL go to frame 2, splines become plain
+    waypoints, an unlimited loiter in frame 2 gets frame 3 and the previous position.
+    Terrain frames are refused (``InputError``): neither autopilot is given terrain data.
+
+    >>> from pso_mission.mission import GeoPoint, Mission
+    >>> adapt_items(Mission(items=(), home=GeoPoint(0, 0)), Autopilot.PX4)
+    ()
+    """
+    items = [replace(i, mission_type=MissionType.MISSION) for i in mission.items]
+    for item in items:
+        if item.frame in (MavFrame.GLOBAL_TERRAIN_ALT, MavFrame.GLOBAL_TERRAIN_ALT_INT):
+            raise InputError(
+                f"mission item {item.seq} uses a terrain frame ({int(item.frame)}), which pso-mission "
+                "does not upload: use frame 3 (relative to home)"
+            )
+    if autopilot is Autopilot.ARDUPILOT:
+        if items and items[0].command != MavCmd.NAV_TAKEOFF:
+            first = next((i for i in items if _positional(i)), None)
+            alt_m = first.z if first is not None else 10.0
+            items.insert(0, MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=alt_m))
+        if items:
+            home = mission.home
+            items.insert(
+                0,
+                MissionItem(
+                    0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT,
+                    x=deg_to_e7(home.lat_deg), y=deg_to_e7(home.lon_deg), z=float(home.alt_m),
+                ),
+            )
+    else:
+        last_position: tuple[int, int] | None = None
+        adapted = []
+        for item in items:
+            if item.command in (MavCmd.DO_CHANGE_SPEED, MavCmd.NAV_RETURN_TO_LAUNCH):
+                item = replace(item, frame=MavFrame.MISSION)
+            elif item.command == MavCmd.NAV_SPLINE_WAYPOINT:
+                item = replace(item, command=MavCmd.NAV_WAYPOINT)
+            elif item.command == MavCmd.NAV_LOITER_UNLIM and item.frame == MavFrame.MISSION:
+                x, y = (item.x, item.y) if (item.x or item.y) else (last_position or (0, 0))
+                item = replace(item, frame=MavFrame.GLOBAL_RELATIVE_ALT, x=x, y=y)
+            if _positional(item):
+                last_position = (item.x, item.y)
+            adapted.append(item)
+        items = adapted
+    return tuple(
+        replace(item, seq=seq, current=1 if seq == 0 else 0) for seq, item in enumerate(items)
+    )
+
+
+def fence_items(fence: Sequence[FenceZone]) -> tuple[MissionItem, ...]:
+    """Fence zones as MISSION_ITEM_INTs of mission type FENCE (frame 0, as QGC sends them).
+
+    >>> z = FenceZone(inclusion=False, center_deg=(47.0, 8.0), radius_m=20.0)
+    >>> [(i.command.name, i.param1) for i in fence_items([z])]
+    [('NAV_FENCE_CIRCLE_EXCLUSION', 20.0)]
+    """
+    out: list[MissionItem] = []
+    for zone in fence:
+        if zone.is_circle:
+            if not zone.radius_m > 0:
+                raise InputError(f"fence circle radius must be positive, got {zone.radius_m}")
+            cmd = MavCmd.NAV_FENCE_CIRCLE_INCLUSION if zone.inclusion else MavCmd.NAV_FENCE_CIRCLE_EXCLUSION
+            lat, lon = zone.center_deg
+            out.append(
+                MissionItem(len(out), MavFrame.GLOBAL, cmd, param1=float(zone.radius_m),
+                            x=deg_to_e7(lat), y=deg_to_e7(lon), mission_type=MissionType.FENCE)
+            )
+        else:
+            if len(zone.vertices_deg) < 3:
+                raise InputError(f"fence polygon needs at least 3 vertices, got {len(zone.vertices_deg)}")
+            cmd = (
+                MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION if zone.inclusion
+                else MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION
+            )
+            for lat, lon in zone.vertices_deg:
+                out.append(
+                    MissionItem(len(out), MavFrame.GLOBAL, cmd, param1=float(len(zone.vertices_deg)),
+                                x=deg_to_e7(lat), y=deg_to_e7(lon), mission_type=MissionType.FENCE)
+                )
+    return tuple(replace(i, current=0) for i in out)
+
+
+def _f32(value: float) -> object:
+    """A float as MAVLink carries it (float32); NaN compares equal to NaN."""
+    value = float(value)
+    if math.isnan(value):
+        return "nan"
+    return struct.unpack("<f", struct.pack("<f", value))[0]
+
+
+def _stored(item: MissionItem, autopilot: Autopilot) -> dict[str, object]:
+    """The fields of ``item`` as ``autopilot`` stores and reports them (AUTOPILOT-NOTES)."""
+    values = {name: getattr(item, name) for name in _ITEM_FIELDS}
+    for name in ("param1", "param2", "param3", "param4", "z"):
+        values[name] = _f32(values[name])
+    for name in ("seq", "frame", "command", "current", "autocontinue", "x", "y", "mission_type"):
+        values[name] = int(values[name])
+    if autopilot is Autopilot.ARDUPILOT:
+        values.pop("current")
+        for name in ("param1", "param2", "param3", "param4", "z"):
+            if values[name] == "nan":
+                values[name] = 0.0
+        if values["frame"] in (MavFrame.MISSION, MavFrame.GLOBAL_INT):
+            values["frame"] = int(MavFrame.GLOBAL)
+    elif autopilot is Autopilot.PX4:
+        values["frame"] = {0: 5, 3: 6}.get(values["frame"], values["frame"])
+        if values["command"] == MavCmd.NAV_TAKEOFF:
+            values.pop("param1")  # pitch: not stored
+        if values["command"] == MavCmd.NAV_WAYPOINT:
+            values.pop("param3")  # pass radius: not stored
+    return values
+
+
+def compare_items(
+    sent: Sequence[MissionItem], read_back: Sequence[MissionItem], autopilot: Autopilot
+) -> tuple[str, ...]:
+    """Differences between an upload and its read-back, one line each; empty if they match.
+
+    Compares exactly, but only what ``autopilot`` stores: ArduPilot's seq 0 (home, replaced by
+    the vehicle's own) and ``current``, PX4's frame 3 → 6 and unstored takeoff pitch and pass
+    radius are not differences.
+
+    >>> a = MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, current=1, z=10.0)
+    >>> compare_items([a], [replace(a, frame=MavFrame.GLOBAL_RELATIVE_ALT_INT)], Autopilot.PX4)
+    ()
+    >>> compare_items([a], [], Autopilot.PX4)
+    ('item count: sent 1, read back 0',)
+    """
+    problems: list[str] = []
+    if len(sent) != len(read_back):
+        problems.append(f"item count: sent {len(sent)}, read back {len(read_back)}")
+        return tuple(problems)
+    for index, (a, b) in enumerate(zip(sent, read_back)):
+        if autopilot is Autopilot.ARDUPILOT and index == 0 and a.mission_type == MissionType.MISSION:
+            if int(b.seq) != 0:
+                problems.append(f"item 0 (home): seq {b.seq}")
+            continue
+        want, got = _stored(a, autopilot), _stored(b, autopilot)
+        for name, value in want.items():
+            if name in got and got[name] != value:
+                problems.append(f"item {index}: {name} sent {value!r}, read back {got[name]!r}")
+    return tuple(problems)
+
+
+def serving_index(items: Sequence[MissionItem]) -> int:
+    """Index of the serving point in an uploaded list: the last positional item.
+
+    >>> serving_index([MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=1, y=1)])
+    0
+    """
+    for index in range(len(items) - 1, -1, -1):
+        item = items[index]
+        if _positional(item) and item.command not in (MavCmd.NAV_LAND, MavCmd.NAV_TAKEOFF):
+            return index
+    raise InputError("the mission has no waypoint to serve from")
+
+
+def _to_mavsdk(item: MissionItem):
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+    return RawItem(
+        int(item.seq), int(item.frame), int(item.command), int(item.current), int(item.autocontinue),
+        float(item.param1), float(item.param2), float(item.param3), float(item.param4),
+        int(item.x), int(item.y), float(item.z), int(item.mission_type),
+    )
+
+
+def _from_mavsdk(raw) -> MissionItem:
+    def enum_or_int(enum_type, value):
+        try:
+            return enum_type(int(value))
+        except ValueError:
+            return int(value)
+
+    return MissionItem(
+        seq=int(raw.seq), frame=enum_or_int(MavFrame, raw.frame), command=enum_or_int(MavCmd, raw.command),
+        current=int(raw.current), autocontinue=int(raw.autocontinue),
+        param1=float(raw.param1), param2=float(raw.param2), param3=float(raw.param3), param4=float(raw.param4),
+        x=int(raw.x), y=int(raw.y), z=float(raw.z), mission_type=enum_or_int(MissionType, raw.mission_type),
+    )
+
+
+# ---------------------------------------------------------------------- the link
+# Transfer results worth another try (a lost datagram, a vehicle still booting).
+_TRANSIENT = {"TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN"}
+
+
+class VehicleLink:
+    """A MAVSDK connection to one autopilot. Use :meth:`connect`; close with ``async with``."""
+
+    def __init__(self, mavsdk, system, autopilot: Autopilot, url: str, options: LinkOptions) -> None:
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        self._mavsdk = mavsdk
+        self._system = system
+        self.autopilot = autopilot
+        self.url = url
+        self.options = options
+        self._mission = MissionRawAsync(system)
+        self._telemetry = TelemetryAsync(system)
+        self._action = ActionAsync(system)
+
+    @classmethod
+    async def connect(cls, url: str = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
+        """Open ``url`` (a MAVSDK connection URL) and wait for an autopilot's heartbeat."""
+        from mavsdk import Autopilot as MavsdkAutopilot
+        from mavsdk import ComponentType
+        from mavsdk.asyncio import Configuration, Mavsdk
+
+        mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            try:
+                await mavsdk.add_any_connection(url)
+            except Exception as exc:
+                raise VehicleError(f"cannot open connection {url!r}: {exc}") from exc
+            system = await mavsdk.first_autopilot(timeout_s=options.connect_timeout_s)
+            if system is None:
+                raise VehicleError(
+                    f"no autopilot heartbeat on {url} within {options.connect_timeout_s:g} s "
+                    "(is the vehicle or 'pso-mission sim' running, and sending to this address?)"
+                )
+            kind = await system.autopilot_type()
+            autopilot = {
+                MavsdkAutopilot.PX4: Autopilot.PX4,
+                MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
+            }.get(kind, Autopilot.GENERIC)
+            link = cls(mavsdk, system, autopilot, url, options)
+            await link._request_rates()
+            return link
+        except BaseException:
+            mavsdk.destroy()
+            raise
+
+    async def _request_rates(self) -> None:
+        # ArduPilot streams nothing unless asked (AUTOPILOT-NOTES); PX4 ignores the ask.
+        if self.autopilot is not Autopilot.ARDUPILOT:
+            return
+        for call, rate_hz in (
+            (self._telemetry.set_rate_position, 5.0),
+            (self._telemetry.set_rate_home, 1.0),
+            (self._telemetry.set_rate_in_air, 2.0),
+            (self._telemetry.set_rate_battery, 1.0),
+        ):
+            try:
+                await asyncio.wait_for(call(rate_hz), self.options.mode_timeout_s)
+            except Exception:
+                pass  # a missing stream shows up later as a clear timeout
+
+    async def close(self) -> None:
+        self._mavsdk.destroy()
+
+    async def __aenter__(self) -> "VehicleLink":
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.close()
+
+    # -------------------------------------------------------------- transfers
+    async def _transfer(self, what: str, make_call, cancel=None):
+        """Run one MAVSDK transfer with the timeout and retries; wrap every failure."""
+        from mavsdk.plugins.mission_raw import MissionRawError
+
+        opts = self.options
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            try:
+                return await asyncio.wait_for(make_call(), opts.transfer_timeout_s), attempt
+            except asyncio.TimeoutError:
+                last = f"no answer within {opts.transfer_timeout_s:g} s"
+                if cancel is not None:
+                    try:
+                        await asyncio.wait_for(cancel(), 2.0)
+                    except Exception:
+                        pass
+            except MissionRawError as exc:
+                name = getattr(exc.result, "name", str(exc.result))
+                last = f"vehicle answered {name}"
+                if name not in _TRANSIENT:
+                    raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
+            if attempt < opts.retries:
+                await asyncio.sleep(opts.retry_delay_s)
+        raise VehicleError(f"{what} failed after {opts.retries} attempt(s): {last}")
+
+    async def download_mission(self) -> tuple[MissionItem, ...]:
+        raw, _ = await self._transfer(
+            "mission download", self._mission.download_mission, self._mission.cancel_mission_download
+        )
+        return tuple(_from_mavsdk(r) for r in raw)
+
+    async def download_fence(self) -> tuple[MissionItem, ...]:
+        raw, _ = await self._transfer(
+            "fence download", self._mission.download_geofence, self._mission.cancel_mission_download
+        )
+        return tuple(_from_mavsdk(r) for r in raw)
+
+    async def upload(self, mission: Mission, *, fence: bool = False) -> UploadReport:
+        """Adapt, upload, read back and compare; raise :class:`VehicleError` unless they match."""
+        start = time.monotonic()
+        items = adapt_items(mission, self.autopilot)
+        if not items:
+            raise InputError("the mission has no items to upload")
+        raw = [_to_mavsdk(i) for i in items]
+        _, attempts = await self._transfer(
+            "mission upload", lambda: self._mission.upload_mission(raw), self._mission.cancel_mission_upload
+        )
+        read_back = await self.download_mission()
+        problems = compare_items(items, read_back, self.autopilot)
+        if problems:
+            raise VehicleError(
+                f"mission read back from the vehicle differs from the upload ({len(problems)} "
+                f"difference(s)): {problems[0]}"
+            )
+        fence_sent: tuple[MissionItem, ...] = ()
+        fence_back: tuple[MissionItem, ...] = ()
+        if fence:
+            fence_sent = fence_items(mission.fence)
+            if not fence_sent:
+                raise InputError("--fence given but the mission has no fence zones")
+            raw_fence = [_to_mavsdk(i) for i in fence_sent]
+            await self._transfer(
+                "fence upload", lambda: self._mission.upload_geofence(raw_fence), self._mission.cancel_mission_upload
+            )
+            fence_back = await self.download_fence()
+            problems = compare_items(fence_sent, fence_back, self.autopilot)
+            if problems:
+                raise VehicleError(f"fence read back from the vehicle differs from the upload: {problems[0]}")
+        return UploadReport(self.autopilot, items, read_back, fence_sent, fence_back, attempts, time.monotonic() - start)
+
+    # -------------------------------------------------------------- state
+    async def home(self, timeout_s: float | None = None) -> GeoPoint:
+        """The vehicle's home position (AMSL altitude)."""
+        timeout_s = timeout_s or self.options.connect_timeout_s
+        try:
+            home = await asyncio.wait_for(self._first(self._telemetry.subscribe_home()), timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(f"the vehicle reported no home position within {timeout_s:g} s") from None
+        if not (math.isfinite(home.latitude_deg) and math.isfinite(home.longitude_deg)):
+            raise VehicleError("the vehicle's home position is not set yet")
+        return GeoPoint(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+
+    async def position(self, timeout_s: float | None = None) -> GeoPoint:
+        """The vehicle's current position (AMSL altitude)."""
+        timeout_s = timeout_s or self.options.connect_timeout_s
+        try:
+            pos = await asyncio.wait_for(self._first(self._telemetry.subscribe_position()), timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(f"the vehicle reported no position within {timeout_s:g} s") from None
+        return GeoPoint(pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m)
+
+    @staticmethod
+    async def _first(agen):
+        try:
+            async for value in agen:
+                if hasattr(value, "latitude_deg") and not math.isfinite(value.latitude_deg):
+                    continue
+                return value
+        finally:
+            await agen.aclose()
+
+    async def _retry_action(self, what: str, call, timeout_s: float) -> None:
+        """Retry ``call`` until it succeeds or ``timeout_s`` passes (pre-arm checks settle late)."""
+        from mavsdk.plugins.action import ActionError
+
+        deadline = time.monotonic() + timeout_s
+        while True:
+            try:
+                await asyncio.wait_for(call(), max(1.0, deadline - time.monotonic()))
+                return
+            except (ActionError, asyncio.TimeoutError) as exc:
+                if time.monotonic() >= deadline:
+                    reason = getattr(getattr(exc, "result", None), "name", "no answer")
+                    raise VehicleError(f"{what} refused by the vehicle for {timeout_s:g} s: {reason}") from exc
+            await asyncio.sleep(self.options.retry_delay_s)
+
+    async def arm_and_takeoff(self, min_alt_rel_m: float = 1.0) -> None:
+        """Arm, take off (GUIDED on ArduPilot, TAKEOFF on PX4) and wait until airborne."""
+        opts = self.options
+        await self._retry_action("arming", self._action.arm, opts.arm_timeout_s)
+        await self._retry_action("takeoff", self._action.takeoff, opts.takeoff_timeout_s)
+
+        async def airborne() -> None:
+            agen = self._telemetry.subscribe_position()
+            try:
+                async for pos in agen:
+                    if pos.relative_altitude_m >= min_alt_rel_m:
+                        return
+            finally:
+                await agen.aclose()
+
+        try:
+            await asyncio.wait_for(airborne(), opts.takeoff_timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(
+                f"the vehicle did not climb to {min_alt_rel_m:g} m within {opts.takeoff_timeout_s:g} s of takeoff"
+            ) from None
+
+    async def start_mission(self) -> None:
+        """Start the mission and confirm the vehicle really is in mission mode.
+
+        PX4 acknowledges the start even when it refuses the mission (AUTOPILOT-NOTES),
+        so the flight mode is watched, not just the answer.
+        """
+        from mavsdk.plugins.mission_raw import MissionRawError
+        from mavsdk.plugins.telemetry import FlightMode
+
+        try:
+            await asyncio.wait_for(self._mission.start_mission(), self.options.mode_timeout_s)
+        except MissionRawError as exc:
+            raise VehicleError(f"the vehicle refused to start the mission: {exc.result.name}") from exc
+        except asyncio.TimeoutError:
+            raise VehicleError("no answer to the mission start command") from None
+
+        async def in_mission() -> None:
+            agen = self._telemetry.subscribe_flight_mode()
+            try:
+                async for mode in agen:
+                    if mode == FlightMode.MISSION:
+                        return
+            finally:
+                await agen.aclose()
+
+        try:
+            await asyncio.wait_for(in_mission(), self.options.mode_timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(
+                f"the vehicle accepted the mission start but did not enter mission mode within "
+                f"{self.options.mode_timeout_s:g} s (invalid mission, or a fence violation?)"
+            ) from None
+
+    async def samples(self) -> AsyncIterator[TelemetrySample]:
+        """One :class:`TelemetrySample` per position report, until the caller stops."""
+        state = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
+        start = time.monotonic()
+
+        async def follow(agen, update) -> None:
+            try:
+                async for value in agen:
+                    update(value)
+            finally:
+                await agen.aclose()
+
+        def on_progress(p) -> None:
+            state["current"], state["total"] = int(p.current), int(p.total)
+
+        tasks = [
+            asyncio.ensure_future(follow(self._mission.subscribe_mission_progress(), on_progress)),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v)))),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_in_air(), lambda v: state.update(in_air=bool(v)))),
+            asyncio.ensure_future(
+                follow(self._telemetry.subscribe_flight_mode(), lambda v: state.update(mode=getattr(v, "name", str(v))))
+            ),
+        ]
+        positions = self._telemetry.subscribe_position()
+        try:
+            async for pos in positions:
+                if not math.isfinite(pos.latitude_deg):
+                    continue
+                yield TelemetrySample(
+                    time_s=time.monotonic() - start,
+                    lat_deg=pos.latitude_deg,
+                    lon_deg=pos.longitude_deg,
+                    alt_rel_m=pos.relative_altitude_m,
+                    alt_amsl_m=pos.absolute_altitude_m,
+                    mission_current=state["current"],
+                    mission_total=state["total"],
+                    armed=state["armed"],
+                    in_air=state["in_air"],
+                    flight_mode=state["mode"],
+                )
+        finally:
+            for task in tasks:
+                task.cancel()
+            await asyncio.gather(*tasks, return_exceptions=True)
+            await positions.aclose()
+
+
+# ---------------------------------------------------------------------- sync helpers
+def upload_mission(
+    url: str, mission: Mission, *, fence: bool = False, options: LinkOptions = LinkOptions()
+) -> UploadReport:
+    """Connect, upload, verify and disconnect (blocking)."""
+
+    async def run() -> UploadReport:
+        async with await VehicleLink.connect(url, options) as link:
+            return await link.upload(mission, fence=fence)
+
+    return asyncio.run(run())
+
+
+def read_home(url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True) -> GeoPoint:
+    """The connected vehicle's home (or, failing that, current) position, blocking.
+
+    For ``pso-mission plan --connect``: the start of the path.
+    """
+
+    async def run() -> GeoPoint:
+        async with await VehicleLink.connect(url, options) as link:
+            try:
+                return await link.home()
+            except VehicleError:
+                if not current_if_no_home:
+                    raise
+                return await link.position()
+
+    return asyncio.run(run())
