@@ -48,6 +48,10 @@ __all__ = [
     "fence_items",
     "compare_items",
     "serving_index",
+    "FlightOutcome",
+    "fly",
+    "distance_to_go_m",
+    "quiet_mavsdk",
     "upload_mission",
     "read_home",
 ]
@@ -329,6 +333,8 @@ class VehicleLink:
         self._mission = MissionRawAsync(system)
         self._telemetry = TelemetryAsync(system)
         self._action = ActionAsync(system)
+        self._state: dict[str, object] = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
+        self._watchers: list[asyncio.Future] = []
 
     @classmethod
     async def connect(cls, url: str = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
@@ -355,6 +361,7 @@ class VehicleLink:
                 MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
             }.get(kind, Autopilot.GENERIC)
             link = cls(mavsdk, system, autopilot, url, options)
+            link._start_watchers()
             await link._request_rates()
             return link
         except BaseException:
@@ -377,6 +384,9 @@ class VehicleLink:
                 pass  # a missing stream shows up later as a clear timeout
 
     async def close(self) -> None:
+        for task in self._watchers:
+            task.cancel()
+        await asyncio.gather(*self._watchers, return_exceptions=True)
         self._mavsdk.destroy()
 
     async def __aenter__(self) -> "VehicleLink":
@@ -557,10 +567,9 @@ class VehicleLink:
                 f"{self.options.mode_timeout_s:g} s (invalid mission, or a fence violation?)"
             ) from None
 
-    async def samples(self) -> AsyncIterator[TelemetrySample]:
-        """One :class:`TelemetrySample` per position report, until the caller stops."""
-        state = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
-        start = time.monotonic()
+    def _start_watchers(self) -> None:
+        """Follow progress, arming, air and mode for the link's life (MAVSDK reports changes only)."""
+        state = self._state
 
         async def follow(agen, update) -> None:
             try:
@@ -572,7 +581,7 @@ class VehicleLink:
         def on_progress(p) -> None:
             state["current"], state["total"] = int(p.current), int(p.total)
 
-        tasks = [
+        self._watchers = [
             asyncio.ensure_future(follow(self._mission.subscribe_mission_progress(), on_progress)),
             asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v)))),
             asyncio.ensure_future(follow(self._telemetry.subscribe_in_air(), lambda v: state.update(in_air=bool(v)))),
@@ -580,6 +589,11 @@ class VehicleLink:
                 follow(self._telemetry.subscribe_flight_mode(), lambda v: state.update(mode=getattr(v, "name", str(v))))
             ),
         ]
+
+    async def samples(self) -> AsyncIterator[TelemetrySample]:
+        """One :class:`TelemetrySample` per position report, until the caller stops."""
+        state = self._state
+        start = time.monotonic()
         positions = self._telemetry.subscribe_position()
         try:
             async for pos in positions:
@@ -598,10 +612,135 @@ class VehicleLink:
                     flight_mode=state["mode"],
                 )
         finally:
-            for task in tasks:
-                task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
             await positions.aclose()
+
+
+# ---------------------------------------------------------------------- flying
+@dataclass(frozen=True)
+class FlightOutcome:
+    """How a flight ended. ``served_time_s`` is the sample time the serving point was reached."""
+
+    reached: bool
+    reason: str
+    served_time_s: float | None
+    upload: UploadReport
+    serving_index: int
+
+
+def _item_enu(item: MissionItem, origin: GeoPoint) -> tuple[float, float, float]:
+    import pymap3d
+
+    alt_amsl_m = item.z if item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) else origin.alt_m + item.z
+    e, n, u = pymap3d.geodetic2enu(item.lat_deg, item.lon_deg, alt_amsl_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    return float(e), float(n), float(u)
+
+
+def distance_to_go_m(
+    sample: TelemetrySample, items: Sequence[MissionItem], target_index: int, home: GeoPoint
+) -> float:
+    """Path length left: from the vehicle to its current item, then item to item to ``target_index``.
+
+    Items are in relative-altitude frames (z above ``home``); non-positional items are skipped.
+    """
+    import pymap3d
+
+    e, n, u = pymap3d.geodetic2enu(
+        sample.lat_deg, sample.lon_deg, home.alt_m + sample.alt_rel_m, home.lat_deg, home.lon_deg, home.alt_m
+    )
+    here = (float(e), float(n), float(u))
+    total = 0.0
+    start = max(0, min(sample.mission_current, target_index))
+    for item in items[start : target_index + 1]:
+        if not _positional(item) or item.command == MavCmd.NAV_TAKEOFF:
+            continue
+        there = _item_enu(item, home)
+        total += math.dist(here, there)
+        here = there
+    return total
+
+
+async def fly(
+    link: VehicleLink,
+    mission: Mission,
+    *,
+    fence: bool = False,
+    on_sample=None,
+    on_upload=None,
+    timeout_s: float = 900.0,
+    tolerance_m: float = 2.0,
+    off_mission_s: float = 5.0,
+) -> FlightOutcome:
+    """Upload and verify, arm, take off, start the mission, follow it to the serving point.
+
+    ``on_sample(sample, distance_to_go_m)`` sees every telemetry sample. The serving
+    point is the last waypoint or hold (:func:`serving_index`); it is reached when the
+    vehicle is on that item and within ``tolerance_m`` (3D) of it. The flight fails if
+    the vehicle leaves mission mode for ``off_mission_s``, disarms, or ``timeout_s``
+    (wall clock) passes first.
+    """
+    report = await link.upload(mission, fence=fence)
+    if on_upload is not None:
+        on_upload(report)
+    items = report.items
+    target_index = serving_index(items)
+    target = items[target_index]
+    home = await link.home()
+    target_enu = _item_enu(target, home)
+    started = False
+    off_since: float | None = None
+
+    async def follow() -> FlightOutcome:
+        nonlocal off_since
+        import pymap3d
+
+        async for sample in link.samples():
+            togo = distance_to_go_m(sample, items, target_index, home)
+            if on_sample is not None:
+                on_sample(sample, togo)
+            if not started:
+                continue
+            e, n, u = pymap3d.geodetic2enu(
+                sample.lat_deg, sample.lon_deg, home.alt_m + sample.alt_rel_m, home.lat_deg, home.lon_deg, home.alt_m
+            )
+            near = math.dist((float(e), float(n), float(u)), target_enu) <= tolerance_m
+            if sample.mission_current >= target_index and near:
+                return FlightOutcome(True, "reached the serving point", sample.time_s, report, target_index)
+            if sample.flight_mode not in ("MISSION", "UNKNOWN") or not sample.armed:
+                off_since = off_since if off_since is not None else time.monotonic()
+                if time.monotonic() - off_since > off_mission_s:
+                    state = sample.flight_mode if sample.armed else "disarmed"
+                    return FlightOutcome(
+                        False, f"the vehicle left the mission ({state}) before the serving point", None, report, target_index
+                    )
+            else:
+                off_since = None
+        return FlightOutcome(False, "telemetry stopped", None, report, target_index)
+
+    deadline = time.monotonic() + timeout_s
+    watcher = asyncio.ensure_future(follow())
+    try:
+        await link.arm_and_takeoff()
+        await link.start_mission()
+        started = True
+        return await asyncio.wait_for(asyncio.shield(watcher), max(1.0, deadline - time.monotonic()))
+    except asyncio.TimeoutError:
+        return FlightOutcome(
+            False, f"the serving point was not reached within {timeout_s:g} s", None, report, target_index
+        )
+    finally:
+        watcher.cancel()
+        await asyncio.gather(watcher, return_exceptions=True)
+
+
+def quiet_mavsdk(min_level: str = "ERROR") -> None:
+    """Keep MAVSDK's own console log below ``min_level`` (DEBUG, INFO, WARN, ERROR) quiet."""
+    from mavsdk import LogLevel, log_subscribe
+
+    try:
+        floor = LogLevel[min_level.upper()]
+    except KeyError:
+        raise InputError(f"unknown log level {min_level!r}: use DEBUG, INFO, WARN or ERROR") from None
+    log_subscribe(lambda level, _message, _file, _line: level < floor)
 
 
 # ---------------------------------------------------------------------- sync helpers

@@ -1,0 +1,247 @@
+"""``upload``, ``fly`` and ``sim``: the vehicle commands."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import math
+import sys
+
+from pso_mission.errors import InputError
+from pso_mission.mission import Autopilot, GeoPoint, Mission
+
+__all__ = ["register", "read_mission_file"]
+
+
+def read_mission_file(path: str) -> Mission:
+    """Read a ``.plan`` or ``.waypoints`` file (tests may replace this hook)."""
+    from pso_mission.files import read_mission
+
+    return read_mission(path)
+
+
+def _lat_lon(text: str, what: str, with_alt: bool = False) -> GeoPoint:
+    parts = [p.strip() for p in text.split(",")]
+    want = "LAT,LON,ALT" if with_alt else "LAT,LON"
+    if len(parts) not in ((2, 3) if with_alt else (2,)):
+        raise InputError(f"{what} must be {want} in degrees (and metres), got {text!r}")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"{what} must be {want} in degrees (and metres), got {text!r}") from None
+    lat, lon = values[0], values[1]
+    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0 and math.isfinite(lon) and -180.0 <= lon <= 180.0):
+        raise InputError(f"{what} {text!r} is not a latitude in [-90, 90] and a longitude in [-180, 180]")
+    alt = values[2] if len(values) == 3 else 0.0
+    return GeoPoint(lat, lon, alt)
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
+    return value
+
+
+def _link_arguments(p: argparse.ArgumentParser) -> None:
+    from pso_mission.vehicle import DEFAULT_CONNECT_URL
+
+    p.add_argument("file", metavar="FILE", help="mission file (.plan or .waypoints)")
+    p.add_argument(
+        "--connect", default=DEFAULT_CONNECT_URL, metavar="URL",
+        help=f"MAVSDK connection URL of the vehicle (default {DEFAULT_CONNECT_URL}, PX4 SITL and 'pso-mission sim')",
+    )
+    p.add_argument("--fence", action="store_true", help="upload and verify the mission's geofence too")
+    p.add_argument("--connect-timeout", type=_positive, default=20.0, metavar="S", help="wait this long for a heartbeat (default 20)")
+    p.add_argument("--timeout", type=_positive, default=60.0, metavar="S", help="timeout of one upload or download (default 60)")
+    p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
+    p.add_argument("--mavsdk-log", default="ERROR", metavar="LEVEL", help="MAVSDK's own log level (default ERROR)")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("upload", help="upload a mission to a vehicle, read it back and verify it")
+    _link_arguments(p)
+    p.set_defaults(func=run_upload)
+
+    p = sub.add_parser("fly", help="upload, arm, take off and fly a mission to its serving point, logging the link")
+    _link_arguments(p)
+    p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here")
+    p.add_argument("--user", metavar="LAT,LON", help="ground user position (default: the mission file's metadata)")
+    p.add_argument(
+        "--time-scale", type=_positive, default=1.0, metavar="K",
+        help="vehicle seconds per wall second, for simulators run faster than real time (default 1)",
+    )
+    p.add_argument("--flight-timeout", type=_positive, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
+    p.add_argument("--tolerance", type=_positive, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
+    p.set_defaults(func=run_fly)
+
+    p = sub.add_parser("sim", help="run the built-in simulated multicopter (PX4 SITL conventions)")
+    from pso_mission.sim import DEFAULT_HOME, DEFAULT_SIM_URL
+
+    p.add_argument(
+        "--connect", default=DEFAULT_SIM_URL, metavar="URL",
+        help=f"where to send MAVLink: udpout://HOST:PORT or udpin://HOST:PORT (default {DEFAULT_SIM_URL})",
+    )
+    p.add_argument(
+        "--home", metavar="LAT,LON,ALT",
+        help=f"home position, altitude AMSL (default {DEFAULT_HOME.lat_deg},{DEFAULT_HOME.lon_deg},{DEFAULT_HOME.alt_m:g})",
+    )
+    p.add_argument("--speedup", type=_positive, default=1.0, metavar="K", help="simulated seconds per wall second (default 1)")
+    p.add_argument("--autopilot", choices=[a.value for a in (Autopilot.PX4, Autopilot.ARDUPILOT)], default="px4",
+                   help="heartbeat and mission rules of this autopilot (default px4)")
+    p.add_argument("--speed", type=_positive, default=5.0, metavar="M_S", help="cruise speed until DO_CHANGE_SPEED (default 5)")
+    p.add_argument("--climb", type=_positive, default=3.0, metavar="M_S", help="climb rate limit (default 3)")
+    p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")
+    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
+    p.set_defaults(func=run_sim)
+
+
+def _options(args: argparse.Namespace):
+    from pso_mission.vehicle import LinkOptions, quiet_mavsdk
+
+    quiet_mavsdk(args.mavsdk_log)
+    return LinkOptions(connect_timeout_s=args.connect_timeout, transfer_timeout_s=args.timeout, retries=args.retries)
+
+
+def run_upload(args: argparse.Namespace) -> int:
+    from pso_mission.vehicle import upload_mission
+
+    options = _options(args)
+    mission = read_mission_file(args.file)
+    report = upload_mission(args.connect, mission, fence=args.fence, options=options)
+    fence = f" and {len(report.fence)} fence items" if args.fence else ""
+    print(
+        f"uploaded {len(report.items)} mission items{fence} to the {report.autopilot.value} vehicle at {args.connect}; "
+        f"read back and verified ({report.attempts} attempt(s), {report.duration_s:.2f} s)"
+    )
+    return 0
+
+
+class _Progress:
+    """The live progress line on stderr: rewritten in place on a terminal, every few seconds otherwise."""
+
+    def __init__(self, stream=sys.stderr) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self._last = -1e9
+
+    def show(self, time_s: float, text: str) -> None:
+        period = 0.2 if self.tty else 5.0
+        if time_s - self._last < period:
+            return
+        self._last = time_s
+        if self.tty:
+            self.stream.write("\r" + text.ljust(78))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def run_fly(args: argparse.Namespace) -> int:
+    from pso_mission import flightlog
+    from pso_mission.vehicle import VehicleLink, fly
+
+    options = _options(args)
+    mission = read_mission_file(args.file)
+    user = _lat_lon(args.user, "--user") if args.user else flightlog.user_from_metadata(mission.metadata)
+    if user is None:
+        raise InputError("no user position: give --user LAT,LON or use a mission file that records it")
+    if args.user and mission.metadata.get("user"):
+        user = GeoPoint(user.lat_deg, user.lon_deg, float(mission.metadata["user"].get("alt_m", 0.0)))
+    elif args.user:
+        user = GeoPoint(user.lat_deg, user.lon_deg, mission.home.alt_m)
+    requirement = flightlog.requirement_from_metadata(mission.metadata)
+    link_model = flightlog.link_model_from_metadata(mission.metadata)
+    if link_model is None:
+        print("pso-mission: warning: channel model not available; P_LoS and rate not computed", file=sys.stderr)
+    progress = _Progress()
+    scale = args.time_scale
+    state: dict[str, object] = {}
+
+    async def run():
+        async with await VehicleLink.connect(args.connect, options) as link:
+            home = await link.home()
+            logger = flightlog.FlightLogger(user, home, link=link_model, requirement=requirement)
+            state["logger"], state["home"] = logger, home
+
+            def on_sample(sample, togo_m: float) -> None:
+                row = logger.add(sample.time_s * scale, sample.lat_deg, sample.lon_deg, sample.alt_rel_m, sample.mission_current)
+                rate = "n/a" if math.isnan(row.rate_mbps) else f"{row.rate_mbps:.2f} Mbit/s"
+                progress.show(
+                    sample.time_s,
+                    f"item {sample.mission_current}/{max(sample.mission_total - 1, 0)}  to go {togo_m:7.1f} m  "
+                    f"alt {sample.alt_rel_m:6.1f} m  rate {rate}",
+                )
+
+            def on_upload(report) -> None:
+                print(f"uploaded and verified {len(report.items)} items on the {report.autopilot.value} vehicle", file=sys.stderr)
+
+            return await fly(
+                link, mission, fence=args.fence, on_sample=on_sample, on_upload=on_upload,
+                timeout_s=args.flight_timeout, tolerance_m=args.tolerance,
+            )
+
+    try:
+        outcome = asyncio.run(run())
+    finally:
+        progress.end()
+        logger = state.get("logger")
+        if args.log and logger is not None:
+            flightlog.write_csv(args.log, logger.rows)
+    logger = state["logger"]
+    served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
+    summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
+    _print_summary(summary, outcome)
+    if not outcome.reached:
+        from pso_mission.errors import VehicleError
+
+        raise VehicleError(outcome.reason)
+    return 0
+
+
+def _print_summary(summary, outcome) -> None:
+    def fmt(value: float | None, unit: str, digits: int = 1) -> str:
+        return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f} {unit}"
+
+    print(f"result:            {outcome.reason}")
+    print(f"time flown:        {fmt(summary.time_flown_s, 's')}")
+    print(f"distance:          {fmt(summary.distance_m, 'm')}")
+    print(f"energy (0.7 J/m):  {fmt(summary.energy_j, 'J')}")
+    print(f"mean rate:         {fmt(summary.mean_rate_mbps, 'Mbit/s', 2)}")
+    print(f"minimum rate:      {fmt(summary.min_rate_mbps, 'Mbit/s', 2)}")
+    print(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the time")
+    print(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
+    print(f"samples:           {summary.samples}")
+
+
+def run_sim(args: argparse.Namespace) -> int:
+    from pso_mission.sim import DEFAULT_HOME, SimConfig, run_sim as run
+    from pso_mission.vehicle import quiet_mavsdk
+
+    quiet_mavsdk("ERROR")
+    home = _lat_lon(args.home, "--home", with_alt=True) if args.home else DEFAULT_HOME
+    config = SimConfig(
+        connect_url=args.connect, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
+        cruise_speed_m_s=args.speed, climb_speed_m_s=args.climb, reject_seq=args.reject_seq,
+    )
+
+    def ready(sim) -> None:
+        print(
+            f"simulated {config.autopilot.value} multicopter at {home.lat_deg:.7f},{home.lon_deg:.7f} "
+            f"({home.alt_m:g} m AMSL), MAVLink via {config.connect_url}, speedup {config.speedup:g}; Ctrl-C stops it",
+            flush=True,
+        )
+
+    try:
+        asyncio.run(run(config, duration_s=args.duration, on_ready=ready))
+    except KeyboardInterrupt:
+        pass
+    return 0
