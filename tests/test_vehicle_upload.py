@@ -1,0 +1,99 @@
+"""Upload and verify against the built-in simulated vehicle on loopback."""
+
+from __future__ import annotations
+
+import asyncio
+import time
+
+import pytest
+from vehicle_support import HOME, free_udp_port, line_mission, sim_running
+
+import pso_mission.cli.vehicle as cli_vehicle
+from pso_mission.cli import main
+from pso_mission.errors import VehicleError
+from pso_mission.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MissionType, deg_to_e7
+from pso_mission.vehicle import LinkOptions, VehicleLink, adapt_items, read_home, upload_mission
+
+FAST = LinkOptions(connect_timeout_s=10.0, transfer_timeout_s=10.0, retries=2, retry_delay_s=0.2)
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
+def test_upload_verifies_and_vehicle_stores_the_mission(autopilot):
+    mission = line_mission(5)
+    with sim_running(autopilot=autopilot) as (url, sim):
+        report = upload_mission(url, mission, options=FAST)
+        stored = sim.stored_mission()
+    assert report.autopilot is autopilot
+    assert report.items == adapt_items(mission, autopilot)
+    # Independent of compare_items: the vehicle's own store holds every waypoint we sent.
+    offset = 1 if autopilot is Autopilot.ARDUPILOT else 0
+    assert len(stored) == len(mission.items) + offset
+    for item in mission.items:
+        got = stored[item.seq + offset]
+        assert (got.command, got.x, got.y) == (int(item.command), item.x, item.y)
+        assert got.z == pytest.approx(item.z, abs=1e-5)
+    if autopilot is Autopilot.ARDUPILOT:
+        # The read-back's seq 0 is the vehicle's real home, whatever was uploaded there.
+        assert (report.read_back[0].x, report.read_back[0].y) == (deg_to_e7(HOME.lat_deg), deg_to_e7(HOME.lon_deg))
+
+
+def test_upload_with_fence_verifies_the_fence():
+    zone = FenceZone(inclusion=False, center_deg=(HOME.lat_deg + 1e-4, HOME.lon_deg + 3e-4), radius_m=8.0)
+    mission = line_mission(2)
+    mission = type(mission)(items=mission.items, home=mission.home, fence=(zone,))
+    with sim_running() as (url, _sim):
+        report = upload_mission(url, mission, fence=True, options=FAST)
+    assert len(report.fence) == 1 and len(report.fence_read_back) == 1
+    back = report.fence_read_back[0]
+    assert back.mission_type == MissionType.FENCE and back.command == MavCmd.NAV_FENCE_CIRCLE_EXCLUSION
+    assert back.param1 == pytest.approx(8.0)
+
+
+def test_rejected_item_is_a_clear_failure_through_the_cli(monkeypatch, capsys):
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+    with sim_running(reject_seq=2) as (url, sim):
+        code = main(["upload", "m.plan", "--connect", url, "--timeout", "5", "--retries", "2"])
+    err = capsys.readouterr().err
+    assert code == VehicleError.exit_code
+    assert err.startswith("pso-mission: error: ") and "rejected" in err and len(err.strip().splitlines()) == 1
+    assert "verified" not in capsys.readouterr().out
+
+
+def test_cli_upload_success_reports_verified(monkeypatch, capsys):
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+    with sim_running(autopilot=Autopilot.ARDUPILOT) as (url, sim):
+        code = main(["upload", "m.waypoints", "--connect", url])
+        stored = sim.stored_mission()
+    out = capsys.readouterr().out
+    assert code == 0 and "verified" in out and "ardupilot" in out
+    assert len(stored) == len(line_mission(3).items) + 1
+
+
+def test_no_vehicle_times_out_with_a_clear_message():
+    url = f"udpin://127.0.0.1:{free_udp_port()}"
+    start = time.monotonic()
+    with pytest.raises(VehicleError, match="no autopilot heartbeat"):
+        upload_mission(url, line_mission(1), options=LinkOptions(connect_timeout_s=1.0))
+    assert time.monotonic() - start < 10.0
+
+
+def test_verify_catches_a_vehicle_that_stores_something_else():
+    """Compared as a generic autopilot, PX4's frame 3 -> 6 is a real difference: no success."""
+
+    async def run(url):
+        async with await VehicleLink.connect(url, FAST) as link:
+            link.autopilot = Autopilot.GENERIC
+            await link.upload(line_mission(2))
+
+    with sim_running(autopilot=Autopilot.PX4) as (url, _sim):
+        with pytest.raises(VehicleError, match="differs from the upload.*frame"):
+            asyncio.run(run(url))
+
+
+def test_read_home_gives_the_vehicle_home_for_plan_connect():
+    home = GeoPoint(-35.3632616, 149.1652298, 584.0)
+    with sim_running(home=home) as (url, _sim):
+        got = read_home(url, options=FAST)
+    assert got.lat_deg == pytest.approx(home.lat_deg, abs=1e-7)
+    assert got.lon_deg == pytest.approx(home.lon_deg, abs=1e-7)
+    assert got.alt_m == pytest.approx(home.alt_m, abs=0.01)
