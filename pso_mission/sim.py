@@ -90,6 +90,7 @@ class SimConfig:
     system_id: int = 1
     reject_seq: int | None = None
     battery_capacity_s: float = 1800.0
+    message_timeout_s: float | None = None
 
 
 @dataclass
@@ -229,9 +230,14 @@ class SimVehicle:
         cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
         cfg.system_id = self.config.system_id
         self._mavsdk = Mavsdk(cfg)
+        if self.config.message_timeout_s is not None:
+            from pso_mission.vehicle import set_message_timeout
+
+            set_message_timeout(self._mavsdk, self.config.message_timeout_s)
         self._link = _Link(self.config.connect_url)
-        await self._mavsdk.add_any_connection("raw://")
+        # Subscribe first so nothing MAVSDK sends is lost (it warns, harmlessly).
         self._raw_sub = self._mavsdk._mavsdk.subscribe_raw_bytes_to_be_sent(self._on_outgoing)
+        await self._mavsdk.add_any_connection("raw://")
         server = await self._mavsdk.server_component()
         self._mission_server = MissionRawServerAsync(server)
         self._telemetry = TelemetryServerAsync(server)

@@ -82,6 +82,7 @@ class LinkOptions:
     arm_timeout_s: float = 60.0
     takeoff_timeout_s: float = 60.0
     mode_timeout_s: float = 10.0
+    message_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("connect_timeout_s", "transfer_timeout_s", "arm_timeout_s", "takeoff_timeout_s", "mode_timeout_s"):
@@ -287,6 +288,17 @@ def serving_index(items: Sequence[MissionItem]) -> int:
     raise InputError("the mission has no waypoint to serve from")
 
 
+def set_message_timeout(mavsdk, timeout_s: float) -> None:
+    """MAVSDK's per-message timeout (default 0.5 s) before it resends; not wrapped by the binding."""
+    import ctypes
+
+    from mavsdk.cmavsdk_loader import _cmavsdk_lib as lib
+
+    lib.mavsdk_set_timeout_s.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    lib.mavsdk_set_timeout_s.restype = None
+    lib.mavsdk_set_timeout_s(mavsdk._mavsdk._handle, float(timeout_s))
+
+
 def _to_mavsdk(item: MissionItem):
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
@@ -344,6 +356,8 @@ class VehicleLink:
         from mavsdk.asyncio import Configuration, Mavsdk
 
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        if options.message_timeout_s is not None:
+            set_message_timeout(mavsdk, options.message_timeout_s)
         try:
             try:
                 await mavsdk.add_any_connection(url)
@@ -396,30 +410,74 @@ class VehicleLink:
         await self.close()
 
     # -------------------------------------------------------------- transfers
-    async def _transfer(self, what: str, make_call, cancel=None):
-        """Run one MAVSDK transfer with the timeout and retries; wrap every failure."""
+    async def _attempt(self, what: str, make_call, cancel=None) -> tuple[bool, object]:
+        """One MAVSDK transfer: (True, result), or (False, reason) for a transient failure.
+
+        A refusal that another try cannot fix raises :class:`VehicleError` at once.
+        """
         from mavsdk.plugins.mission_raw import MissionRawError
 
+        timeout_s = self.options.transfer_timeout_s
+        try:
+            return True, await asyncio.wait_for(make_call(), timeout_s)
+        except asyncio.TimeoutError:
+            if cancel is not None:
+                try:
+                    await asyncio.wait_for(cancel(), 2.0)
+                except Exception:
+                    pass
+            return False, f"no answer within {timeout_s:g} s"
+        except MissionRawError as exc:
+            name = getattr(exc.result, "name", str(exc.result))
+            if name not in _TRANSIENT:
+                raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
+            return False, f"vehicle answered {name}"
+
+    async def _transfer(self, what: str, make_call, cancel=None):
+        """Run a transfer with the retries; return (result, attempts) or raise VehicleError."""
         opts = self.options
         last = "no attempt"
         for attempt in range(1, opts.retries + 1):
-            try:
-                return await asyncio.wait_for(make_call(), opts.transfer_timeout_s), attempt
-            except asyncio.TimeoutError:
-                last = f"no answer within {opts.transfer_timeout_s:g} s"
-                if cancel is not None:
-                    try:
-                        await asyncio.wait_for(cancel(), 2.0)
-                    except Exception:
-                        pass
-            except MissionRawError as exc:
-                name = getattr(exc.result, "name", str(exc.result))
-                last = f"vehicle answered {name}"
-                if name not in _TRANSIENT:
-                    raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
+            ok, value = await self._attempt(what, make_call, cancel)
+            if ok:
+                return value, attempt
+            last = value
             if attempt < opts.retries:
                 await asyncio.sleep(opts.retry_delay_s)
         raise VehicleError(f"{what} failed after {opts.retries} attempt(s): {last}")
+
+    async def _upload_verified(self, what: str, items: tuple[MissionItem, ...], upload, download) -> tuple[tuple[MissionItem, ...], int]:
+        """Upload ``items`` and read them back until they match; (read-back, attempts).
+
+        An upload that timed out may still have completed (only the final ack was
+        lost), so the read-back decides; an upload the vehicle acknowledged but stores
+        differently is an error at once, since sending it again cannot change that.
+        """
+        opts = self.options
+        raw = [_to_mavsdk(i) for i in items]
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
+            if not acked:
+                last = value
+            try:
+                read_back = await download()
+            except VehicleError as exc:
+                last = str(exc)
+                read_back = None
+            if read_back is not None:
+                problems = compare_items(items, read_back, self.autopilot)
+                if not problems:
+                    return read_back, attempt
+                if acked:
+                    raise VehicleError(
+                        f"{what} read back from the vehicle differs from the upload ({len(problems)} "
+                        f"difference(s)): {problems[0]}"
+                    )
+                last = f"{last}; read-back incomplete ({problems[0]})"
+            if attempt < opts.retries:
+                await asyncio.sleep(opts.retry_delay_s)
+        raise VehicleError(f"{what} upload not verified after {opts.retries} attempt(s): {last}")
 
     async def download_mission(self) -> tuple[MissionItem, ...]:
         raw, _ = await self._transfer(
@@ -439,31 +497,18 @@ class VehicleLink:
         items = adapt_items(mission, self.autopilot)
         if not items:
             raise InputError("the mission has no items to upload")
-        raw = [_to_mavsdk(i) for i in items]
-        _, attempts = await self._transfer(
-            "mission upload", lambda: self._mission.upload_mission(raw), self._mission.cancel_mission_upload
+        read_back, attempts = await self._upload_verified(
+            "mission", items, self._mission.upload_mission, self.download_mission
         )
-        read_back = await self.download_mission()
-        problems = compare_items(items, read_back, self.autopilot)
-        if problems:
-            raise VehicleError(
-                f"mission read back from the vehicle differs from the upload ({len(problems)} "
-                f"difference(s)): {problems[0]}"
-            )
         fence_sent: tuple[MissionItem, ...] = ()
         fence_back: tuple[MissionItem, ...] = ()
         if fence:
             fence_sent = fence_items(mission.fence)
             if not fence_sent:
                 raise InputError("--fence given but the mission has no fence zones")
-            raw_fence = [_to_mavsdk(i) for i in fence_sent]
-            await self._transfer(
-                "fence upload", lambda: self._mission.upload_geofence(raw_fence), self._mission.cancel_mission_upload
+            fence_back, _ = await self._upload_verified(
+                "fence", fence_sent, self._mission.upload_geofence, self.download_fence
             )
-            fence_back = await self.download_fence()
-            problems = compare_items(fence_sent, fence_back, self.autopilot)
-            if problems:
-                raise VehicleError(f"fence read back from the vehicle differs from the upload: {problems[0]}")
         return UploadReport(self.autopilot, items, read_back, fence_sent, fence_back, attempts, time.monotonic() - start)
 
     # -------------------------------------------------------------- state
