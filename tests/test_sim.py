@@ -1,0 +1,106 @@
+"""The simulated vehicle: kinematics (stepped directly) and its MAVLink face (pymavlink as the peer)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+from pymavlink import mavutil
+from vehicle_support import HOME, free_udp_port
+
+from pso_mission.cli import main
+from pso_mission.errors import InputError
+from pso_mission.mission import Autopilot, MavCmd, MavFrame, deg_to_e7
+from pso_mission.sim import SimConfig, SimVehicle, _Item, parse_udp_url
+
+
+def item(seq, command, x=0, y=0, z=0.0, param1=0.0, param2=0.0, frame=MavFrame.GLOBAL_RELATIVE_ALT):
+    return _Item(seq, int(frame), int(command), 0, 1, param1, param2, 0.0, 0.0, x, y, z, 0)
+
+
+def flying_sim(mission, **config):
+    sim = SimVehicle(SimConfig(home=HOME, **config))
+    s = sim._state
+    s.armed, s.in_air, s.mode, s.mission = True, True, "mission", mission
+    return sim
+
+
+def run_until(sim, predicate, dt_s=0.05, limit_s=600.0):
+    t = 0.0
+    while not predicate(sim._state) and t < limit_s:
+        sim._step(dt_s)
+        t += dt_s
+    return t
+
+
+def test_climb_is_limited_and_horizontal_speed_follows_do_change_speed():
+    target_lat = HOME.lat_deg + 1e-3  # ~111 m north
+    mission = [
+        item(0, MavCmd.NAV_TAKEOFF, z=30.0),
+        item(1, MavCmd.DO_CHANGE_SPEED, param1=1, param2=10.0),
+        item(2, MavCmd.NAV_WAYPOINT, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
+        item(3, MavCmd.NAV_LOITER_UNLIM, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
+    ]
+    sim = flying_sim(mission, climb_speed_m_s=3.0)
+    climb_s = run_until(sim, lambda s: s.current_seq >= 2)
+    assert climb_s == pytest.approx(30.0 / 3.0, abs=0.3)
+    leg_s = run_until(sim, lambda s: s.current_seq >= 3)
+    distance_m = 111.2
+    assert leg_s == pytest.approx(distance_m / 10.0, rel=0.03)
+    # The hold is never completed: the vehicle stays on it, at its position.
+    run_until(sim, lambda s: False, limit_s=30.0)
+    s = sim._state
+    assert s.current_seq == 3 and s.mode == "mission"
+    assert abs(s.lat_deg - target_lat) < 1e-7 and abs(s.alt_rel_m - 30.0) < 1e-6
+
+
+def test_descent_limit_applies_on_a_descending_leg():
+    mission = [item(0, MavCmd.NAV_WAYPOINT, x=deg_to_e7(HOME.lat_deg), y=deg_to_e7(HOME.lon_deg), z=5.0)]
+    sim = flying_sim(mission, descent_speed_m_s=1.5, acceptance_radius_m=0.01)
+    sim._state.alt_rel_m = 20.0
+    t = run_until(sim, lambda s: s.current_seq >= 1)
+    assert t == pytest.approx(15.0 / 1.5, abs=0.1)
+
+
+def test_speedup_must_be_positive_and_autopilot_supported():
+    with pytest.raises(InputError, match="speedup"):
+        SimVehicle(SimConfig(speedup=0))
+    with pytest.raises(InputError, match="px4 or ardupilot"):
+        SimVehicle(SimConfig(autopilot=Autopilot.GENERIC))
+    with pytest.raises(InputError, match="udpout"):
+        parse_udp_url("tcp://127.0.0.1:5760")
+
+
+@pytest.mark.parametrize(
+    "autopilot, mav_autopilot",
+    [("px4", mavutil.mavlink.MAV_AUTOPILOT_PX4), ("ardupilot", mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA)],
+)
+def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot):
+    port = free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    codes = []
+    thread = threading.Thread(
+        target=lambda: codes.append(
+            main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "2.5",
+                  "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}"])
+        ),
+        daemon=True,
+    )
+    thread.start()
+    try:
+        seen = {}
+        deadline = time.monotonic() + 2.5
+        while time.monotonic() < deadline and not {"HEARTBEAT", "GLOBAL_POSITION_INT"} <= set(seen):
+            msg = listener.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.5)
+            if msg is not None and msg.get_srcComponent() == 1:
+                seen[msg.get_type()] = msg
+    finally:
+        thread.join(10.0)
+        listener.close()
+    assert not thread.is_alive() and codes == [0]
+    hb = seen["HEARTBEAT"]
+    assert hb.autopilot == mav_autopilot and hb.type == mavutil.mavlink.MAV_TYPE_QUADROTOR
+    assert not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+    pos = seen["GLOBAL_POSITION_INT"]
+    assert (pos.lat, pos.lon) == (deg_to_e7(HOME.lat_deg), deg_to_e7(HOME.lon_deg))

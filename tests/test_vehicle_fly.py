@@ -1,0 +1,78 @@
+"""``pso-mission fly`` against the built-in simulated vehicle."""
+
+from __future__ import annotations
+
+import csv
+import math
+
+import pytest
+from vehicle_support import HOME, line_mission, sim_running
+
+import pso_mission.cli.vehicle as cli_vehicle
+from pso_mission.cli import main
+from pso_mission.errors import VehicleError
+from pso_mission.mission import Autopilot
+
+USER = {"lat_deg": HOME.lat_deg + 9e-4, "lon_deg": HOME.lon_deg + 2e-4, "alt_m": HOME.alt_m}
+
+
+def haversine_m(lat1, lon1, lat2, lon2, radius_m=6371008.8):
+    p1, p2 = math.radians(lat1), math.radians(lat2)
+    a = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2 - lon1) / 2) ** 2
+    return 2 * radius_m * math.asin(math.sqrt(a))
+
+
+def read_log(path):
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
+def test_fly_reaches_the_serving_point_and_logs_every_sample(tmp_path, monkeypatch, capsys, autopilot):
+    mission = line_mission(3, metadata={"user": USER, "requirement": {"min_plos": 0.5}})
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    log = tmp_path / "flight.csv"
+    speedup = 8.0
+    with sim_running(autopilot=autopilot, speedup=speedup) as (url, sim):
+        code = main(["fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", str(speedup),
+                     "--flight-timeout", "60"])
+        lat, lon, alt, mode, _ = sim.sim.state_snapshot()
+    out = capsys.readouterr().out
+    assert code == 0, out
+    hold = mission.items[-1]
+    # The vehicle itself is at the serving point (the hold), not only the tool's belief.
+    assert haversine_m(lat, lon, hold.lat_deg, hold.lon_deg) < 2.0 and abs(alt - hold.z) < 2.0
+    rows = read_log(log)
+    assert len(rows) >= 10
+    times = [float(r["time_s"]) for r in rows]
+    assert times == sorted(times)
+    for r in rows[:: max(1, len(rows) // 10)]:
+        ground = haversine_m(float(r["lat_deg"]), float(r["lon_deg"]), USER["lat_deg"], USER["lon_deg"])
+        height = HOME.alt_m + float(r["alt_rel_m"]) - USER["alt_m"]
+        assert float(r["distance_to_user_m"]) == pytest.approx(math.hypot(ground, height), rel=1e-3, abs=0.05)
+        assert float(r["elevation_deg"]) == pytest.approx(math.degrees(math.atan2(height, ground)), abs=0.05)
+    last = rows[-1]
+    assert haversine_m(float(last["lat_deg"]), float(last["lon_deg"]), hold.lat_deg, hold.lon_deg) < 2.5
+    assert "reached the serving point" in out
+    # Flown distance: at least the straight line from home up to the hold, not absurdly more.
+    flown = float(next(line for line in out.splitlines() if line.startswith("distance:")).split()[1])
+    straight = math.hypot(haversine_m(HOME.lat_deg, HOME.lon_deg, hold.lat_deg, hold.lon_deg), hold.z)
+    assert 0.9 * straight < flown < 1.5 * straight + 10.0
+
+
+def test_fly_without_a_user_position_is_bad_input(monkeypatch, capsys):
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(2))
+    code = main(["fly", "m.plan", "--connect", "udpin://127.0.0.1:9"])
+    assert code == 2 and "--user" in capsys.readouterr().err
+
+
+def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, monkeypatch, capsys):
+    mission = line_mission(3, spacing_deg=5e-3, metadata={"user": USER})  # about 1.7 km
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    log = tmp_path / "f.csv"
+    with sim_running(speedup=2.0) as (url, _sim):
+        code = main(["fly", "m.plan", "--connect", url, "--flight-timeout", "3", "--log", str(log)])
+    captured = capsys.readouterr()
+    assert code == VehicleError.exit_code
+    assert "not reached" in captured.err
+    assert read_log(log), "the log is written even when the flight fails"
