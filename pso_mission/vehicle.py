@@ -542,26 +542,27 @@ class VehicleLink:
         finally:
             await agen.aclose()
 
-    async def _retry_action(self, what: str, call, timeout_s: float) -> None:
-        """Retry ``call`` until it succeeds or ``timeout_s`` passes (pre-arm checks settle late)."""
+    async def arm_and_takeoff(self, min_alt_rel_m: float = 1.0) -> None:
+        """Arm, take off (GUIDED on ArduPilot, TAKEOFF on PX4) and wait until airborne."""
         from mavsdk.plugins.action import ActionError
 
-        deadline = time.monotonic() + timeout_s
+        opts = self.options
+        # Arm and takeoff are retried as a pair: ArduPilot may arm in STABILIZE while GUIDED
+        # still refuses the takeoff, and then disarms itself after a few seconds.
+        deadline = time.monotonic() + opts.arm_timeout_s
+        step = "arming"
         while True:
             try:
-                await asyncio.wait_for(call(), max(1.0, deadline - time.monotonic()))
-                return
+                step = "arming"
+                await asyncio.wait_for(self._action.arm(), opts.mode_timeout_s)
+                step = "takeoff"
+                await asyncio.wait_for(self._action.takeoff(), opts.mode_timeout_s)
+                break
             except (ActionError, asyncio.TimeoutError) as exc:
                 if time.monotonic() >= deadline:
                     reason = getattr(getattr(exc, "result", None), "name", "no answer")
-                    raise VehicleError(f"{what} refused by the vehicle for {timeout_s:g} s: {reason}") from exc
-            await asyncio.sleep(self.options.retry_delay_s)
-
-    async def arm_and_takeoff(self, min_alt_rel_m: float = 1.0) -> None:
-        """Arm, take off (GUIDED on ArduPilot, TAKEOFF on PX4) and wait until airborne."""
-        opts = self.options
-        await self._retry_action("arming", self._action.arm, opts.arm_timeout_s)
-        await self._retry_action("takeoff", self._action.takeoff, opts.takeoff_timeout_s)
+                    raise VehicleError(f"{step} refused by the vehicle for {opts.arm_timeout_s:g} s: {reason}") from exc
+            await asyncio.sleep(opts.retry_delay_s)
 
         async def airborne() -> None:
             agen = self._telemetry.subscribe_position()

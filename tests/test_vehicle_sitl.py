@@ -1,0 +1,113 @@
+"""Opt-in: upload and fly against real ArduPilot and PX4 SITL.
+
+Set ``PSO_MISSION_ARDUPILOT_BIN`` to an ``arducopter`` SITL binary (its parameter
+defaults are taken from the source tree it was built in, or from
+``PSO_MISSION_ARDUPILOT_DEFAULTS``), and/or ``PSO_MISSION_PX4_DIR`` to a PX4 SITL build
+folder (``build/px4_sitl_default``, with ``bin/px4`` and ``etc``; SIH quadrotor, no
+Gazebo). Each test starts the simulator, flies to the serving point with
+``pso-mission fly`` and checks the log, then stops the simulator.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+import pytest
+from vehicle_support import free_udp_port, line_mission
+
+import pso_mission.cli.vehicle as cli_vehicle
+from pso_mission.cli import main
+from pso_mission.mission import GeoPoint
+
+ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
+PX4_DIR = os.environ.get("PSO_MISSION_PX4_DIR")
+SPEEDUP = 5
+
+
+def haversine_m(lat1, lon1, lat2, lon2, radius_m=6371008.8):
+    p1, p2 = math.radians(lat1), math.radians(lat2)
+    a = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2 - lon1) / 2) ** 2
+    return 2 * radius_m * math.asin(math.sqrt(a))
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> None:
+    user = {"lat_deg": home.lat_deg + 8e-4, "lon_deg": home.lon_deg, "alt_m": home.alt_m}
+    mission = line_mission(3, spacing_deg=2e-4, alt_m=15.0, speed_m_s=5.0, home=home, metadata={"user": user})
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    log = tmp_path / "flight.csv"
+    code = main([
+        "fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", str(SPEEDUP),
+        "--connect-timeout", "60", "--retries", "15", "--timeout", "30", "--flight-timeout", "300",
+        "--tolerance", "3",
+    ])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    with open(log, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 20
+    hold = mission.items[-1]
+    last = rows[-1]
+    assert haversine_m(float(last["lat_deg"]), float(last["lon_deg"]), hold.lat_deg, hold.lon_deg) < 3.5
+    assert abs(float(last["alt_rel_m"]) - hold.z) < 3.0
+    assert max(float(r["alt_rel_m"]) for r in rows) < hold.z + 5.0
+
+
+@pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
+def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+    binary = Path(ARDUPILOT_BIN).resolve()
+    defaults = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
+    if not defaults:
+        # build/sitl/bin/arducopter inside an ArduPilot checkout.
+        candidate = binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+        defaults = str(candidate) if candidate.exists() else None
+    if not defaults:
+        pytest.skip("no copter.parm found: set PSO_MISSION_ARDUPILOT_DEFAULTS")
+    home = GeoPoint(-35.3632621, 149.1652374, 584.0)
+    port = free_udp_port()
+    cmd = [
+        str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
+        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
+        "-I", "7",
+    ]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        fly_and_check(tmp_path, monkeypatch, f"udpin://127.0.0.1:{port}", home, capsys)
+    finally:
+        stop(proc)
+
+
+@pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
+def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+    build = Path(PX4_DIR).resolve()
+    home = GeoPoint(47.397742, 8.545594, 488.0)
+    env = dict(
+        os.environ,
+        PX4_SIM_MODEL="sihsim_quadx",
+        PX4_SIM_SPEED_FACTOR=str(SPEEDUP),
+        PX4_PARAM_SIH_LOC_LAT0=str(home.lat_deg),
+        PX4_PARAM_SIH_LOC_LON0=str(home.lon_deg),
+        PX4_PARAM_SIH_LOC_H0=str(home.alt_m),
+    )
+    proc = subprocess.Popen(
+        [str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path)],
+        cwd=build, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    try:
+        fly_and_check(tmp_path, monkeypatch, "udpin://127.0.0.1:14540", home, capsys)
+    finally:
+        stop(proc)
