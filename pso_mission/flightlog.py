@@ -159,7 +159,9 @@ def _requirement_met(req: Requirement, plos: float, rate_mbps: float, rate_b_mbp
 class FlightLogger:
     """Turns samples into rows as they come; the rows are kept for the summary.
 
-    ``home`` gives AMSL = home altitude + relative altitude; ``user`` is AMSL.
+    ``home`` gives AMSL = home altitude + relative altitude; ``user`` is AMSL. The link
+    model and the ray check get ENU metres around ``origin`` (default: the user), e.g.
+    a scenario's origin so that its obstacles line up.
     """
 
     def __init__(
@@ -170,32 +172,39 @@ class FlightLogger:
         link: LinkModel | None = None,
         ray_blocked: RayCheck | None = None,
         requirement: Requirement = Requirement(),
+        origin: GeoPoint | None = None,
     ) -> None:
         self.user = user
         self.home = home
+        self.origin = origin or user
         self.link = link
         self.ray_blocked = ray_blocked
         self.requirement = requirement
         self.rows: list[LogRow] = []
-        self._user_enu = np.zeros(3)
+        self._user_enu = self._enu(user.lat_deg, user.lon_deg, user.alt_m)
         self._rate_b: float | None = None
         if link is not None and requirement.min_rate_fraction is not None:
             if requirement.reference_alt_m is None:
                 raise InputError("a rate-fraction requirement needs reference_alt_m (the altitude of B)")
-            b = np.array([[0.0, 0.0, requirement.reference_alt_m]])
+            b = (self._user_enu + np.array([0.0, 0.0, requirement.reference_alt_m])).reshape(1, 3)
             self._rate_b = float(np.asarray(link(b, self._user_enu)[1]).reshape(-1)[0])
 
-    def to_enu(self, lat_deg: float, lon_deg: float, alt_rel_m: float) -> np.ndarray:
-        """A vehicle position as ENU metres around the user, shape (3,)."""
-        e, n, u = pymap3d.geodetic2enu(
-            lat_deg, lon_deg, self.home.alt_m + alt_rel_m, self.user.lat_deg, self.user.lon_deg, self.user.alt_m
-        )
+    def _enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
+        o = self.origin
+        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m)
         return np.array([float(e), float(n), float(u)])
+
+    def to_enu(self, lat_deg: float, lon_deg: float, alt_rel_m: float) -> np.ndarray:
+        """A vehicle position as ENU metres around ``origin``, shape (3,)."""
+        return self._enu(lat_deg, lon_deg, self.home.alt_m + alt_rel_m)
 
     def add(self, time_s: float, lat_deg: float, lon_deg: float, alt_rel_m: float, mission_item: int = -1) -> LogRow:
         uav = self.to_enu(lat_deg, lon_deg, alt_rel_m)
-        distance_m = float(np.linalg.norm(uav))
-        elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, uav[2] / distance_m)))) if distance_m > 0 else 90.0
+        # Distance and elevation in the user's own local frame (its vertical), whatever the origin.
+        u = self.user
+        rel = np.array(pymap3d.geodetic2enu(lat_deg, lon_deg, self.home.alt_m + alt_rel_m, u.lat_deg, u.lon_deg, u.alt_m), dtype=float)
+        distance_m = float(np.linalg.norm(rel))
+        elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, rel[2] / distance_m)))) if distance_m > 0 else 90.0
         plos = rate = float("nan")
         if self.link is not None:
             p, r = self.link(uav.reshape(1, 3), self._user_enu)
@@ -221,7 +230,17 @@ class FlightLogger:
 
 
 def world_ray_check(world) -> RayCheck:
-    """A :data:`RayCheck` from a :class:`pso_mission.world.World` (its ``segments_blocked``)."""
+    """A :data:`RayCheck` from a :class:`pso_mission.world.World` (its ``segments_blocked``).
+
+    The obstacles as they are, without the planning clearance: this is about the radio
+    path, not about flying safely.
+    """
+    try:
+        from pso_mission.world import Clearance
+
+        world = world.with_clearance(Clearance())
+    except (ImportError, AttributeError, TypeError):
+        pass
 
     def check(uav_enu: np.ndarray, user_enu: np.ndarray) -> np.ndarray:
         starts = np.broadcast_to(np.asarray(user_enu, dtype=float), np.shape(uav_enu))

@@ -141,3 +141,28 @@ def test_channel_module_gives_the_same_link_as_the_spec():
     p_ref, r_ref = reference_link(uav, np.zeros(3))
     np.testing.assert_allclose(p, p_ref, rtol=1e-9)
     np.testing.assert_allclose(r, r_ref, rtol=1e-6)
+
+
+def test_an_origin_other_than_the_user_changes_no_geometry():
+    origin = GeoPoint(47.3970, 8.5440, 470.0)
+    around_user = FlightLogger(USER, HOME, link=reference_link)
+    around_origin = FlightLogger(USER, HOME, link=reference_link, origin=origin)
+    position = at_enu(120.0, -40.0, 200.0)
+    a, b = around_user.add(0.0, *position), around_origin.add(0.0, *position)
+    assert b.distance_to_user_m == pytest.approx(a.distance_to_user_m, abs=1e-6)
+    assert b.elevation_deg == pytest.approx(a.elevation_deg, abs=1e-6)
+    assert b.rate_mbps == pytest.approx(a.rate_mbps, rel=1e-4)  # the frames tilt a little apart
+
+
+def test_world_ray_check_sees_an_obstacle_between_uav_and_user():
+    world_module = pytest.importorskip("pso_mission.world", reason="the world module is not on this branch yet")
+    from pso_mission.flightlog import world_ray_check
+
+    # User at the origin; a 50 m tower 100 m east of it, with a planning clearance that must not count.
+    world = world_module.World.of([world_module.Cylinder((100.0, 0.0), 10.0, 50.0)], world_module.Clearance(30.0, 30.0))
+    logger = FlightLogger(USER, HOME, ray_blocked=world_ray_check(world))
+    behind_low = logger.add(0.0, *at_enu(200.0, 0.0, 60.0))   # ray passes x = 100 at 30 m: blocked
+    behind_high = logger.add(1.0, *at_enu(200.0, 0.0, 140.0))  # at 70 m: clear
+    beside = logger.add(2.0, *at_enu(0.0, 200.0, 60.0))        # other direction: clear
+    assert behind_low.ray_blocked is True
+    assert behind_high.ray_blocked is False and beside.ray_blocked is False
