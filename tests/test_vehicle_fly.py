@@ -76,3 +76,44 @@ def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, monkeypatch, ca
     assert code == VehicleError.exit_code
     assert "not reached" in captured.err
     assert read_log(log), "the log is written even when the flight fails"
+
+
+def test_fly_logs_rate_and_obstacle_blocking_from_the_scenario(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("pso_mission.scenario", reason="the scenario module is not on this branch yet")
+    pytest.importorskip("pso_mission.channel", reason="the channel module is not on this branch yet")
+    import numpy as np
+    import pymap3d
+
+    # Local frame at home; the user 100 m north; a 12 m tower half way, on the ray's path.
+    origin = {"lat_deg": HOME.lat_deg, "lon_deg": HOME.lon_deg, "alt_m": HOME.alt_m}
+    scenario = {
+        "format": "pso-mission-scenario", "version": 1, "name": "bridge-test", "origin": origin,
+        "start_enu": [0, 0, 0], "user_enu": [0, 100, 0], "altitude_m": 15,
+        "requirement": {"min_plos": 0.5}, "channel": "default",
+        "obstacles": [{"type": "circle", "center": [0, 50], "radius": 3, "height": 12}],
+    }
+    lat, lon, alt = pymap3d.enu2geodetic(0.0, 100.0, 0.0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+    user = {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
+    mission = line_mission(3, spacing_deg=1.5e-4, metadata={"user": user, "scenario": scenario,
+                                                            "channel": {"preset": "default"}})
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    log = tmp_path / "f.csv"
+    with sim_running(speedup=4.0) as (url, _sim):
+        code = main(["fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", "4"])
+    assert code == 0, capsys.readouterr().err
+    rows = read_log(log)
+    assert all(r["rate_mbps"] not in ("", "nan") for r in rows)
+
+    def crosses_tower(r):
+        e, n, u = pymap3d.geodetic2enu(float(r["lat_deg"]), float(r["lon_deg"]), HOME.alt_m + float(r["alt_rel_m"]),
+                                       HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+        t = np.linspace(0.0, 1.0, 4001)
+        pts = np.array([0.0, 100.0, float(alt) - HOME.alt_m]) + t[:, None] * (np.array([e, n, u]) - [0.0, 100.0, float(alt) - HOME.alt_m])
+        inside = (np.hypot(pts[:, 0], pts[:, 1] - 50.0) < 3.0) & (pts[:, 2] < 12.0)
+        return bool(inside.any())
+
+    expected = [crosses_tower(r) for r in rows]
+    got = [r["ray_blocked"] == "1" for r in rows]
+    assert any(expected) and not all(expected), "the flight must pass both blocked and clear positions"
+    agree = sum(a == b for a, b in zip(expected, got))
+    assert agree >= len(rows) - 1  # a sample grazing the tower's edge may differ in a sampled check

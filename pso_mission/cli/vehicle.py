@@ -76,6 +76,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--flight-timeout", type=_positive, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
     p.add_argument("--tolerance", type=_positive, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
+    p.add_argument(
+        "--scenario", metavar="NAME|FILE",
+        help="scenario whose obstacles decide the logged ray_blocked column (default: the mission's metadata 'scenario', if any)",
+    )
     p.set_defaults(func=run_fly)
 
     p = sub.add_parser("sim", help="run the built-in simulated multicopter (PX4 SITL conventions)")
@@ -162,6 +166,7 @@ def run_fly(args: argparse.Namespace) -> int:
     link_model = flightlog.link_model_from_metadata(mission.metadata)
     if link_model is None:
         print("pso-mission: warning: channel model not available; P_LoS and rate not computed", file=sys.stderr)
+    origin, ray_check = _obstacles(args.scenario or mission.metadata.get("scenario"))
     progress = _Progress()
     scale = args.time_scale
     state: dict[str, object] = {}
@@ -169,7 +174,9 @@ def run_fly(args: argparse.Namespace) -> int:
     async def run():
         async with await VehicleLink.connect(args.connect, options) as link:
             home = await link.home()
-            logger = flightlog.FlightLogger(user, home, link=link_model, requirement=requirement)
+            logger = flightlog.FlightLogger(
+                user, home, link=link_model, requirement=requirement, ray_blocked=ray_check, origin=origin
+            )
             state["logger"], state["home"] = logger, home
 
             def on_sample(sample, togo_m: float) -> None:
@@ -205,6 +212,20 @@ def run_fly(args: argparse.Namespace) -> int:
 
         raise VehicleError(outcome.reason)
     return 0
+
+
+def _obstacles(spec):
+    """(origin, ray check) from a scenario name, file or dict; (None, None) without one."""
+    if not spec:
+        return None, None
+    try:
+        from pso_mission import scenario as scenarios
+    except ImportError:
+        raise InputError("obstacle checks need the scenario module, which this installation lacks") from None
+    from pso_mission.flightlog import world_ray_check
+
+    loaded = scenarios.scenario_from_dict(spec) if isinstance(spec, dict) else scenarios.load_scenario(str(spec))
+    return loaded.origin, world_ray_check(loaded.world)
 
 
 def _print_summary(summary, outcome) -> None:
