@@ -56,6 +56,11 @@ _PX4_SUB_RTL, _PX4_SUB_LAND = 5, 6
 # ArduCopter modes.
 _APM_MODES = {"STABILIZE": 0, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9}
 
+_APM_POSITIONAL = {
+    MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TURNS, MavCmd.NAV_LOITER_TIME,
+    MavCmd.NAV_LAND, MavCmd.NAV_TAKEOFF, MavCmd.NAV_SPLINE_WAYPOINT,
+}
+
 _MODE_READY, _MODE_TAKEOFF, _MODE_HOLD, _MODE_MISSION, _MODE_RTL, _MODE_LAND = (
     "ready",
     "takeoff",
@@ -426,6 +431,9 @@ class SimVehicle:
                     setattr(msg, name, 0.0)
             if msg.frame in (MavFrame.MISSION, MavFrame.GLOBAL_INT):
                 msg.frame = MavFrame.GLOBAL
+            if msg.command not in _APM_POSITIONAL:
+                # ArduPilot keeps no position (and so no frame) for DO_ commands.
+                msg.frame, msg.x, msg.y, msg.z = MavFrame.GLOBAL, 0, 0, 0.0
             if msg.seq == 0:
                 home = self.config.home
                 msg.frame = MavFrame.GLOBAL
