@@ -289,6 +289,11 @@ def _stored(item: MissionItem, autopilot: Autopilot) -> dict[str, object]:
     values = _raw(item)
     if autopilot is Autopilot.ARDUPILOT:
         values.pop("current")
+        if int(item.mission_type) == MissionType.FENCE:
+            # The fence store keeps type, param1 (vertex count or radius) and the position only.
+            for name in ("frame", "autocontinue", "param2", "param3", "param4", "z"):
+                values.pop(name)
+            return values
         modelled = _ardupilot_copter_view(item) if int(item.mission_type) == MissionType.MISSION else None
         if modelled is not None:
             values.update(modelled)

@@ -140,3 +140,35 @@ def test_serving_index_is_last_waypoint_or_hold():
     assert serving_index(items) == 2
     with pytest.raises(InputError):
         serving_index(adapt_items(mission(MissionItem(0, REL, MavCmd.NAV_TAKEOFF, z=20.0)), Autopilot.PX4))
+
+
+def test_ardupilot_keeps_centimetres_and_per_command_fields():
+    """As ArduCopter SITL reported them: alt truncated to cm, DO_ commands without frame or position."""
+    sent = adapt_items(
+        mission(
+            MissionItem(0, REL, MavCmd.NAV_TAKEOFF, param1=15.0, z=16.3),
+            MissionItem(0, REL, MavCmd.DO_CHANGE_SPEED, param1=1.0, param2=8.0, param3=-1.0),
+            wp(-35.362, 149.166, 18.3, param2=3.0, param3=1.0),
+        ),
+        Autopilot.ARDUPILOT,
+    )
+    stored = (
+        sent[0],
+        replace(sent[1], current=0, z=16.28999900817871),  # read back by ArduCopter SITL for 16.3
+        replace(sent[2], frame=MavFrame.GLOBAL, current=0),
+        replace(sent[3], z=18.28999900817871, param2=0.0, param3=0.0),
+    )
+    assert compare_items(sent, stored, Autopilot.ARDUPILOT) == ()
+    exact = (stored[0], replace(stored[1], z=16.3)) + stored[2:]
+    assert any("item 1: z" in p for p in compare_items(sent, exact, Autopilot.ARDUPILOT))
+    kept_frame = stored[:2] + (replace(stored[2], frame=REL),) + stored[3:]
+    assert any("item 2: frame" in p for p in compare_items(sent, kept_frame, Autopilot.ARDUPILOT))
+
+
+def test_ardupilot_fence_store_keeps_type_count_and_position_only():
+    zones = (FenceZone(inclusion=False, center_deg=(-35.05, 149.05), radius_m=12.5),)
+    sent = fence_items(zones)
+    stored = (replace(sent[0], autocontinue=0),)
+    assert compare_items(sent, stored, Autopilot.ARDUPILOT) == ()
+    assert compare_items(sent, (replace(stored[0], param1=12.0),), Autopilot.ARDUPILOT)
+    assert compare_items(sent, (replace(stored[0], y=stored[0].y + 1),), Autopilot.ARDUPILOT)

@@ -22,7 +22,7 @@ from vehicle_support import free_udp_port, line_mission
 
 import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
-from pso_mission.mission import GeoPoint
+from pso_mission.mission import FenceZone, GeoPoint, Mission
 
 ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
 PX4_DIR = os.environ.get("PSO_MISSION_PX4_DIR")
@@ -47,11 +47,21 @@ def stop(proc: subprocess.Popen) -> None:
 
 def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> None:
     user = {"lat_deg": home.lat_deg + 8e-4, "lon_deg": home.lon_deg, "alt_m": home.alt_m}
-    mission = line_mission(3, spacing_deg=2e-4, alt_m=15.0, speed_m_s=5.0, home=home, metadata={"user": user})
+    # 15.3 m: not a whole number of centimetres in float32, as real plans are not.
+    base = line_mission(3, spacing_deg=2e-4, alt_m=15.3, speed_m_s=5.0, home=home, metadata={"user": user})
+    # An exclusion circle well clear of the path (60 m east), and an inclusion polygon around everything.
+    fence = (
+        FenceZone(inclusion=False, center_deg=(home.lat_deg + 3e-4, home.lon_deg + 6.6e-4), radius_m=10.0),
+        FenceZone(inclusion=True, vertices_deg=(
+            (home.lat_deg - 1e-3, home.lon_deg - 1e-3), (home.lat_deg - 1e-3, home.lon_deg + 1e-3),
+            (home.lat_deg + 2e-3, home.lon_deg + 1e-3), (home.lat_deg + 2e-3, home.lon_deg - 1e-3),
+        )),
+    )
+    mission = Mission(items=base.items, home=home, fence=fence, metadata=base.metadata)
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     log = tmp_path / "flight.csv"
     code = main([
-        "fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", str(SPEEDUP),
+        "fly", "m.plan", "--connect", url, "--fence", "--log", str(log), "--time-scale", str(SPEEDUP),
         "--connect-timeout", "60", "--retries", "15", "--timeout", "30", "--flight-timeout", "300",
         "--tolerance", "3",
     ])
