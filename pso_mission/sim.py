@@ -24,7 +24,6 @@ import json
 import math
 import socket
 import threading
-import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
 

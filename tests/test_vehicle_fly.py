@@ -117,3 +117,13 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_scenario(tmp_path, monkeyp
     assert any(expected) and not all(expected), "the flight must pass both blocked and clear positions"
     agree = sum(a == b for a, b in zip(expected, got))
     assert agree >= len(rows) - 1  # a sample grazing the tower's edge may differ in a sampled check
+
+
+def test_fly_warns_when_the_vehicle_home_is_not_the_planned_one(tmp_path, monkeypatch, capsys):
+    mission = line_mission(1, metadata={"user": USER})
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    elsewhere = type(HOME)(HOME.lat_deg + 1e-3, HOME.lon_deg, HOME.alt_m)  # 111 m north
+    with sim_running(home=elsewhere, speedup=8.0) as (url, _sim):
+        main(["fly", "m.plan", "--connect", url, "--flight-timeout", "20"])
+    err = capsys.readouterr().err
+    assert "warning" in err and "111 m from the mission's planned home" in err

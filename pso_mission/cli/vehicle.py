@@ -174,6 +174,13 @@ def run_fly(args: argparse.Namespace) -> int:
     async def run():
         async with await VehicleLink.connect(args.connect, options) as link:
             home = await link.home()
+            offset_m = _horizontal_m(home, mission.home)
+            if offset_m > 20.0:
+                print(
+                    f"pso-mission: warning: the vehicle's home is {offset_m:.0f} m from the mission's planned home; "
+                    "altitudes are relative to the vehicle's home",
+                    file=sys.stderr,
+                )
             logger = flightlog.FlightLogger(
                 user, home, link=link_model, requirement=requirement, ray_blocked=ray_check, origin=origin
             )
@@ -212,6 +219,13 @@ def run_fly(args: argparse.Namespace) -> int:
 
         raise VehicleError(outcome.reason)
     return 0
+
+
+def _horizontal_m(a: GeoPoint, b: GeoPoint) -> float:
+    import pymap3d
+
+    e, n, _ = pymap3d.geodetic2enu(a.lat_deg, a.lon_deg, b.alt_m, b.lat_deg, b.lon_deg, b.alt_m)
+    return math.hypot(float(e), float(n))
 
 
 def _obstacles(spec):
