@@ -161,6 +161,8 @@ class _Link:
 
     def __init__(self, url: str) -> None:
         mode, host, port = parse_udp_url(url)
+        if not (host == "localhost" or host.startswith("127.")):
+            raise InputError(f"the simulator talks on loopback only (127.0.0.1), not {host!r}")
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         if mode == "udpin":
             self._sock.bind((host, port))

@@ -393,8 +393,11 @@ def _from_mavsdk(raw) -> MissionItem:
 
 
 # ---------------------------------------------------------------------- the link
-# Transfer results worth another try (a lost datagram, a vehicle still booting).
-_TRANSIENT = {"TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN"}
+# Transfer results worth another try: a lost datagram, a vehicle still booting (ArduPilot
+# answers NO_SPACE), or a vehicle that gave up on a stalled transfer (CANCELLED).
+_TRANSIENT = {
+    "TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN", "TRANSFER_CANCELLED",
+}
 
 
 class VehicleLink:

@@ -12,7 +12,7 @@ from vehicle_support import HOME, free_udp_port
 from pso_mission.cli import main
 from pso_mission.errors import InputError
 from pso_mission.mission import Autopilot, MavCmd, MavFrame, deg_to_e7
-from pso_mission.sim import SimConfig, SimVehicle, _Item, parse_udp_url
+from pso_mission.sim import SimConfig, SimVehicle, _Item, _Link, parse_udp_url
 
 
 def item(seq, command, x=0, y=0, z=0.0, param1=0.0, param2=0.0, frame=MavFrame.GLOBAL_RELATIVE_ALT):
@@ -70,6 +70,8 @@ def test_speedup_must_be_positive_and_autopilot_supported():
         SimVehicle(SimConfig(autopilot=Autopilot.GENERIC))
     with pytest.raises(InputError, match="udpout"):
         parse_udp_url("tcp://127.0.0.1:5760")
+    with pytest.raises(InputError, match="loopback"):
+        _Link("udpin://0.0.0.0:14540")
 
 
 @pytest.mark.parametrize(
