@@ -52,6 +52,7 @@ __all__ = [
     "fly",
     "distance_to_go_m",
     "quiet_mavsdk",
+    "set_message_timeout",
     "upload_mission",
     "read_home",
 ]
@@ -531,11 +532,11 @@ class VehicleLink:
             acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
             if not acked:
                 last = value
-            try:
-                read_back = await download()
-            except VehicleError as exc:
-                last = str(exc)
-                read_back = None
+            # One download per attempt: nested retries would multiply the worst case.
+            got, value = await self._attempt(f"{what} download", download, self._mission.cancel_mission_download)
+            read_back = tuple(_from_mavsdk(r) for r in value) if got else None
+            if not got:
+                last = f"{last}; download: {value}" if not acked else f"download: {value}"
             if read_back is not None:
                 problems = compare_items(items, read_back, self.autopilot)
                 if not problems:
@@ -569,7 +570,7 @@ class VehicleLink:
         if not items:
             raise InputError("the mission has no items to upload")
         read_back, attempts = await self._upload_verified(
-            "mission", items, self._mission.upload_mission, self.download_mission
+            "mission", items, self._mission.upload_mission, self._mission.download_mission
         )
         fence_sent: tuple[MissionItem, ...] = ()
         fence_back: tuple[MissionItem, ...] = ()
@@ -578,7 +579,7 @@ class VehicleLink:
             if not fence_sent:
                 raise InputError("--fence given but the mission has no fence zones")
             fence_back, _ = await self._upload_verified(
-                "fence", fence_sent, self._mission.upload_geofence, self.download_fence
+                "fence", fence_sent, self._mission.upload_geofence, self._mission.download_geofence
             )
         return UploadReport(self.autopilot, items, read_back, fence_sent, fence_back, attempts, time.monotonic() - start)
 
