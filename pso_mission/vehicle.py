@@ -787,6 +787,7 @@ async def fly(
     timeout_s: float = 900.0,
     tolerance_m: float = 2.0,
     off_mission_s: float = 5.0,
+    stall_s: float = 60.0,
 ) -> FlightOutcome:
     """Upload and verify, arm, take off, start the mission, follow it to the serving point.
 
@@ -794,7 +795,9 @@ async def fly(
     point is the last waypoint or hold (:func:`serving_index`); it is reached when the
     vehicle is on that item and within ``tolerance_m`` (3D) of it. The flight fails if
     the vehicle leaves mission mode for ``off_mission_s``, disarms, or ``timeout_s``
-    (wall clock) passes first.
+    (wall clock) passes first, or when it makes no progress (distance to go down by
+    half a metre, or a new item) for ``stall_s``: PX4 may sit in mission mode on a
+    mission it judged invalid.
     """
     report = await link.upload(mission, fence=fence)
     if on_upload is not None:
@@ -806,9 +809,10 @@ async def fly(
     target_enu = _item_enu(target, home)
     started = False
     off_since: float | None = None
+    progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
 
     async def follow() -> FlightOutcome:
-        nonlocal off_since
+        nonlocal off_since, progress_mark
         import pymap3d
 
         async for sample in link.samples():
@@ -823,6 +827,20 @@ async def fly(
             near = math.dist((float(e), float(n), float(u)), target_enu) <= tolerance_m
             if sample.mission_current >= target_index and near:
                 return FlightOutcome(True, "reached the serving point", sample.time_s, report, target_index)
+            now = time.monotonic()
+            if (
+                progress_mark is None
+                or togo < progress_mark[0] - 0.5
+                or sample.mission_current != progress_mark[1]
+            ):
+                progress_mark = (togo, sample.mission_current, now)
+            elif now - progress_mark[2] > stall_s:
+                return FlightOutcome(
+                    False,
+                    f"the vehicle made no progress for {stall_s:g} s on item {sample.mission_current} "
+                    f"({togo:.0f} m to go)",
+                    None, report, target_index,
+                )
             if sample.flight_mode not in ("MISSION", "UNKNOWN") or not sample.armed:
                 off_since = off_since if off_since is not None else time.monotonic()
                 if time.monotonic() - off_since > off_mission_s:

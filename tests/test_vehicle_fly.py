@@ -127,3 +127,13 @@ def test_fly_warns_when_the_vehicle_home_is_not_the_planned_one(tmp_path, monkey
         main(["fly", "m.plan", "--connect", url, "--flight-timeout", "20"])
     err = capsys.readouterr().err
     assert "warning" in err and "111 m from the mission's planned home" in err
+
+
+def test_fly_fails_when_the_vehicle_stops_making_progress(monkeypatch, capsys):
+    # 1 cm/s: in mission mode, yet going nowhere (as PX4 does with a mission it judged invalid).
+    mission = line_mission(2, speed_m_s=0.01, metadata={"user": USER})
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    with sim_running(speedup=1.0) as (url, _sim):
+        code = main(["fly", "m.plan", "--connect", url, "--stall-timeout", "2", "--flight-timeout", "30"])
+    err = capsys.readouterr().err
+    assert code == VehicleError.exit_code and "no progress for 2 s" in err

@@ -75,6 +75,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="vehicle seconds per wall second, for simulators run faster than real time (default 1)",
     )
     p.add_argument("--flight-timeout", type=_positive, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
+    p.add_argument("--stall-timeout", type=_positive, default=60.0, metavar="S",
+                   help="fail if the vehicle makes no progress for this long (wall clock, default 60)")
     p.add_argument("--tolerance", type=_positive, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
     p.add_argument(
         "--scenario", metavar="NAME|FILE",
@@ -200,7 +202,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
             return await fly(
                 link, mission, fence=args.fence, on_sample=on_sample, on_upload=on_upload,
-                timeout_s=args.flight_timeout, tolerance_m=args.tolerance,
+                timeout_s=args.flight_timeout, tolerance_m=args.tolerance, stall_s=args.stall_timeout,
             )
 
     try:
