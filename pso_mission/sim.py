@@ -753,12 +753,15 @@ class SimVehicle:
             await asyncio.sleep(period_s)
 
 
-async def run_sim(config: SimConfig, *, duration_s: float | None = None, on_ready=None) -> None:
-    """Run the simulated vehicle until cancelled (or for ``duration_s`` wall seconds)."""
+async def run_sim(
+    config: SimConfig, *, duration_s: float | None = None, on_ready=None, stop: asyncio.Event | None = None
+) -> None:
+    """Run the simulated vehicle until ``stop`` is set or cancelled (or for ``duration_s`` wall seconds)."""
+    stop = stop or asyncio.Event()
     async with SimVehicle(config) as sim:
         if on_ready is not None:
             on_ready(sim)
-        if duration_s is None:
-            await asyncio.Event().wait()
-        else:
-            await asyncio.sleep(duration_s)
+        try:
+            await asyncio.wait_for(stop.wait(), duration_s)
+        except asyncio.TimeoutError:
+            pass

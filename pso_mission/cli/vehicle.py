@@ -277,8 +277,20 @@ def run_sim(args: argparse.Namespace) -> int:
             flush=True,
         )
 
+    async def go() -> None:
+        import signal
+
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass  # not the main thread (tests), or no signals here
+        await run(config, duration_s=args.duration, on_ready=ready, stop=stop)
+
     try:
-        asyncio.run(run(config, duration_s=args.duration, on_ready=ready))
+        asyncio.run(go())
     except KeyboardInterrupt:
         pass
     return 0
