@@ -106,3 +106,29 @@ def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot
     assert not hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     pos = seen["GLOBAL_POSITION_INT"]
     assert (pos.lat, pos.lon) == (deg_to_e7(HOME.lat_deg), deg_to_e7(HOME.lon_deg))
+
+
+def test_sim_process_stops_cleanly_on_sigterm():
+    import signal
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    port = free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    code = "import sys; from pso_mission.cli import main; sys.exit(main(sys.argv[1:]))"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "sim", "--connect", f"udpout://127.0.0.1:{port}", "--duration", "60"],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )
+    try:
+        assert listener.wait_heartbeat(timeout=15) is not None
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+        listener.close()
+        proc.stdout.close()
+        proc.stderr.close()
