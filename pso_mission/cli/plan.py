@@ -57,6 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--scenario", metavar="NAME|FILE", help="built-in name (paper-1) or scenario .json")
     source.add_argument("--home", metavar="LAT,LON[,ALT]", help="take-off position (decimal degrees, ALT metres AMSL)")
+    source.add_argument("--connect", metavar="URL",
+                        help="take home from the connected vehicle or SITL (e.g. udpin://127.0.0.1:14540) instead of --home")
     p.add_argument("--user", metavar="LAT,LON", help="ground user to serve (same ground level as home); needs --home")
     p.add_argument("--obstacles", metavar="FILE.geojson", help="buildings (Polygon/MultiPolygon with height) and Point cylinders")
     p.add_argument("--altitude", type=positive_float, metavar="M", help=f"serving altitude above the user (default {DEFAULT_ALTITUDE_M:g} m)")
@@ -129,7 +131,7 @@ def _check_combination(args: argparse.Namespace) -> None:
             flag = "--" + given[0].replace("_", "-")
             raise InputError(f"{flag} goes with --home/--user; a scenario file sets it (edit the scenario instead)")
     elif not args.user:
-        raise InputError("--home needs --user LAT,LON: the ground user to serve")
+        raise InputError(f"{'--connect' if args.connect else '--home'} needs --user LAT,LON: the ground user to serve")
     if not args.out:
         given = [name for name in _MISSION_ONLY if getattr(args, name) not in (None, False)]
         if given:
@@ -139,7 +141,13 @@ def _check_combination(args: argparse.Namespace) -> None:
 
 def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
     """The PlanProblem of ``--home/--user``: origin = home, user on home's ground level."""
-    home = parse_lat_lon(args.home, "--home", with_alt=True)
+    if args.connect:
+        from ..vehicle import quiet_mavsdk, read_home  # only the vehicle link imports mavsdk
+
+        quiet_mavsdk("ERROR")
+        home = read_home(args.connect)
+    else:
+        home = parse_lat_lon(args.home, "--home", with_alt=True)
     user = parse_lat_lon(args.user, "--user")
     if (home.lat_deg, home.lon_deg) == (user.lat_deg, user.lon_deg):
         raise InputError("--user is the same position as --home: the UAV is already there")

@@ -8,7 +8,10 @@ import math
 import sys
 
 from pso_mission.errors import InputError
+from pso_mission.geodesy import parse_lat_lon
 from pso_mission.mission import Autopilot, GeoPoint, Mission
+
+from .common import positive_float
 
 __all__ = ["register", "read_mission_file"]
 
@@ -20,32 +23,6 @@ def read_mission_file(path: str) -> Mission:
     return read_mission(path)
 
 
-def _lat_lon(text: str, what: str, with_alt: bool = False) -> GeoPoint:
-    parts = [p.strip() for p in text.split(",")]
-    want = "LAT,LON,ALT" if with_alt else "LAT,LON"
-    if len(parts) not in ((2, 3) if with_alt else (2,)):
-        raise InputError(f"{what} must be {want} in degrees (and metres), got {text!r}")
-    try:
-        values = [float(p) for p in parts]
-    except ValueError:
-        raise InputError(f"{what} must be {want} in degrees (and metres), got {text!r}") from None
-    lat, lon = values[0], values[1]
-    if not (math.isfinite(lat) and -90.0 <= lat <= 90.0 and math.isfinite(lon) and -180.0 <= lon <= 180.0):
-        raise InputError(f"{what} {text!r} is not a latitude in [-90, 90] and a longitude in [-180, 180]")
-    alt = values[2] if len(values) == 3 else 0.0
-    return GeoPoint(lat, lon, alt)
-
-
-def _positive(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}")
-    return value
-
-
 def _link_arguments(p: argparse.ArgumentParser) -> None:
     from pso_mission.vehicle import DEFAULT_CONNECT_URL
 
@@ -55,8 +32,8 @@ def _link_arguments(p: argparse.ArgumentParser) -> None:
         help=f"MAVSDK connection URL of the vehicle (default {DEFAULT_CONNECT_URL}, PX4 SITL and 'pso-mission sim')",
     )
     p.add_argument("--fence", action="store_true", help="upload and verify the mission's geofence too")
-    p.add_argument("--connect-timeout", type=_positive, default=20.0, metavar="S", help="wait this long for a heartbeat (default 20)")
-    p.add_argument("--timeout", type=_positive, default=60.0, metavar="S", help="timeout of one upload or download (default 60)")
+    p.add_argument("--connect-timeout", type=positive_float, default=20.0, metavar="S", help="wait this long for a heartbeat (default 20)")
+    p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S", help="timeout of one upload or download (default 60)")
     p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
     p.add_argument("--mavsdk-log", default="ERROR", metavar="LEVEL", help="MAVSDK's own log level (default ERROR)")
 
@@ -71,13 +48,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here")
     p.add_argument("--user", metavar="LAT,LON", help="ground user position (default: the mission file's metadata)")
     p.add_argument(
-        "--time-scale", type=_positive, default=1.0, metavar="K",
+        "--time-scale", type=positive_float, default=1.0, metavar="K",
         help="vehicle seconds per wall second, for simulators run faster than real time (default 1)",
     )
-    p.add_argument("--flight-timeout", type=_positive, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
-    p.add_argument("--stall-timeout", type=_positive, default=60.0, metavar="S",
+    p.add_argument("--flight-timeout", type=positive_float, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
+    p.add_argument("--stall-timeout", type=positive_float, default=60.0, metavar="S",
                    help="fail if the vehicle makes no progress for this long (wall clock, default 60)")
-    p.add_argument("--tolerance", type=_positive, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
+    p.add_argument("--tolerance", type=positive_float, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
     p.add_argument(
         "--scenario", metavar="NAME|FILE",
         help="scenario whose obstacles decide the logged ray_blocked column (default: the mission's metadata 'scenario', if any)",
@@ -95,13 +72,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--home", metavar="LAT,LON,ALT",
         help=f"home position, altitude AMSL (default {DEFAULT_HOME.lat_deg},{DEFAULT_HOME.lon_deg},{DEFAULT_HOME.alt_m:g})",
     )
-    p.add_argument("--speedup", type=_positive, default=1.0, metavar="K", help="simulated seconds per wall second (default 1)")
+    p.add_argument("--speedup", type=positive_float, default=1.0, metavar="K", help="simulated seconds per wall second (default 1)")
     p.add_argument("--autopilot", choices=[a.value for a in (Autopilot.PX4, Autopilot.ARDUPILOT)], default="px4",
                    help="heartbeat and mission rules of this autopilot (default px4)")
-    p.add_argument("--speed", type=_positive, default=5.0, metavar="M_S", help="cruise speed until DO_CHANGE_SPEED (default 5)")
-    p.add_argument("--climb", type=_positive, default=3.0, metavar="M_S", help="climb rate limit (default 3)")
+    p.add_argument("--speed", type=positive_float, default=5.0, metavar="M_S", help="cruise speed until DO_CHANGE_SPEED (default 5)")
+    p.add_argument("--climb", type=positive_float, default=3.0, metavar="M_S", help="climb rate limit (default 3)")
     p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")
-    p.add_argument("--duration", type=_positive, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
+    p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
     p.set_defaults(func=run_sim)
 
 
@@ -157,7 +134,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
     options = _options(args)
     mission = read_mission_file(args.file)
-    user = _lat_lon(args.user, "--user") if args.user else flightlog.user_from_metadata(mission.metadata)
+    user = parse_lat_lon(args.user, "--user") if args.user else flightlog.user_from_metadata(mission.metadata)
     if user is None:
         raise InputError("no user position: give --user LAT,LON or use a mission file that records it")
     if args.user and mission.metadata.get("user"):
@@ -264,7 +241,7 @@ def run_sim(args: argparse.Namespace) -> int:
     from pso_mission.vehicle import quiet_mavsdk
 
     quiet_mavsdk("ERROR")
-    home = _lat_lon(args.home, "--home", with_alt=True) if args.home else DEFAULT_HOME
+    home = parse_lat_lon(args.home, "--home", with_alt=True) if args.home else DEFAULT_HOME
     config = SimConfig(
         connect_url=args.connect, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
         cruise_speed_m_s=args.speed, climb_speed_m_s=args.climb, reject_seq=args.reject_seq,
