@@ -92,6 +92,9 @@ def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
     cmd = [
         str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
         "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
+        # SERIAL1/2 default to TCP listeners on every interface: switch them off. (The RC
+        # input UDP port of SITL always binds to every interface; nothing is sent to it.)
+        "--serial1", "none", "--serial2", "none",
         "-I", "7",
     ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
