@@ -38,12 +38,17 @@ from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
 from .world import Cylinder, World
 
-__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION"]
+__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
 
 #: Fence zones grow the obstacles by this fraction of the horizontal clearance, so they
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
 #: waypoint inside an exclusion zone invalid).
 FENCE_GROWTH_FRACTION = 0.9
+#: Fence items an autopilot can store. ArduCopter on 16 KB boards and SITL keeps 70
+#: fence points in 560 bytes, each zone costing a few bytes more (a 39-zone city fence
+#: of 475 items was refused with TOO_MANY_MISSION_ITEMS on ArduCopter SITL); PX4's
+#: dataman holds 64 fence points.
+FENCE_MAX_ITEMS = {Autopilot.ARDUPILOT: 60, Autopilot.PX4: 64, Autopilot.GENERIC: 64}
 
 
 class ThenAction(str, enum.Enum):
@@ -76,6 +81,7 @@ class MissionOptions:
     fence: bool = False
     vehicle_type: VehicleType = VehicleType.MULTIROTOR
     acceptance_radius_m: float = 2.0
+    max_fence_items: int | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -83,6 +89,8 @@ class MissionOptions:
         except ValueError:
             valid = ", ".join(a.value for a in Autopilot)
             raise InputError(f"--autopilot {self.autopilot!r} is unknown: use one of {valid}") from None
+        if self.max_fence_items is not None and self.max_fence_items < 1:
+            raise InputError(f"--fence-max-items {self.max_fence_items} must be at least 1")
         if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
             raise InputError(f"speed {self.speed_m_s!r} m/s must be positive")
         if not (math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m >= 0):
@@ -169,7 +177,8 @@ def build_mission(
                     "--then land would land on or within the clearance of an obstacle below the serving point: use --then rtl"
                 )
         add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
-    fence = fence_zones(world, origin, path) if (options.fence and world is not None) else ()
+    budget = options.max_fence_items if options.max_fence_items is not None else FENCE_MAX_ITEMS[options.autopilot]
+    fence = fence_zones(world, origin, path, max_items=budget) if (options.fence and world is not None) else ()
     return Mission(
         items=tuple(items),
         home=home,
@@ -182,38 +191,68 @@ def build_mission(
     )
 
 
-def fence_zones(world: World, origin: GeoPoint, path_enu: np.ndarray | None = None) -> tuple[FenceZone, ...]:
-    """Exclusion zones: each obstacle grown by ``FENCE_GROWTH_FRACTION`` of the clearance.
+def fence_item_count(zone: FenceZone) -> int:
+    """Mission items a zone takes: one per polygon vertex, one per circle."""
+    return 1 if zone.is_circle else len(zone.vertices_deg)
 
-    A 2-D fence would forbid flying over an obstacle, so an obstacle whose zone the
-    path's ground track crosses (the path overflies it) gets no zone. Polygons come
-    first, then circles, the order a ``.plan`` file keeps them in.
+
+def _min_convex_angle_rad(vertices: np.ndarray) -> float:
+    """Smallest interior angle at a convex vertex of a polygon (any orientation)."""
+    v = vertices if Polygon(vertices).exterior.is_ccw else vertices[::-1]
+    prev, nxt = np.roll(v, 1, axis=0) - v, np.roll(v, -1, axis=0) - v
+    cross = prev[:, 0] * nxt[:, 1] - prev[:, 1] * nxt[:, 0]
+    angle = np.arctan2(np.abs(cross), np.einsum("ij,ij->i", prev, nxt))
+    convex = cross < 0  # turning left on a CCW ring
+    return float(angle[convex].min()) if np.any(convex) else math.pi
+
+
+def fence_zones(
+    world: World, origin: GeoPoint, path_enu: np.ndarray | None = None, *, max_items: int | None = None
+) -> tuple[FenceZone, ...]:
+    """Exclusion zones around the obstacles, inside ``FENCE_GROWTH_FRACTION`` of the clearance.
+
+    Circles grow by that fraction; polygons keep their vertex count (a mitre offset,
+    shrunk so that even the sharpest corner's tip stays within that fraction). A 2-D
+    fence would forbid flying over an obstacle, so an obstacle whose zone the path's
+    ground track crosses gets no zone. With ``max_items``, the zones nearest the track
+    are kept until the autopilot's fence storage is full. Polygons come first, then
+    circles, the order a ``.plan`` file keeps them in.
     """
     grow_m = FENCE_GROWTH_FRACTION * world.clearance.horizontal_m
     track = None
     if path_enu is not None:
         xy = np.asarray(path_enu, dtype=float).reshape(-1, 3)[:, :2]
         track = LineString(xy) if len(xy) > 1 else Point(xy[0])
-    zones: list[FenceZone] = []
+    candidates: list[tuple[float, FenceZone]] = []
     for obstacle in world.obstacles:
         if isinstance(obstacle, Cylinder):
             shape = Point(obstacle.center_m).buffer(obstacle.radius_m + grow_m, quad_segs=16)
         else:
-            shape = Polygon(obstacle.vertices_m)
-            if grow_m > 0:
-                # Vertices of shapely's round joins lie on the grown outline: the polygon
-                # is inside the true grown footprint.
-                shape = shape.buffer(grow_m, quad_segs=2)
+            vertices = np.asarray(obstacle.vertices_m, dtype=float)
+            shape = Polygon(vertices)
+            offset_m = grow_m * math.sin(_min_convex_angle_rad(vertices) / 2.0)
+            if offset_m > 0:
+                shape = shape.buffer(offset_m, join_style="mitre", mitre_limit=10.0)
         if track is not None and shape.intersects(track):
             continue
+        distance_m = 0.0 if track is None else float(shape.distance(track))
         if isinstance(obstacle, Cylinder):
             lat, lon, _ = enu_to_geodetic(np.array([[*obstacle.center_m, 0.0]]), origin)[0]
-            zones.append(FenceZone(False, center_deg=(round(float(lat), 7), round(float(lon), 7)), radius_m=obstacle.radius_m + grow_m))
+            zone = FenceZone(False, center_deg=(round(float(lat), 7), round(float(lon), 7)), radius_m=obstacle.radius_m + grow_m)
+        else:
+            ring = np.asarray(shapely.get_coordinates(shape.exterior))[:-1]
+            geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)
+            # 1e-7 degrees (< 1 cm) as the mission items; the zone stays well inside the clearance.
+            zone = FenceZone(False, vertices_deg=tuple((round(float(a), 7), round(float(b), 7)) for a, b, _ in geo))
+        candidates.append((distance_m, zone))
+    zones: list[FenceZone] = []
+    used = 0
+    for _, zone in sorted(candidates, key=lambda c: c[0]):
+        cost = fence_item_count(zone)
+        if max_items is not None and used + cost > max_items:
             continue
-        ring = np.asarray(shapely.get_coordinates(shape.exterior))[:-1]
-        geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)
-        # 1e-7 degrees (< 1 cm) as the mission items; the zone stays well inside the clearance.
-        zones.append(FenceZone(False, vertices_deg=tuple((round(float(a), 7), round(float(b), 7)) for a, b, _ in geo)))
+        zones.append(zone)
+        used += cost
     return tuple(sorted(zones, key=lambda zone: zone.is_circle))
 
 

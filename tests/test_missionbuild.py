@@ -136,3 +136,30 @@ def test_waypoints_carry_an_explicit_acceptance_radius_below_the_clearance():
     assert radii == {2.0} and 2.0 < WORLD.clearance.horizontal_m
     with pytest.raises(InputError, match="acceptance radius"):
         MissionOptions(acceptance_radius_m=-1)
+
+
+def test_fence_fits_the_autopilot_storage_keeping_the_zones_nearest_the_track():
+    from pso_mission.missionbuild import FENCE_MAX_ITEMS, fence_item_count
+    from pso_mission.world import Cylinder, World
+
+    # 40 masts in a row east of a path going north: 40 circles do not fit in 10 items.
+    masts = [Cylinder((30.0 + 25.0 * k, 50.0), 5.0, 100.0) for k in range(40)]
+    world = World.of(masts, WORLD.clearance)
+    path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [0.0, 300.0, 30.0]])
+    unlimited = build_mission(path, ORIGIN, MissionOptions(fence=True, max_fence_items=1000), world=world).fence
+    assert len(unlimited) == 40
+    zones = build_mission(path, ORIGIN, MissionOptions(fence=True, max_fence_items=10), world=world).fence
+    assert sum(fence_item_count(z) for z in zones) == 10
+    track = LineString(path[:, :2])
+    east = sorted(geodetic_to_enu(np.array([[*z.center_deg, ORIGIN.alt_m]]), ORIGIN)[0, 0] for z in zones)
+    # the ten nearest masts (x = 30 .. 255 m), judged by shapely distance to the track
+    nearest = sorted(m.center_m[0] for m in sorted(masts, key=lambda m: Point(m.center_m).distance(track))[:10])
+    assert np.allclose(east, nearest, atol=0.01)
+    default = build_mission(path, ORIGIN, MissionOptions(fence=True, autopilot="ardupilot"), world=world).fence
+    assert sum(fence_item_count(z) for z in default) <= FENCE_MAX_ITEMS[Autopilot.ARDUPILOT]
+
+
+def test_rectangular_zone_keeps_four_vertices():
+    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True), world=WORLD)
+    polygons = [z for z in mission.fence if not z.is_circle]
+    assert polygons and all(len(z.vertices_deg) == 4 for z in polygons)

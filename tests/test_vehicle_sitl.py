@@ -104,6 +104,50 @@ def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
         stop(proc)
 
 
+def _ardupilot(tmp_path, home: GeoPoint):
+    """Start ArduCopter SITL at ``home`` sending to a fresh loopback port; (process, ground URL)."""
+    binary = Path(ARDUPILOT_BIN).resolve()
+    defaults = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
+    if not defaults:
+        candidate = binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+        defaults = str(candidate) if candidate.exists() else None
+    if not defaults:
+        pytest.skip("no copter.parm found: set PSO_MISSION_ARDUPILOT_DEFAULTS")
+    port = free_udp_port()
+    cmd = [
+        str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
+        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
+        "--serial1", "none", "--serial2", "none", "-I", "6",
+    ]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return proc, f"udpin://127.0.0.1:{port}"
+
+
+@pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
+def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
+    """plan (home from the vehicle, buildings, fence) -> .waypoints -> upload -> fly -> log."""
+    home = GeoPoint(47.397742, 8.545594, 488.0)
+    city = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
+    mission_file = tmp_path / "city.waypoints"
+    log = tmp_path / "flight.csv"
+    proc, url = _ardupilot(tmp_path, home)
+    try:
+        code = main(["plan", "--connect", url, "--user", "47.4008448,8.5499654", "--obstacles", str(city),
+                     "--autopilot", "ardupilot", "--fence", "--out", str(mission_file)])
+        assert code == 0, capsys.readouterr().err
+        code = main(["fly", str(mission_file), "--connect", url, "--fence", "--log", str(log),
+                     "--time-scale", str(SPEEDUP), "--retries", "15", "--timeout", "30", "--flight-timeout", "400",
+                     "--tolerance", "3"])
+        out = capsys.readouterr()
+        assert code == 0, out.out + out.err
+    finally:
+        stop(proc)
+    with open(log, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 20
+    assert rows[-1]["requirement_met"] in ("1", "True", "true")
+
+
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
 def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
     build = Path(PX4_DIR).resolve()

@@ -82,6 +82,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--then", choices=["rtl", "land"], help="after the hold: return to launch or land (needs --hold-s)")
     m.add_argument("--spline", action="store_true", help="NAV_SPLINE_WAYPOINT instead of NAV_WAYPOINT (ArduPilot only)")
     m.add_argument("--fence", action="store_true", help="add geofence exclusion zones around the obstacles")
+    m.add_argument("--fence-max-items", type=int, metavar="N",
+                   help="fence storage of the vehicle: keep the zones nearest the path within N items "
+                        "(default 60 on ArduPilot, 64 on PX4)")
     m.add_argument("--tolerance", type=positive_float, metavar="M", help=f"largest waypoint deviation from the spline (default {DEFAULT_TOLERANCE_M:g} m)")
     m.add_argument("--takeoff-alt", type=positive_float, metavar="M", help=f"vertical take-off height (default {DEFAULT_TAKEOFF_ALT_M:g} m)")
     p.set_defaults(func=run)
@@ -121,7 +124,7 @@ def _requirement(args: argparse.Namespace) -> Requirement | None:
 
 _REAL_ONLY = ("user", "obstacles", "altitude", "clearance", "speed", "climb_limit", "channel", "min_plos",
               "min_rate_fraction", "min_rate_mbps")
-_MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "tolerance")
+_MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "fence_max_items", "tolerance")
 
 
 def _check_combination(args: argparse.Namespace) -> None:
@@ -231,7 +234,8 @@ def run(args: argparse.Namespace) -> int:
     mission_options = None
     if args.out:
         mission_options = MissionOptions(
-            autopilot=_autopilot(args), hold_s=args.hold_s, then=args.then, spline=args.spline, fence=args.fence
+            autopilot=_autopilot(args), hold_s=args.hold_s, then=args.then, spline=args.spline, fence=args.fence,
+            max_fence_items=args.fence_max_items,
         )
     if args.scenario:
         scenario = load_scenario(args.scenario)
