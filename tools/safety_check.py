@@ -27,19 +27,17 @@ from pso_mission import channel as ch  # noqa: E402
 from pso_mission.endpoint import Requirement  # noqa: E402
 from pso_mission.errors import InfeasibleError, InputError  # noqa: E402
 from pso_mission.planners import PlanProblem, plan, planner_names  # noqa: E402
-from pso_mission.world import Clearance  # noqa: E402
+from pso_mission.world import Clearance, World  # noqa: E402
 
 
 def random_problem(rng: np.random.Generator, clearance_m: float, n_obstacles: int) -> PlanProblem:
     from pso_mission.citygen import random_city
 
-    area = ((0.0, 2000.0), (0.0, 2000.0))
-    world = random_city(rng, n_obstacles, area_m=area).with_clearance(Clearance(clearance_m, clearance_m))
-    while True:
-        start = np.array([*rng.uniform(0, 2000, 2), float(rng.choice([0.0, 120.0]))])
-        user = np.array([*rng.uniform(0, 2000, 2), 0.0])
-        if not world.points_blocked(start)[0] and not world.points_blocked(user)[0]:
-            break
+    start = np.array([*rng.uniform(0, 2000, 2), float(rng.choice([0.0, 120.0]))])
+    user = np.array([*rng.uniform(0, 2000, 2), 0.0])
+    keep = [(start[0], start[1], clearance_m + 5.0), (user[0], user[1], 5.0)]
+    city = random_city(rng, n_obstacles, 2000.0, keep_clear_m=keep)
+    world = World(city.obstacles, Clearance(clearance_m, clearance_m), ((0.0, 2000.0), (0.0, 2000.0)))
     return PlanProblem(
         world=world,
         start_enu=tuple(start),
