@@ -19,6 +19,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from .errors import InputError
+from .spatial import GridIndex
 
 __all__ = [
     "Cylinder",
@@ -317,23 +318,46 @@ class World:
         a = np.asarray(start_enu, dtype=float).reshape(-1, 3)
         b = np.asarray(end_enu, dtype=float).reshape(-1, 3)
         blocked = np.zeros(len(a), dtype=bool)
+        for si, t0, t1, top in self._segment_intervals(a, b):
+            hit = _interval_below_top(t0, t1, a[si, 2], b[si, 2], top)
+            blocked[si[hit]] = True
+        return blocked
+
+    def segments_penetration_m(self, start_enu: np.ndarray, end_enu: np.ndarray) -> np.ndarray:
+        """Length of each segment that lies inside grown obstacles, summed over obstacles.
+
+        start_enu, end_enu: (n, 3). Returns (n,) metres; 0 exactly where
+        :meth:`segments_blocked` is False (up to rounding). Planners use it as a
+        graded collision penalty.
+        """
+        a = np.asarray(start_enu, dtype=float).reshape(-1, 3)
+        b = np.asarray(end_enu, dtype=float).reshape(-1, 3)
+        inside = np.zeros(len(a))
+        for si, t0, t1, top in self._segment_intervals(a, b):
+            np.add.at(inside, si, _fraction_below_top(t0, t1, a[si, 2], b[si, 2], top))
+        return inside * np.linalg.norm(b - a, axis=1)
+
+    def _segment_intervals(self, a: np.ndarray, b: np.ndarray):
+        """(segment index (m,), t0 (m,), t1 (m,), top (m,)) per obstacle kind: open
+        parameter intervals where segment ``a + t (b - a)`` is inside a grown footprint."""
         if len(a) == 0 or not self.obstacles:
-            return blocked
+            return
         seg_box = np.concatenate([np.minimum(a[:, :2], b[:, :2]), np.maximum(a[:, :2], b[:, :2])], axis=1)
         seg_zmin = np.minimum(a[:, 2], b[:, 2])
 
         centres, radii, tops, _ = self._cylinders
         if len(centres):
             box = np.concatenate([centres - radii[:, None], centres + radii[:, None]], axis=1)
-            si, oi = _candidate_pairs(seg_box, seg_zmin, box, tops)
+            si, oi = _candidate_pairs(seg_box, seg_zmin, box, tops, self._index("cyl_index", box), a, b)
             if len(si):
                 t0, t1 = _disc_interval(a[si, :2], b[si, :2] - a[si, :2], centres[oi], radii[oi])
-                hit = _interval_below_top(t0, t1, a[si, 2], b[si, 2], tops[oi])
-                blocked[si[hit]] = True
+                yield si, t0, t1, tops[oi]
 
         pieces = self._pieces
         if len(pieces.top_m):
-            si, pi = _candidate_pairs(seg_box, seg_zmin, pieces.bbox, pieces.top_m)
+            si, pi = _candidate_pairs(
+                seg_box, seg_zmin, pieces.bbox, pieces.top_m, self._index("piece_index", pieces.bbox), a, b
+            )
             if len(si):
                 t0, t1 = _piece_interval(
                     a[si, :2],
@@ -342,9 +366,15 @@ class World:
                     pieces.internal[pi],
                     self.clearance.horizontal_m,
                 )
-                hit = _interval_below_top(t0, t1, a[si, 2], b[si, 2], pieces.top_m[pi])
-                blocked[si[hit]] = True
-        return blocked
+                yield si, t0, t1, pieces.top_m[pi]
+
+    def _index(self, key: str, boxes: np.ndarray) -> GridIndex | None:
+        """A grid index over ``boxes`` once there are enough of them to pay off."""
+        if len(boxes) < INDEX_MIN_OBJECTS:
+            return None
+        if key not in self._cache:
+            self._cache[key] = GridIndex.build(boxes)
+        return self._cache[key]
 
     def path_blocked(self, path_enu: np.ndarray) -> bool:
         """Whether any segment of a polyline ``(k, 3)`` is blocked."""
@@ -363,8 +393,22 @@ class World:
         return hits
 
 
-def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top):
-    """Segment/object index pairs whose bounding boxes overlap and whose z may clash."""
+def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=None):
+    """Segment/object index pairs whose bounding boxes overlap and whose z may clash.
+
+    With a :class:`GridIndex` (and the segments' ends ``a``, ``b`` (n, 3)) only the
+    objects near each segment are tested; without, every pair is.
+    """
+    if index is not None and len(seg_box) * len(obj_box) > INDEX_MIN_PAIRS:
+        si, oi = index.query_segments(a[:, :2], b[:, :2])
+        keep = (
+            (seg_box[si, 0] <= obj_box[oi, 2])
+            & (seg_box[si, 2] >= obj_box[oi, 0])
+            & (seg_box[si, 1] <= obj_box[oi, 3])
+            & (seg_box[si, 3] >= obj_box[oi, 1])
+            & (seg_zmin[si] < obj_top[oi])
+        )
+        return si[keep], oi[keep]
     overlap = (
         (seg_box[:, None, 0] <= obj_box[None, :, 2])
         & (seg_box[:, None, 2] >= obj_box[None, :, 0])
@@ -375,6 +419,11 @@ def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top):
     return np.nonzero(overlap)
 
 
+# Below these sizes the all-pairs bounding-box test is cheaper than the grid index.
+INDEX_MIN_OBJECTS = 48
+INDEX_MIN_PAIRS = 200_000
+
+
 def _interval_below_top(t0, t1, za, zb, top):
     """Whether the open interval (t0, t1) ∩ [0, 1] is non-empty with z < top somewhere on it."""
     nonempty = (t0 < t1) & (t0 < 1.0) & (t1 > 0.0)
@@ -383,6 +432,20 @@ def _interval_below_top(t0, t1, za, zb, top):
     z_lo = za + (zb - za) * lo
     z_hi = za + (zb - za) * hi
     return nonempty & (np.minimum(z_lo, z_hi) < top)
+
+
+def _fraction_below_top(t0, t1, za, zb, top):
+    """Length of {t in (t0, t1) and [0, 1] : z(t) < top}, z linear from za to zb."""
+    lo = np.clip(t0, 0.0, 1.0)
+    hi = np.clip(t1, 0.0, 1.0)
+    dz = zb - za
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross = (top - za) / dz
+    rising, falling = dz > 0, dz < 0
+    hi = np.where(rising, np.minimum(hi, cross), hi)
+    lo = np.where(falling, np.maximum(lo, cross), lo)
+    flat_above = (dz == 0) & (za >= top)
+    return np.where(flat_above, 0.0, np.maximum(hi - lo, 0.0))
 
 
 def _disc_interval(a, d, centre, radius):

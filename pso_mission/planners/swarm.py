@@ -1,0 +1,598 @@
+"""The default planner: a whole-path particle swarm, then a deterministic refinement.
+
+Method. Each particle encodes a whole path, ``n_waypoints`` interior waypoints
+(x, y, and z unless the problem is flat) plus the endpoint inside the serving region
+(angle and radius fraction around B, and its altitude when ``altitude_limits_m`` is a
+range). The cost of the whole swarm is evaluated at once with numpy: the energy of
+SPEC §4 (:func:`pso_mission.energy.batch_energy_j`) plus penalties for the length
+flown inside obstacles (``World.segments_penetration_m``, exact), for climbing steeper
+than ``climb_limit_deg`` and for leaving the area, plus a constant that makes every
+infeasible path lose against every feasible one. The swarm is split into
+``n_swarms`` independent sub-swarms (global best per sub-swarm, inertia 0.9 -> 0.4,
+c1 = c2 = 1.5, as in Shi & Eberhart 1998), so that several routes around the
+obstacles survive to the refinement.
+
+Refinement (deterministic, after the swarm, for the best feasible path of each
+sub-swarm): (1) shortcut: jump to the farthest waypoint in free line of sight, and end
+early wherever a straight leg reaches a free point of the serving disc; (2) subdivide
+every segment and pull the path taut by a pattern search that moves each waypoint (and
+the endpoint, inside the disc) to the position of lowest local energy among a ring of
+candidate steps, accepting only positions whose two segments are free and within the
+climb limit, halving a waypoint's step when none improves; (3) repeat with finer
+tolerances. Every accepted path is feasible by the same exact test the final check
+uses, so the result touches obstacles at most (never enters them).
+
+Options (``options`` mapping):
+
+================  =======  ==========================================================
+option            default  meaning
+================  =======  ==========================================================
+n_particles       48       particles in total (split evenly over the sub-swarms)
+n_swarms          4        independent sub-swarms (routes kept for the refinement)
+n_iterations      60       swarm iterations (fewer if ``time_budget_s`` runs out)
+n_waypoints       6        interior waypoints per particle
+time_budget_s     None     wall-time budget for the whole plan (None: problem's
+                           ``time_limit_s`` or unlimited); the swarm gets 60 %
+refine_tol_m      0.002    final pattern-search step, metres
+refine_rounds     3        subdivide-and-pull rounds
+grid_seed         True     also refine a coarse 200 x 200 grid route (exactly feasible)
+================  =======  ==========================================================
+
+Same seed and no binding time budget -> bit-identical path. When a time budget binds,
+the number of iterations depends on the machine's speed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..energy import batch_energy_j
+from ..errors import InfeasibleError, InputError, PlanningTimeout
+from .base import PlanProblem, PlanResult, register
+
+__all__ = ["swarm_planner", "DEFAULTS"]
+
+DEFAULTS: dict[str, Any] = {
+    "n_particles": 48,
+    "n_swarms": 4,
+    "n_iterations": 60,
+    "n_waypoints": 6,
+    "time_budget_s": None,
+    "refine_tol_m": 0.002,
+    "refine_rounds": 3,
+    "grid_seed": True,
+}
+
+_INFEASIBLE_COST = 1e9  # added to every infeasible path's cost: it always loses
+_PENALTY_PER_M = 10.0  # energy units per metre of violation, on top of the constant
+
+
+def _options(options: Mapping[str, Any]) -> dict[str, Any]:
+    unknown = set(options) - set(DEFAULTS)
+    if unknown:
+        raise InputError(f"unknown swarm-planner option(s) {sorted(unknown)}: valid are {sorted(DEFAULTS)}")
+    merged = dict(DEFAULTS)
+    merged.update(options)
+    for key in ("n_particles", "n_swarms", "n_iterations", "n_waypoints", "refine_rounds"):
+        if not (isinstance(merged[key], (int, np.integer)) and merged[key] >= (0 if key == "n_iterations" else 1)):
+            raise InputError(f"swarm option {key}={merged[key]!r} must be a positive integer")
+    if merged["n_particles"] < merged["n_swarms"]:
+        raise InputError("swarm option n_particles must be at least n_swarms")
+    return merged
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """Everything the cost and the refinement need, precomputed once."""
+
+    problem: PlanProblem
+    start: np.ndarray  # (3,)
+    b_xy: np.ndarray  # (2,)
+    end_alt_m: tuple[float, float]
+    alt_grid_m: np.ndarray  # (g,) endpoint altitudes with known disc radii
+    radius_grid_m: np.ndarray  # (g,) disc radius per altitude, -1 where empty
+    z_range_m: tuple[float, float]  # waypoint altitude bounds
+    area: tuple[float, float, float, float]  # xmin, xmax, ymin, ymax
+    tan_climb: float  # inf without a climb limit
+    flat: bool  # fixed altitude equal to the start's: plan in 2D
+
+    @staticmethod
+    def of(problem: PlanProblem) -> "_Setup":
+        start = problem.start
+        lo, hi = problem.altitude_range_m
+        grid = np.array([lo]) if hi <= lo else np.linspace(lo, hi, 33)
+        radius = np.array([problem.region.radius_at(float(z)) for z in grid])
+        if problem.world.area_m is None:
+            span = 4 * max(1.0, float(np.hypot(*(start[:2] - problem.user[:2]))))
+            area = (start[0] - span, start[0] + span, start[1] - span, start[1] + span)
+        else:
+            (x0, x1), (y0, y1) = problem.world.area_m
+            area = (x0, x1, y0, y1)
+        tan_climb = math.inf if problem.climb_limit_deg >= 90 else math.tan(math.radians(problem.climb_limit_deg))
+        flat = hi <= lo and abs(start[2] - lo) < 1e-9
+        return _Setup(
+            problem, start, problem.user[:2].copy(), (lo, hi), grid, radius,
+            (min(start[2], lo), max(start[2], hi)), area, tan_climb, flat,
+        )
+
+    def radius_m(self, alt_m: np.ndarray) -> np.ndarray:
+        """Disc radius at each endpoint altitude ``(n,) -> (n,)``, shrunk by 1e-9 relative."""
+        if len(self.alt_grid_m) == 1:
+            return np.full(np.shape(alt_m), self.radius_grid_m[0] * (1 - 1e-9))
+        return np.interp(alt_m, self.alt_grid_m, self.radius_grid_m) * (1 - 1e-9)
+
+    def project_endpoint(self, points: np.ndarray) -> np.ndarray:
+        """Nearest points of the serving region (disc per altitude) ``(..., 3) -> (..., 3)``."""
+        z = np.clip(points[..., 2], *self.end_alt_m)
+        radius = np.maximum(self.radius_m(z), 0.0)
+        offset = points[..., :2] - self.b_xy
+        dist = np.hypot(offset[..., 0], offset[..., 1])
+        scale = np.where(dist > radius, radius / np.maximum(dist, 1e-12), 1.0)
+        xy = self.b_xy + offset * scale[..., None]
+        return np.concatenate([xy, z[..., None]], axis=-1)
+
+    def clip(self, points: np.ndarray) -> np.ndarray:
+        """Points clipped into the area and the waypoint altitude range ``(..., 3)``."""
+        x0, x1, y0, y1 = self.area
+        lo = np.array([x0, y0, self.z_range_m[0]])
+        hi = np.array([x1, y1, self.z_range_m[1]])
+        return np.clip(points, lo, hi)
+
+    def climb_excess_m(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """How much each segment's climb exceeds the limit, metres ``(..., 3) -> (...)``."""
+        if math.isinf(self.tan_climb):
+            return np.zeros(a.shape[:-1])
+        d = b - a
+        return np.maximum(np.abs(d[..., 2]) - self.tan_climb * np.hypot(d[..., 0], d[..., 1]), 0.0)
+
+    def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Whether segments ``(n, 3) -> (n, 3)`` are free and within the climb limit."""
+        ok = self.climb_excess_m(a, b) <= 0.0
+        if np.any(ok):
+            idx = np.nonzero(ok)[0]
+            ok[idx] = ~self.problem.world.segments_blocked(a[idx], b[idx])
+        return ok
+
+    def energy_j(self, paths: np.ndarray) -> np.ndarray:
+        return batch_energy_j(paths, self.problem.energy)
+
+
+# -- the swarm -----------------------------------------------------------------------
+
+
+def _dims(setup: _Setup, n_waypoints: int) -> tuple[int, int]:
+    """(coordinates per waypoint, endpoint parameters)."""
+    per_wp = 2 if setup.flat else 3
+    end = 3 if setup.end_alt_m[1] > setup.end_alt_m[0] else 2
+    return per_wp, end
+
+
+def _bounds(setup: _Setup, n_waypoints: int) -> tuple[np.ndarray, np.ndarray]:
+    per_wp, n_end = _dims(setup, n_waypoints)
+    x0, x1, y0, y1 = setup.area
+    wp_lo = [x0, y0, setup.z_range_m[0]][:per_wp]
+    wp_hi = [x1, y1, setup.z_range_m[1]][:per_wp]
+    end_lo = [-math.pi, 0.0, setup.end_alt_m[0]][:n_end]
+    end_hi = [math.pi, 1.0, setup.end_alt_m[1]][:n_end]
+    return np.array(wp_lo * n_waypoints + end_lo), np.array(wp_hi * n_waypoints + end_hi)
+
+
+def _decode(setup: _Setup, x: np.ndarray, n_waypoints: int) -> np.ndarray:
+    """Particles ``(n, d)`` to paths ``(n, n_waypoints + 2, 3)``: start, waypoints, endpoint."""
+    per_wp, n_end = _dims(setup, n_waypoints)
+    n = len(x)
+    wp = x[:, : per_wp * n_waypoints].reshape(n, n_waypoints, per_wp)
+    if setup.flat:
+        wp = np.concatenate([wp, np.full((n, n_waypoints, 1), setup.start[2])], axis=2)
+    end = x[:, per_wp * n_waypoints :]
+    z_end = end[:, 2] if n_end == 3 else np.full(n, setup.end_alt_m[0])
+    radius = np.maximum(setup.radius_m(z_end), 0.0) * end[:, 1]
+    end_pt = np.column_stack([setup.b_xy[0] + radius * np.cos(end[:, 0]), setup.b_xy[1] + radius * np.sin(end[:, 0]), z_end])
+    start = np.broadcast_to(setup.start, (n, 1, 3))
+    return np.concatenate([start, wp, end_pt[:, None, :]], axis=1)
+
+
+def _violation_m(setup: _Setup, paths: np.ndarray) -> np.ndarray:
+    """Total violation per path, metres: inside obstacles, over the climb limit, off the area."""
+    n, k, _ = paths.shape
+    a = paths[:, :-1].reshape(-1, 3)
+    b = paths[:, 1:].reshape(-1, 3)
+    inside = setup.problem.world.segments_penetration_m(a, b).reshape(n, k - 1).sum(axis=1)
+    climb = setup.climb_excess_m(paths[:, :-1], paths[:, 1:]).sum(axis=1)
+    x0, x1, y0, y1 = setup.area
+    off = (
+        np.maximum(x0 - paths[..., 0], 0) + np.maximum(paths[..., 0] - x1, 0)
+        + np.maximum(y0 - paths[..., 1], 0) + np.maximum(paths[..., 1] - y1, 0)
+    ).sum(axis=1)
+    empty = np.where(setup.radius_m(paths[:, -1, 2]) < 0, 1000.0, 0.0)
+    # A segment grazing an obstacle for less than a micrometre still counts.
+    blocked = setup.problem.world.segments_blocked(a, b).reshape(n, k - 1).any(axis=1)
+    return inside + climb + off + empty + np.where(blocked, 1e-3, 0.0)
+
+
+def _cost(setup: _Setup, paths: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(cost (n,), feasible (n,)) for paths ``(n, k, 3)``."""
+    violation = _violation_m(setup, paths)
+    feasible = violation <= 0.0
+    energy = setup.energy_j(paths)
+    return np.where(feasible, energy, energy + _INFEASIBLE_COST + _PENALTY_PER_M * violation), feasible
+
+
+def _initial_swarm(setup: _Setup, rng: np.random.Generator, n: int, n_waypoints: int) -> np.ndarray:
+    """Diverse whole paths: start -> random via point -> endpoint, waypoints spread by length."""
+    lo, hi = _bounds(setup, n_waypoints)
+    per_wp, n_end = _dims(setup, n_waypoints)
+    toward = math.atan2(setup.start[1] - setup.b_xy[1], setup.start[0] - setup.b_xy[0])
+    angle = np.where(rng.uniform(size=n) < 0.5, toward + rng.normal(0.0, 0.4, n), rng.uniform(-math.pi, math.pi, n))
+    angle = (angle + math.pi) % (2 * math.pi) - math.pi
+    end = np.column_stack([angle, np.ones(n), rng.uniform(*setup.end_alt_m, n)])[:, :n_end]
+    z_end = end[:, 2] if n_end == 3 else np.full(n, setup.end_alt_m[0])
+    radius = np.maximum(setup.radius_m(z_end), 0.0)
+    end_pt = np.column_stack([setup.b_xy + radius[:, None] * np.column_stack([np.cos(angle), np.sin(angle)]), z_end])
+    x0, x1, y0, y1 = setup.area
+    via = np.column_stack([rng.uniform(x0, x1, n), rng.uniform(y0, y1, n), rng.uniform(*setup.z_range_m, n)])
+    # Half the particles bend only a little around the straight line.
+    mid = 0.5 * (setup.start + end_pt)
+    near = rng.uniform(size=n) < 0.5
+    spread = np.hypot(*(end_pt[:, :2] - setup.start[:2]).T)[:, None] * 0.25
+    via[near, :2] = mid[near, :2] + rng.normal(0.0, 1.0, (int(near.sum()), 2)) * spread[near]
+    via[0] = mid[0]
+    legs = np.stack([np.broadcast_to(setup.start, (n, 3)), via, end_pt], axis=1)
+    seg = np.linalg.norm(np.diff(legs, axis=1), axis=2)
+    total = np.maximum(seg.sum(axis=1), 1e-9)
+    s = np.linspace(0.0, 1.0, n_waypoints + 2)[1:-1][None, :] * total[:, None]
+    first = s <= seg[:, :1]
+    t1 = np.clip(s / np.maximum(seg[:, :1], 1e-9), 0, 1)
+    t2 = np.clip((s - seg[:, :1]) / np.maximum(seg[:, 1:2], 1e-9), 0, 1)
+    p1 = legs[:, :1] + t1[..., None] * (legs[:, 1:2] - legs[:, :1])
+    p2 = legs[:, 1:2] + t2[..., None] * (legs[:, 2:3] - legs[:, 1:2])
+    wp = np.where(first[..., None], p1, p2)
+    # A straight climb from the start's altitude to the endpoint's, in 3D problems.
+    if not setup.flat:
+        ramp = setup.start[2] + (s / total[:, None]) * (z_end[:, None] - setup.start[2])
+        wp[..., 2] = np.where(rng.uniform(size=(n, 1)) < 0.7, ramp, wp[..., 2])
+    x = np.concatenate([wp[..., :per_wp].reshape(n, -1), end], axis=1)
+    return np.clip(x, lo, hi)
+
+
+@dataclass(frozen=True)
+class _SwarmOutcome:
+    paths: np.ndarray  # (n_swarms, k, 3) best path per sub-swarm
+    feasible: np.ndarray  # (n_swarms,)
+    nit: int
+    nfev: int
+
+
+def _run_swarm(setup: _Setup, rng: np.random.Generator, opt: Mapping[str, Any], deadline: float) -> _SwarmOutcome:
+    n_swarms = int(opt["n_swarms"])
+    m = int(opt["n_particles"]) // n_swarms
+    n = m * n_swarms
+    k = int(opt["n_waypoints"])
+    lo, hi = _bounds(setup, k)
+    v_max = 0.2 * (hi - lo)
+    x = _initial_swarm(setup, rng, n, k)
+    v = rng.uniform(-1.0, 1.0, x.shape) * v_max * 0.1
+    cost, feasible = _cost(setup, _decode(setup, x, k))
+    nfev = n
+    pbest, pbest_cost = x.copy(), cost.copy()
+    n_iter = int(opt["n_iterations"])
+    nit = 0
+    angle_dim = _dims(setup, k)[0] * k
+    for it in range(n_iter):
+        if time.perf_counter() > deadline:
+            break
+        nit += 1
+        w = 0.9 - 0.5 * it / max(n_iter - 1, 1)
+        grouped = pbest_cost.reshape(n_swarms, m)
+        g_idx = np.argmin(grouped, axis=1) + np.arange(n_swarms) * m
+        gbest = np.repeat(pbest[g_idx], m, axis=0)
+        r1 = rng.uniform(size=x.shape)
+        r2 = rng.uniform(size=x.shape)
+        to_p, to_g = pbest - x, gbest - x
+        # The endpoint angle wraps around: steer the short way round.
+        for arr in (to_p, to_g):
+            arr[:, angle_dim] = (arr[:, angle_dim] + math.pi) % (2 * math.pi) - math.pi
+        v = np.clip(w * v + 1.5 * r1 * to_p + 1.5 * r2 * to_g, -v_max, v_max)
+        x = x + v
+        x[:, angle_dim] = (x[:, angle_dim] + math.pi) % (2 * math.pi) - math.pi
+        x = np.clip(x, lo, hi)
+        cost, feasible = _cost(setup, _decode(setup, x, k))
+        nfev += n
+        better = cost < pbest_cost
+        pbest[better], pbest_cost[better] = x[better], cost[better]
+    grouped = pbest_cost.reshape(n_swarms, m)
+    g_idx = np.argmin(grouped, axis=1) + np.arange(n_swarms) * m
+    paths = _decode(setup, pbest[g_idx], k)
+    return _SwarmOutcome(paths, pbest_cost[g_idx] < _INFEASIBLE_COST, nit, nfev)
+
+
+# -- a coarse grid route, one more candidate for the refinement -----------------------
+
+
+def _grid_route(setup: _Setup, cells: int = 200) -> np.ndarray | None:
+    """A feasible route on a ``cells`` x ``cells`` 8-connected grid, or None.
+
+    A cell is free when its centre is clear of every obstacle grown by the cell's half
+    diagonal, so the whole cell is free and so is every move between neighbouring free
+    cells: the route is feasible exactly, not just at its vertices. In 3D the route
+    avoids every obstacle that blocks the lowest altitude flown and climbs on a straight
+    ramp; it is dropped when the ramp breaks the climb limit.
+    """
+    problem = setup.problem
+    world = problem.world
+    x0, x1, y0, y1 = setup.area
+    h = max(x1 - x0, y1 - y0) / cells
+    nx, ny = int(math.ceil((x1 - x0) / h)), int(math.ceil((y1 - y0) / h))
+    gx = x0 + h * (np.arange(nx) + 0.5)
+    gy = y0 + h * (np.arange(ny) + 0.5)
+    cx, cy = np.meshgrid(gx, gy, indexing="ij")
+    z_low = setup.z_range_m[0]
+    grown = world.with_clearance(type(world.clearance)(world.clearance.horizontal_m + h * 0.7072, world.clearance.vertical_m))
+    centres = np.column_stack([cx.ravel(), cy.ravel(), np.full(cx.size, z_low)])
+    free = ~grown.points_blocked(centres)
+    offset = np.hypot(cx.ravel() - setup.b_xy[0], cy.ravel() - setup.b_xy[1])
+    z_end = setup.end_alt_m[0]
+    goal = free & (offset <= max(setup.radius_m(np.array(z_end)).item(), 0.0) - h)
+    if not np.any(goal):
+        return None
+    index = np.arange(nx * ny).reshape(nx, ny)
+    rows, cols, weights = [], [], []
+    for dx, dy in ((1, 0), (0, 1), (1, 1), (1, -1)):
+        j_lo, j_hi = (0, ny - dy) if dy >= 0 else (-dy, ny)
+        a = index[: nx - dx, j_lo:j_hi].ravel()
+        b = index[dx:, j_lo + dy : j_hi + dy].ravel()
+        ok = free[a] & free[b]
+        length = h * math.hypot(dx, dy)
+        rows += [a[ok], b[ok]]
+        cols += [b[ok], a[ok]]
+        weights += [np.full(int(ok.sum()), length)] * 2
+    start = setup.start
+    # Link the start to the free cells around it by exact straight legs.
+    si, sj = int((start[0] - x0) // h), int((start[1] - y0) // h)
+    near = [(i, j) for i in range(si - 2, si + 3) for j in range(sj - 2, sj + 3) if 0 <= i < nx and 0 <= j < ny]
+    near_idx = np.array([index[i, j] for i, j in near])
+    near_idx = near_idx[free[near_idx]]
+    if len(near_idx) == 0:
+        return None
+    leg_ok = setup.segments_ok(np.repeat(start[None], len(near_idx), axis=0), centres[near_idx] * [1, 1, 0] + [0, 0, start[2]])
+    near_idx = near_idx[leg_ok]
+    if len(near_idx) == 0:
+        return None
+    s_node = nx * ny
+    rows.append(np.full(len(near_idx), s_node))
+    cols.append(near_idx)
+    weights.append(np.hypot(*(centres[near_idx, :2] - start[:2]).T))
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    graph = csr_matrix((np.concatenate(weights), (np.concatenate(rows), np.concatenate(cols))), shape=(s_node + 1,) * 2)
+    dist, pred = dijkstra(graph, directed=True, indices=s_node, return_predecessors=True)
+    goal_dist = np.where(goal, dist[:-1], np.inf)
+    end = int(np.argmin(goal_dist))
+    if not np.isfinite(goal_dist[end]):
+        return None
+    chain = [end]
+    while chain[-1] != s_node:
+        chain.append(int(pred[chain[-1]]))
+    xy = np.vstack([start[:2], centres[chain[-2::-1], :2]])
+    seg = np.hypot(*np.diff(xy, axis=0).T)
+    frac = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-9)
+    z = start[2] + frac * (z_end - start[2])
+    route = np.column_stack([xy, z])
+    return route if _feasible(setup, route) else None
+
+
+# -- the refinement ------------------------------------------------------------------
+
+
+def _unit_directions(flat: bool) -> np.ndarray:
+    """Fixed candidate step directions: 24 in the plane, or 24 + 2 x 12 + 2 in 3D."""
+    ring = np.linspace(0.0, 2 * math.pi, 24, endpoint=False)
+    dirs = [np.column_stack([np.cos(ring), np.sin(ring), np.zeros(24)])]
+    if not flat:
+        tilt = np.linspace(0.0, 2 * math.pi, 12, endpoint=False)
+        for elev in (-0.6, 0.6):
+            dirs.append(np.column_stack([np.cos(tilt) * math.cos(elev), np.sin(tilt) * math.cos(elev), np.full(12, math.sin(elev))]))
+        dirs.append(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]))
+    return np.concatenate(dirs)
+
+
+def _padded(path: np.ndarray) -> np.ndarray:
+    """The path with its first and last points doubled twice: every point has a 5-window."""
+    return np.concatenate([path[:1], path[:1], path, path[-1:], path[-1:]])
+
+
+def _pull(setup: _Setup, path: np.ndarray, tol_m: float, deadline: float, max_sweeps: int = 400) -> tuple[np.ndarray, int]:
+    """Pattern search pulling each waypoint (and the endpoint) to lower local energy.
+
+    Waypoints are updated in three interleaved classes (index mod 3), so the 5-point
+    energy windows of points updated together never share a moving point.
+    """
+    path = path.copy()
+    n = len(path)
+    if n < 2:
+        return path, 0
+    dirs = _unit_directions(setup.flat)
+    seg_len = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    step = np.full(n, 0.0)
+    step[1:] = 0.25 * np.minimum(seg_len, np.concatenate([seg_len[1:], seg_len[-1:]]))
+    step = np.clip(step, 10 * tol_m, 50.0)
+    step[0] = 0.0
+    nfev = 0
+    scales = np.array([1.0, 0.25])
+    for _ in range(max_sweeps):
+        if np.all(step[1:] < tol_m) or time.perf_counter() > deadline:
+            break
+        for colour in range(3):
+            idx = np.array([i for i in range(1, n) if i % 3 == colour and step[i] >= tol_m], dtype=int)
+            if len(idx) == 0:
+                continue
+            p = path[idx]
+            prev, nxt = path[idx - 1], path[np.minimum(idx + 1, n - 1)]
+            grad = _unit((p - prev)) + np.where((idx == n - 1)[:, None], 0.0, _unit(p - nxt))
+            descent = -_unit(grad)
+            if setup.flat:
+                descent[:, 2] = 0.0
+            cand_dirs = np.concatenate([np.broadcast_to(dirs, (len(idx),) + dirs.shape), descent[:, None, :]], axis=1)
+            offsets = (step[idx, None, None, None] * scales[None, :, None, None]) * cand_dirs[:, None, :, :]
+            cand = p[:, None, None, :] + offsets
+            cand = cand.reshape(len(idx), -1, 3)
+            cand = setup.clip(cand)
+            is_end = idx == n - 1
+            if np.any(is_end):
+                cand[is_end] = setup.project_endpoint(cand[is_end])
+            c = cand.shape[1]
+            # Local energy: the 5-window around each point, padded path indices +2.
+            padded = _padded(path)
+            windows = np.stack([padded[idx + j] for j in range(5)], axis=1)  # (m, 5, 3)
+            current_e = setup.energy_j(windows)
+            cand_windows = np.repeat(windows[:, None], c, axis=1)
+            cand_windows[:, :, 2] = cand
+            if np.any(is_end):
+                # The endpoint's padding copies move with it.
+                cand_windows[is_end, :, 3] = cand[is_end]
+                cand_windows[is_end, :, 4] = cand[is_end]
+            cand_e = setup.energy_j(cand_windows)
+            nfev += cand_e.size
+            improving = cand_e < current_e[:, None] - 1e-12
+            ok = np.zeros_like(improving)
+            mi, ci = np.nonzero(improving)
+            if len(mi):
+                a_ok = setup.segments_ok(prev[mi], cand[mi, ci])
+                b_ok = np.ones(len(mi), dtype=bool)
+                inner = ~is_end[mi] & a_ok
+                if np.any(inner):
+                    b_ok[inner] = setup.segments_ok(cand[mi[inner], ci[inner]], nxt[mi[inner]])
+                ok[mi, ci] = a_ok & b_ok
+            score = np.where(ok, cand_e, np.inf)
+            best = np.argmin(score, axis=1)
+            moved = np.isfinite(score[np.arange(len(idx)), best])
+            path[idx[moved]] = cand[np.arange(len(idx))[moved], best[moved]]
+            step[idx[moved]] = np.minimum(step[idx[moved]] * 1.5, 50.0)
+            step[idx[~moved]] *= 0.5
+    return path, nfev
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.where(norm > 1e-12, v / np.where(norm > 1e-12, norm, 1.0), 0.0)
+
+
+def _shortcut(setup: _Setup, path: np.ndarray) -> np.ndarray:
+    """Greedy line-of-sight shortcuts, kept only where they lower the energy."""
+    out = [path[0]]
+    i = 0
+    n = len(path)
+    while i < n - 1:
+        js = np.arange(n - 1, i + 1, -1)
+        ok = setup.segments_ok(np.repeat(path[i][None], len(js), axis=0), path[js]) if len(js) else np.zeros(0, bool)
+        j = int(js[np.argmax(ok)]) if np.any(ok) else i + 1
+        out.append(path[j])
+        i = j
+    short = np.array(out)
+    return short if setup.energy_j(short) <= setup.energy_j(path) else path
+
+
+def _end_early(setup: _Setup, path: np.ndarray) -> np.ndarray:
+    """End at the first vertex whose straight leg into the serving disc is free, if cheaper."""
+    best, best_e = path, float(setup.energy_j(path))
+    target = setup.project_endpoint(np.column_stack([path[:, :2], np.full(len(path), path[-1, 2])]))
+    ok = setup.segments_ok(path, target)
+    for i in np.nonzero(ok)[0]:
+        candidate = np.concatenate([path[: i + 1], target[i : i + 1]])
+        if np.allclose(candidate[-1], candidate[-2]):
+            candidate = candidate[:-1]
+        if len(candidate) < 2:
+            continue
+        e = float(setup.energy_j(candidate))
+        if e < best_e - 1e-9:
+            best, best_e = candidate, e
+    return best
+
+
+def _subdivide(path: np.ndarray, min_len_m: float = 1.0) -> np.ndarray:
+    """Insert the midpoint of every segment longer than ``min_len_m``."""
+    out = [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        if np.linalg.norm(b - a) > min_len_m:
+            out.append(0.5 * (a + b))
+        out.append(b)
+    return np.array(out)
+
+
+def _refine(setup: _Setup, path: np.ndarray, opt: Mapping[str, Any], deadline: float, rounds: int) -> tuple[np.ndarray, int]:
+    path = _end_early(setup, _shortcut(setup, path))
+    final_tol = float(opt["refine_tol_m"])
+    tols = np.geomspace(1.0, final_tol, rounds) if rounds > 1 else np.array([final_tol])
+    nfev = 0
+    for tol in tols:
+        path, used = _pull(setup, _subdivide(path), float(tol), deadline)
+        nfev += used
+        path = _end_early(setup, _shortcut(setup, path))
+    return path, nfev
+
+
+def _feasible(setup: _Setup, path: np.ndarray) -> bool:
+    if len(path) < 2:
+        return True
+    return bool(np.all(setup.segments_ok(path[:-1], path[1:])) and np.all(setup.problem.world.points_in_area(path)))
+
+
+@register("swarm")
+def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
+    """Whole-path swarm plus deterministic taut-path refinement (see module docstring)."""
+    opt = _options(options)
+    t0 = time.perf_counter()
+    budget = opt["time_budget_s"] if opt["time_budget_s"] is not None else problem.time_limit_s
+    deadline = t0 + float(budget) if budget is not None else math.inf
+    setup = _Setup.of(problem)
+    if problem.region.satisfied(problem.start[None])[0]:
+        return PlanResult(problem.start[None].copy(), "swarm", True, "the start already meets the requirement")
+    swarm_deadline = t0 + 0.6 * (deadline - t0) if math.isfinite(deadline) else math.inf
+    outcome = _run_swarm(setup, rng, opt, swarm_deadline)
+    nfev = outcome.nfev
+    order = np.argsort(setup.energy_j(outcome.paths) + np.where(outcome.feasible, 0.0, _INFEASIBLE_COST))
+    candidates = [outcome.paths[i] for i in order if outcome.feasible[i]]
+    grid = _grid_route(setup) if opt["grid_seed"] else None
+    if grid is not None:
+        candidates.append(grid)
+    if not candidates:
+        # No sub-swarm found a feasible path: try the straight ones the refinement can repair.
+        message = "no feasible path found by the swarm"
+        if time.perf_counter() > deadline:
+            raise PlanningTimeout(
+                f"no feasible path within the {budget:g} s budget: raise time_limit_s or n_iterations"
+            )
+        raise InfeasibleError(
+            f"{message} ({outcome.nit} iterations): the serving region may be unreachable; "
+            "raise n_iterations, lower the clearance or check the obstacles"
+        )
+    # Coarse refinement of every route, fine refinement of the best one.
+    coarse = []
+    for path in candidates:
+        refined, used = _refine(setup, path, {**opt, "refine_tol_m": 0.5}, deadline, 1)
+        nfev += used
+        if _feasible(setup, refined):
+            coarse.append(refined)
+    coarse.sort(key=lambda p: float(setup.energy_j(p)))
+    best, used = _refine(setup, coarse[0], opt, deadline, int(opt["refine_rounds"]))
+    nfev += used
+    if not _feasible(setup, best) or float(setup.energy_j(best)) > float(setup.energy_j(coarse[0])):
+        best = coarse[0]
+    # The endpoint must meet the requirement exactly; shrink its radius if rounding says no.
+    if not problem.region.satisfied(best[-1:])[0]:
+        raise InfeasibleError("the swarm's endpoint misses the serving region: report this as a bug")
+    return PlanResult(
+        best,
+        "swarm",
+        True,
+        f"whole-path swarm ({outcome.nit} iterations, {len(candidates)} routes refined)",
+        nit=outcome.nit,
+        nfev=nfev,
+        info={"routes_feasible": len(candidates), "n_waypoints_out": len(best)},
+    )
