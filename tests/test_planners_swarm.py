@@ -1,0 +1,99 @@
+"""The whole-path swarm planner: feasibility (shapely), near-optimality, determinism."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from pso_mission.citygen import random_city
+from pso_mission.errors import InfeasibleError, InputError
+from pso_mission.planners import plan, planner_names, problem_from_scenario
+from pso_mission.planners.base import PlanProblem
+from pso_mission.planners.reference import reference_solution
+from pso_mission.scenario import load_scenario
+from pso_mission.world import Clearance
+
+from independent import collisions
+
+
+def _problem(name, clearance=0.0, **overrides):
+    scenario = load_scenario(name)
+    world = scenario.world.with_clearance(Clearance(clearance, clearance))
+    return problem_from_scenario(scenario, world=world, **overrides)
+
+
+def test_registered():
+    assert "swarm" in planner_names()
+
+
+@pytest.mark.parametrize("name", ["paper-1", "paper-2", "paper-3"])
+@pytest.mark.parametrize("clearance", [0.0, 10.0])
+def test_paper_paths_are_feasible_and_near_the_reference(name, clearance):
+    problem = _problem(name, clearance)
+    result = plan(problem, "swarm", rng=0)
+    path = result.path_enu
+    assert np.allclose(path[0], problem.start)
+    assert collisions(problem.world, path) == []
+    assert problem.region.satisfied(path[-1:])[0]
+    ref = reference_solution(problem)
+    distance = result.metrics(problem).distance_m
+    assert distance >= ref.lower_m - 1e-6
+    assert distance <= ref.upper_m * 1.005
+
+
+def test_same_seed_same_path():
+    problem = _problem("paper-3")
+    a = plan(problem, "swarm", rng=4).path_enu
+    b = plan(problem, "swarm", rng=4).path_enu
+    assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("limit_deg", [10.0, 25.0])
+def test_climb_limit_holds_on_every_segment(limit_deg):
+    problem = _problem("paper-3", climb_limit_deg=limit_deg)
+    path = plan(problem, "swarm", rng=1).path_enu
+    seg = np.diff(path, axis=0)
+    angle = np.degrees(np.arctan2(np.abs(seg[:, 2]), np.hypot(seg[:, 0], seg[:, 1])))
+    assert np.all(angle <= limit_deg + 1e-6)
+    assert collisions(problem.world, path) == []
+    assert np.isclose(path[-1, 2], 800.0)
+
+
+def test_endpoint_altitude_searched_within_limits():
+    problem = _problem("paper-1", altitude_limits_m=(600.0, 900.0))
+    path = plan(problem, "swarm", rng=0, options={"n_iterations": 30}).path_enu
+    assert 600.0 - 1e-9 <= path[-1, 2] <= 900.0 + 1e-9
+    assert problem.region.satisfied(path[-1:])[0]
+    assert collisions(problem.world, path) == []
+
+
+def test_start_already_served():
+    problem = _problem("paper-1", start_enu=(1900.0, 1900.0, 800.0))
+    assert len(plan(problem, "swarm", rng=0).path_enu) == 1
+
+
+def test_unknown_option_is_refused():
+    with pytest.raises(InputError, match="n_particle"):
+        plan(_problem("paper-1"), "swarm", rng=0, options={"n_particle": 3})
+
+
+@settings(max_examples=8, deadline=None)
+@given(st.integers(0, 2**31 - 1))
+def test_random_cities_feasible_or_clear_error(seed):
+    rng = np.random.default_rng(seed)
+    world = random_city(rng, 40, keep_clear_m=[(100, 100, 40), (1800, 1800, 40)], height_range_m=(50.0, 400.0))
+    base = _problem("paper-1")
+    problem = PlanProblem(
+        world=world, start_enu=(100.0, 100.0, 200.0), user_enu=(1800.0, 1800.0, 0.0), channel=base.channel,
+        requirement=base.requirement, altitude_m=200.0, energy=base.energy, speed_m_s=base.speed_m_s,
+    )
+    ref = reference_solution(problem)
+    try:
+        result = plan(problem, "swarm", rng=seed, options={"n_iterations": 30})
+    except InfeasibleError:
+        assert not ref.feasible
+        return
+    assert ref.feasible
+    assert collisions(world, result.path_enu) == []
+    assert result.metrics(problem).distance_m <= ref.upper_m * 1.02
