@@ -36,6 +36,7 @@ time_budget_s     None     wall-time budget for the whole plan (None: problem's
 refine_tol_m      0.002    final pattern-search step, metres
 refine_rounds     3        subdivide-and-pull rounds
 grid_seed         True     also refine a coarse 200 x 200 grid route (exactly feasible)
+max_routes        3        routes refined (the cheapest after shortcutting, within 25 %)
 ================  =======  ==========================================================
 
 Same seed and no binding time budget -> bit-identical path. When a time budget binds,
@@ -66,7 +67,11 @@ DEFAULTS: dict[str, Any] = {
     "refine_tol_m": 0.002,
     "refine_rounds": 3,
     "grid_seed": True,
+    "max_routes": 3,
 }
+
+# Routes whose shortcut energy is more than this times the best one's are not refined.
+ROUTE_KEEP_RATIO = 1.25
 
 _INFEASIBLE_COST = 1e9  # added to every infeasible path's cost: it always loses
 _PENALTY_PER_M = 10.0  # energy units per metre of violation, on top of the constant
@@ -463,12 +468,14 @@ def _pull(setup: _Setup, path: np.ndarray, tol_m: float, deadline: float, max_sw
             ok = np.zeros_like(improving)
             mi, ci = np.nonzero(improving)
             if len(mi):
-                a_ok = setup.segments_ok(prev[mi], cand[mi, ci])
-                b_ok = np.ones(len(mi), dtype=bool)
-                inner = ~is_end[mi] & a_ok
-                if np.any(inner):
-                    b_ok[inner] = setup.segments_ok(cand[mi[inner], ci[inner]], nxt[mi[inner]])
-                ok[mi, ci] = a_ok & b_ok
+                # Both segments of every improving candidate in one exact test.
+                inner = ~is_end[mi]
+                seg_a = np.concatenate([prev[mi], cand[mi[inner], ci[inner]]])
+                seg_b = np.concatenate([cand[mi, ci], nxt[mi[inner]]])
+                seg_ok = setup.segments_ok(seg_a, seg_b)
+                both = seg_ok[: len(mi)].copy()
+                both[inner] &= seg_ok[len(mi) :]
+                ok[mi, ci] = both
             score = np.where(ok, cand_e, np.inf)
             best = np.argmin(score, axis=1)
             moved = np.isfinite(score[np.arange(len(idx)), best])
@@ -572,10 +579,14 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
             f"{message} ({outcome.nit} iterations): the serving region may be unreachable; "
             "raise n_iterations, lower the clearance or check the obstacles"
         )
-    # Coarse refinement of every route, fine refinement of the best one.
+    # Coarse refinement of the promising routes, fine refinement of the best one.
+    shortened = [_end_early(setup, _shortcut(setup, path)) for path in candidates]
+    energies = np.array([float(setup.energy_j(p)) for p in shortened])
+    keep = np.argsort(energies)[: int(opt["max_routes"])]
+    keep = [i for i in keep if energies[i] <= ROUTE_KEEP_RATIO * energies.min()]
     coarse = []
-    for path in candidates:
-        refined, used = _refine(setup, path, {**opt, "refine_tol_m": 0.5}, deadline, 1)
+    for i in keep:
+        refined, used = _refine(setup, shortened[i], {**opt, "refine_tol_m": 0.5}, deadline, 1)
         nfev += used
         if _feasible(setup, refined):
             coarse.append(refined)
