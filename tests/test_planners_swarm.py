@@ -97,3 +97,15 @@ def test_random_cities_feasible_or_clear_error(seed):
     assert ref.feasible
     assert collisions(world, result.path_enu) == []
     assert result.metrics(problem).distance_m <= ref.upper_m * 1.02
+
+
+def test_endpoint_stays_in_the_area_when_the_disc_crosses_its_edge():
+    # The disc around (2200, 1000) reaches into the area only up to x = 2000, and the
+    # radial point nearest the start lies outside it.
+    problem = _problem("paper-1", start_enu=(1990.0, 100.0, 800.0), user_enu=(2200.0, 1000.0, 0.0))
+    result = plan(problem, "swarm", rng=0)
+    path = result.path_enu
+    assert np.all(problem.world.points_in_area(path))
+    assert problem.region.satisfied(path[-1:])[0]
+    ref = reference_solution(problem)
+    assert result.metrics(problem).distance_m <= ref.upper_m * 1.005

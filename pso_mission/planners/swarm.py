@@ -155,9 +155,14 @@ class _Setup:
         d = b - a
         return np.maximum(np.abs(d[..., 2]) - self.tan_climb * np.hypot(d[..., 0], d[..., 1]), 0.0)
 
+    def in_area(self, points: np.ndarray) -> np.ndarray:
+        """Whether points ``(n, 3)`` lie in the (convex, closed) planning area, ``(n,)``."""
+        x0, x1, y0, y1 = self.area
+        return (points[:, 0] >= x0) & (points[:, 0] <= x1) & (points[:, 1] >= y0) & (points[:, 1] <= y1)
+
     def segments_ok(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        """Whether segments ``(n, 3) -> (n, 3)`` are free and within the climb limit."""
-        ok = self.climb_excess_m(a, b) <= 0.0
+        """Whether segments ``(n, 3) -> (n, 3)`` are free, in the area and within the climb limit."""
+        ok = (self.climb_excess_m(a, b) <= 0.0) & self.in_area(a) & self.in_area(b)
         if np.any(ok):
             idx = np.nonzero(ok)[0]
             ok[idx] = ~self.problem.world.segments_blocked(a[idx], b[idx])
@@ -569,8 +574,7 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     if grid is not None:
         candidates.append(grid)
     if not candidates:
-        # No sub-swarm found a feasible path: try the straight ones the refinement can repair.
-        message = "no feasible path found by the swarm"
+        message = "no feasible path found by the swarm or the grid"
         if time.perf_counter() > deadline:
             raise PlanningTimeout(
                 f"no feasible path within the {budget:g} s budget: raise time_limit_s or n_iterations"
@@ -590,20 +594,22 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
         nfev += used
         if _feasible(setup, refined):
             coarse.append(refined)
+    if not coarse:
+        raise InfeasibleError("the swarm planner lost feasibility while refining: report this as a bug")
     coarse.sort(key=lambda p: float(setup.energy_j(p)))
     best, used = _refine(setup, coarse[0], opt, deadline, int(opt["refine_rounds"]))
     nfev += used
     if not _feasible(setup, best) or float(setup.energy_j(best)) > float(setup.energy_j(coarse[0])):
         best = coarse[0]
-    # The endpoint must meet the requirement exactly; shrink its radius if rounding says no.
+    # The disc radius is shrunk by 1e-9 relative, so rounding cannot put the endpoint outside.
     if not problem.region.satisfied(best[-1:])[0]:
         raise InfeasibleError("the swarm's endpoint misses the serving region: report this as a bug")
     return PlanResult(
         best,
         "swarm",
         True,
-        f"whole-path swarm ({outcome.nit} iterations, {len(candidates)} routes refined)",
+        f"whole-path swarm ({outcome.nit} iterations, {len(keep)} of {len(candidates)} feasible routes refined)",
         nit=outcome.nit,
         nfev=nfev,
-        info={"routes_feasible": len(candidates), "n_waypoints_out": len(best)},
+        info={"routes_feasible": len(candidates), "routes_refined": len(keep), "grid_route": grid is not None},
     )
