@@ -420,7 +420,7 @@ def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=
 
 
 # Below these sizes the all-pairs bounding-box test is cheaper than the grid index.
-INDEX_MIN_OBJECTS = 48
+INDEX_MIN_OBJECTS = 150
 INDEX_MIN_PAIRS = 200_000
 
 

@@ -355,7 +355,7 @@ def main(argv=None) -> int:
             table = scenario.extra.get("paper_table5", {})
             if case.endswith("/c0"):
                 for label, values in table.items():
-                    if label == "columns" or label == "SPSA":
+                    if label == "columns":
                         continue
                     paper_d = values[1]
                     if paper_d < ref.lower_m - 1e-6:

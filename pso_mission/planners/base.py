@@ -15,7 +15,9 @@ from ..energy import EnergyParams, PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
 from ..world import World
 
-__all__ = ["PlanProblem", "PlanResult", "PLANNERS", "register", "plan", "planner_names", "problem_from_scenario"]
+__all__ = [
+    "PlanProblem", "PlanResult", "PLANNERS", "register", "plan", "planner_names", "problem_from_scenario", "merge_options",
+]
 
 
 @dataclass(frozen=True)
@@ -107,6 +109,14 @@ def register(name: str) -> Callable[[PlannerFn], PlannerFn]:
         return fn
 
     return deco
+
+
+def merge_options(planner: str, options: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """``defaults`` updated by ``options``; an unknown option name is an InputError listing the valid ones."""
+    unknown = set(options) - set(defaults)
+    if unknown:
+        raise InputError(f"unknown {planner}-planner option(s) {sorted(unknown)}: valid are {sorted(defaults)}")
+    return {**defaults, **options}
 
 
 def _load_builtin() -> None:

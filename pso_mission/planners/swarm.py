@@ -54,7 +54,7 @@ import numpy as np
 
 from ..energy import batch_energy_j
 from ..errors import InfeasibleError, InputError, PlanningTimeout
-from .base import PlanProblem, PlanResult, register
+from .base import PlanProblem, PlanResult, merge_options, register
 
 __all__ = ["swarm_planner", "DEFAULTS"]
 
@@ -78,11 +78,7 @@ _PENALTY_PER_M = 10.0  # energy units per metre of violation, on top of the cons
 
 
 def _options(options: Mapping[str, Any]) -> dict[str, Any]:
-    unknown = set(options) - set(DEFAULTS)
-    if unknown:
-        raise InputError(f"unknown swarm-planner option(s) {sorted(unknown)}: valid are {sorted(DEFAULTS)}")
-    merged = dict(DEFAULTS)
-    merged.update(options)
+    merged = merge_options("swarm", options, DEFAULTS)
     for key in ("n_particles", "n_swarms", "n_iterations", "n_waypoints", "refine_rounds"):
         if not (isinstance(merged[key], (int, np.integer)) and merged[key] >= (0 if key == "n_iterations" else 1)):
             raise InputError(f"swarm option {key}={merged[key]!r} must be a positive integer")
