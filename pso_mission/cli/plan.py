@@ -32,7 +32,7 @@ from ..world import Clearance, World
 from .common import non_negative_float, positive_float
 
 #: The planner used when ``--planner`` is not given (the one place it is named).
-DEFAULT_PLANNER = "paper"
+DEFAULT_PLANNER = "swarm"
 
 # Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
 DEFAULT_ALTITUDE_M = 60.0  # serving altitude above the user; EU/US limits are 120 m
