@@ -77,12 +77,20 @@ class ServingRegion:
     """The set of UAV positions whose link to ``user_enu`` meets ``requirement``.
 
     ``reference_alt_m`` is the local z of B, the point straight above the user.
+    ``margin_m`` shrinks the region horizontally: a point counts as served only if
+    the point ``margin_m`` further from the user would be too, so a vehicle that holds
+    within ``margin_m`` of the planned point still meets the requirement.
     """
 
     user_enu: tuple[float, float, float]
     channel: ch.ChannelParams
     requirement: Requirement
     reference_alt_m: float
+    margin_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
+            raise InputError(f"serving margin {self.margin_m!r} m must be zero or a positive number of metres")
 
     @property
     def user(self) -> np.ndarray:
@@ -109,17 +117,32 @@ class ServingRegion:
         return rate
 
     def satisfied(self, points_enu: np.ndarray, tol: float = 1e-9) -> np.ndarray:
-        """Whether each point meets the requirement, ``(n, 3) -> (n,)`` bool."""
-        return self.metric(points_enu) >= self.requirement.value - tol
+        """Whether each point meets the requirement with the margin, ``(n, 3) -> (n,)`` bool."""
+        points = np.asarray(points_enu, dtype=float).reshape(-1, 3)
+        if self.margin_m > 0:
+            offset = points[:, :2] - self.user[:2]
+            distance = np.hypot(offset[:, 0], offset[:, 1])
+            unit = np.where(distance[:, None] > 0, offset / np.where(distance > 0, distance, 1.0)[:, None], [1.0, 0.0])
+            points = points.copy()
+            points[:, :2] += self.margin_m * unit
+        return self.metric(points) >= self.requirement.value - tol
 
     def radius_at(self, alt_m: float) -> float:
         """Horizontal radius of the region at altitude ``alt_m`` (local z), or -1 if empty.
+
+        The margin is taken off: a region narrower than the margin is empty.
 
         >>> from pso_mission.channel import preset
         >>> r = ServingRegion((0, 0, 0), preset("paper"), Requirement("min_plos", 0.83), 800)
         >>> round(r.radius_at(800.0), 1), r.radius_at(0.0)
         (316.8, -1.0)
         """
+        radius = self._raw_radius_at(alt_m)
+        if radius < 0 or radius < self.margin_m:
+            return -1.0
+        return radius - self.margin_m
+
+    def _raw_radius_at(self, alt_m: float) -> float:
         h_rel = alt_m - self.user[2]
         if h_rel <= 0:
             return -1.0

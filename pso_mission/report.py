@@ -12,7 +12,7 @@ report can be drawn on its own (``pso-mission plot``).
 from __future__ import annotations
 
 import json
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from typing import Any
 
 import numpy as np
@@ -71,8 +71,9 @@ def build_report(
         "rate_mbps_endpoint": float(link.rate_mbps[0]),
         "rate_fraction_endpoint": float(link.rate_fraction[0]),
         "rate_mbps_b": region.rate_b_mbps,
-        "serving_radius_m": region.radius_at(problem.altitude_m),
+        "serving_radius_m": replace(region, margin_m=0.0).radius_at(problem.altitude_m),
         "requirement": problem.requirement.to_dict(),
+        "serving_margin_m": problem.serving_margin_m,
         "altitude_m": problem.altitude_m,
         "altitude_limits_m": list(problem.altitude_limits_m) if problem.altitude_limits_m else None,
         "clearance_m": {

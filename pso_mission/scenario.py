@@ -15,6 +15,7 @@ z up) whose (0, 0, 0) is ``origin``::
       "requirement": {"min_plos": 0.83} | {"min_rate_fraction": 0.97} | {"min_rate_mbps": 10},
       "clearance_m": {"horizontal": 0, "vertical": 0},
       "speed_m_s": 46, "climb_limit_deg": 90,
+      "serving_margin_m": 0,                  # optional: endpoint this far inside the region
       "energy": {"e0_j_per_m": 0.7, "e1_j": 0, "e2_j_per_m": 0, "mu0": 1},
       "obstacles": [
         {"type": "square", "center": [275, 575], "radius": 150, "height": 800},
@@ -69,11 +70,12 @@ class Scenario:
     altitude_limits_m: tuple[float, float] | None = None
     description: str = ""
     channel_preset: str = "default"
+    serving_margin_m: float = 0.0
     extra: dict = field(default_factory=dict, compare=False)
 
     @property
     def region(self) -> ServingRegion:
-        return ServingRegion(self.user_enu, self.channel, self.requirement, self.altitude_m)
+        return ServingRegion(self.user_enu, self.channel, self.requirement, self.altitude_m, self.serving_margin_m)
 
     def with_(self, **changes: Any) -> "Scenario":
         return replace(self, **changes)
@@ -286,6 +288,7 @@ def scenario_from_dict(data: Any) -> Scenario:
         altitude_limits_m=altitude_limits,
         description=str(data.get("description", "")),
         channel_preset=preset_name,
+        serving_margin_m=_number(data, "serving_margin_m", 0.0, minimum=0.0),
         extra={k: data[k] for k in ("paper_table5",) if k in data},
     )
 
@@ -326,6 +329,7 @@ def scenario_to_dict(scenario: Scenario) -> dict:
         },
         "speed_m_s": scenario.speed_m_s,
         "climb_limit_deg": scenario.climb_limit_deg,
+        "serving_margin_m": scenario.serving_margin_m,
         "energy": {k: getattr(scenario.energy, k) for k in EnergyParams.__dataclass_fields__},
         "obstacles": [_obstacle_to_dict(o) for o in scenario.world.obstacles],
     }

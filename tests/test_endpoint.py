@@ -66,3 +66,20 @@ def test_nearest_point_is_on_the_disc():
     p = reg.nearest_point(np.array([50.0, 50.0, 800.0]), 800.0)
     assert np.hypot(p[0] - 1950, p[1] - 1950) == pytest.approx(reg.radius_at(800.0))
     assert p[0] == pytest.approx(p[1])
+
+
+@pytest.mark.parametrize("kind,value", [("min_plos", 0.83), ("min_rate_mbps", 15.0)])
+def test_margin_shrinks_the_region_by_exactly_the_margin(kind, value):
+    plain = region(kind, value)
+    reg = ServingRegion(plain.user_enu, plain.channel, plain.requirement, 800.0, margin_m=5.0)
+    r = plain.radius_at(800.0)
+    assert reg.radius_at(800.0) == pytest.approx(r - 5.0)
+    # a point 4 m inside the full region's edge is served, but not with a 5 m margin
+    for angle in np.linspace(0, 2 * np.pi, 7):
+        p = np.array([[1950 + (r - 4.0) * np.cos(angle), 1950 + (r - 4.0) * np.sin(angle), 800.0]])
+        q = np.array([[1950 + (r - 6.0) * np.cos(angle), 1950 + (r - 6.0) * np.sin(angle), 800.0]])
+        assert plain.satisfied(p)[0] and not reg.satisfied(p)[0]
+        assert reg.satisfied(q)[0]
+    assert reg.satisfied(reg.point_b[None])[0]
+    with pytest.raises(InputError):
+        ServingRegion(plain.user_enu, plain.channel, plain.requirement, 800.0, margin_m=-1.0)

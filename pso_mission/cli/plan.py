@@ -41,6 +41,9 @@ DEFAULT_SPEED_M_S = 10.0  # cruise ground speed
 DEFAULT_CLIMB_LIMIT_DEG = 30.0  # steepest climb after the vertical take-off
 DEFAULT_TAKEOFF_ALT_M = 10.0  # vertical take-off height before the climb ramp
 DEFAULT_TOLERANCE_M = 1.0  # waypoint polyline within this distance of the spline
+#: The endpoint lies this far inside the serving region: a vehicle holding within a few
+#: metres of it (GPS error, acceptance radius) still meets the requirement.
+DEFAULT_SERVING_MARGIN_M = 3.0
 DEFAULT_CHANNEL = "default"
 #: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B,
 #: at whose edge the rate is 89 % of the rate at B (default channel).
@@ -69,6 +72,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--clearance", type=non_negative_float, metavar="M", help=f"distance kept from obstacles, sideways and above (default {DEFAULT_CLEARANCE_M:g} m)")
     p.add_argument("--speed", type=positive_float, metavar="M/S", help=f"cruise speed (default {DEFAULT_SPEED_M_S:g} m/s)")
     p.add_argument("--climb-limit", type=positive_float, metavar="DEG", help=f"steepest climb (default {DEFAULT_CLIMB_LIMIT_DEG:g} deg)")
+    p.add_argument("--serving-margin", type=non_negative_float, metavar="M",
+                   help=f"keep the endpoint this far inside the serving region (default {DEFAULT_SERVING_MARGIN_M:g} m)")
     p.add_argument("--channel", metavar="PRESET", help=f"channel preset: {', '.join(ch.PRESETS)} (default {DEFAULT_CHANNEL})")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(planner_names())} (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
@@ -122,7 +127,7 @@ def _requirement(args: argparse.Namespace) -> Requirement | None:
     return None
 
 
-_REAL_ONLY = ("user", "obstacles", "altitude", "clearance", "speed", "climb_limit", "channel", "min_plos",
+_REAL_ONLY = ("user", "obstacles", "altitude", "clearance", "speed", "climb_limit", "channel", "serving_margin", "min_plos",
               "min_rate_fraction", "min_rate_mbps")
 _MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "fence_max_items", "tolerance")
 
@@ -184,6 +189,7 @@ def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
         altitude_m=altitude,
         speed_m_s=DEFAULT_SPEED_M_S if args.speed is None else args.speed,
         climb_limit_deg=DEFAULT_CLIMB_LIMIT_DEG if args.climb_limit is None else args.climb_limit,
+        serving_margin_m=DEFAULT_SERVING_MARGIN_M if args.serving_margin is None else args.serving_margin,
     )
     if problem.climb_limit_deg > 90:
         raise InputError(f"--climb-limit {problem.climb_limit_deg:g} must be at most 90 degrees")
@@ -200,7 +206,8 @@ def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -
     return (
         f"settings: altitude {problem.altitude_m:g} m above the user, clearance {c.horizontal_m:g} m "
         f"(sideways and above), speed {problem.speed_m_s:g} m/s, climb limit {problem.climb_limit_deg:g} deg, "
-        f"take-off {takeoff_m:g} m, tolerance {tolerance_m:g} m, requirement {problem.requirement.describe()}"
+        f"take-off {takeoff_m:g} m, tolerance {tolerance_m:g} m, requirement {problem.requirement.describe()} "
+        f"with a {problem.serving_margin_m:g} m margin"
     )
 
 

@@ -27,6 +27,8 @@ class PlanProblem:
     ``altitude_m`` is the serving altitude (B is this high above the user);
     ``altitude_limits_m`` bounds the endpoint altitude (None: exactly ``altitude_m``).
     ``climb_limit_deg`` bounds every segment's climb or descent angle.
+    ``serving_margin_m``: the endpoint lies at least this far inside the serving
+    region, so that holding within that distance of it still meets the requirement.
     """
 
     world: World
@@ -40,10 +42,11 @@ class PlanProblem:
     speed_m_s: float = 10.0
     climb_limit_deg: float = 90.0
     time_limit_s: float | None = None
+    serving_margin_m: float = 0.0
 
     @property
     def region(self) -> ServingRegion:
-        return ServingRegion(self.user_enu, self.channel, self.requirement, self.altitude_m)
+        return ServingRegion(self.user_enu, self.channel, self.requirement, self.altitude_m, self.serving_margin_m)
 
     @property
     def start(self) -> np.ndarray:
@@ -228,6 +231,7 @@ def problem_from_scenario(scenario, **overrides: Any) -> PlanProblem:
         energy=scenario.energy,
         speed_m_s=scenario.speed_m_s,
         climb_limit_deg=scenario.climb_limit_deg,
+        serving_margin_m=scenario.serving_margin_m,
     )
     fields.update(overrides)
     return PlanProblem(**fields)
