@@ -45,6 +45,7 @@ DEFAULT_TOLERANCE_M = 1.0  # waypoint polyline within this distance of the splin
 #: metres of it (GPS error, acceptance radius) still meets the requirement.
 DEFAULT_SERVING_MARGIN_M = 3.0
 DEFAULT_CHANNEL = "default"
+MAX_ALTITUDE_M = 10_000.0  # above this the number is a unit mistake (feet, mm), not a flight
 #: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B,
 #: at whose edge the rate is 89 % of the rate at B (default channel).
 #: The paper's 0.83 (68 deg) leaves only ~24 m at 60 m: hardly shorter than flying to B.
@@ -178,6 +179,8 @@ def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
         raise InputError(f"--user is inside obstacle {_name(world, inside[0])}: give the user's position on open ground")
     takeoff = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
     altitude = DEFAULT_ALTITUDE_M if args.altitude is None else args.altitude
+    if altitude > MAX_ALTITUDE_M:
+        raise InputError(f"--altitude {altitude:g} m is above {MAX_ALTITUDE_M:g} m: give metres above the user, e.g. 60")
     if takeoff > altitude:
         raise InputError(f"--takeoff-alt {takeoff:g} m is above the serving altitude {altitude:g} m: lower it")
     problem = PlanProblem(
