@@ -727,7 +727,8 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
                           if r["planner"] == name and (float(r["user_x_m"]), float(r["user_y_m"])) == user and r["status"] == "ok"]
                 if values:
                     mean[i], low[i], high[i] = np.mean(values), np.min(values), np.max(values)
-            err = np.nan_to_num(np.vstack([mean - low, high - mean]))
+            # mean - min can be -1e-13 when all seeds agree: rounding, not a negative spread
+            err = np.maximum(np.nan_to_num(np.vstack([mean - low, high - mean])), 0.0)
             spread = err if np.any(err > 0) else None  # one seed per point: no whiskers
             color = colors[k % len(colors)]
             if use_bars:

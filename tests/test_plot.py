@@ -307,3 +307,19 @@ def test_flight_log_parser_fails_only_with_our_errors(tmp_path_factory, text):
         assert "\n" not in str(exc)
     else:
         assert len(log) >= 1
+
+
+def test_sweep_figure_with_identical_seeds_draws(tmp_path):
+    """Equal values over seeds give a mean a rounding error below the minimum."""
+    from pso_mission.plot import save_figure, sweep_figure
+
+    value = 1706.44  # np.mean of three copies is 2.3e-13 below it
+    rows = [
+        {"planner": "swarm", "user_x_m": "1.0", "user_y_m": "2.0", "status": "ok", "distance_m": str(value),
+         "energy_j": str(value), "time_s": str(value), "rate_mbps": str(value), "plos": "0.8", "rate_fraction": "0.9",
+         "seed_index": str(i)}
+        for i in range(3)
+    ]
+    path = tmp_path / "s.png"
+    save_figure(sweep_figure(rows, title="t"), path)
+    assert path.stat().st_size > 1000

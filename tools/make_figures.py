@@ -2,11 +2,11 @@
 
     python tools/make_figures.py [--out docs/img]
 
-Writes plan-paper-3.png (``pso-mission plot REPORT.json``), flight-paper-3.png
-(``pso-mission plot FLIGHT.csv --report REPORT.json``) and sweep-paper-2.png
-(``pso-mission sweep``). The flight log is *synthetic*: the report's path flown at
-the scenario speed, sampled at 1 Hz, with the link computed from the channel model,
-so the figure shows the format without needing a simulator.
+Writes plan-paper-3.png (``pso-mission plot REPORT.json``), flight-city.png
+(``pso-mission plot FLIGHT.csv --report REPORT.json``: the example city mission really
+flown by ``pso-mission fly`` on the built-in simulated vehicle, ``pso-mission sim``,
+at 10x) and sweep-paper-2.png (``pso-mission sweep``, the paper's planner and ours).
+``synthetic_flight_csv`` is kept for drawing a report's path without a simulator.
 """
 
 from __future__ import annotations
@@ -69,19 +69,42 @@ def shrink_png(path: Path) -> None:
     small.save(path, optimize=True)
 
 
+def fly_city(tmp: Path) -> tuple[Path, Path]:
+    """Plan the example city mission and fly it on the built-in vehicle; (report, log)."""
+    import socket
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    report, mission, log = tmp / "city.json", tmp / "city.plan", tmp / "flight-city.csv"
+    run(["plan", "--home", "47.397742,8.545594,488", "--user", "47.4008448,8.5499654",
+         "--obstacles", str(root / "missions" / "city" / "city.geojson"), "--out", str(mission), "--report", str(report)])
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    sim = subprocess.Popen([sys.executable, "-m", "pso_mission", "sim", "--connect", f"udpout://127.0.0.1:{port}",
+                            "--speedup", "10", "--home", "47.397742,8.545594,488", "--duration", "300"],
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        run(["fly", str(mission), "--connect", f"udpin://127.0.0.1:{port}", "--log", str(log), "--time-scale", "10",
+             "--flight-timeout", "200"])
+    finally:
+        sim.terminate()
+        sim.wait(15)
+    return report, log
+
+
 def make(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         report = Path(tmp) / "paper-3.json"
-        flight = Path(tmp) / "flight-paper-3.csv"
-        run(["plan", "--scenario", "paper-3", "--planner", "paper", "--seed", "0", "--report", str(report)])
+        run(["plan", "--scenario", "paper-3", "--seed", "0", "--report", str(report)])
         run(["plot", str(report), "--dpi", "80", "--out", str(out / "plan-paper-3.png")])
-        synthetic_flight_csv(report, flight)
-        run(["plot", str(flight), "--report", str(report), "--dpi", "80", "--out", str(out / "flight-paper-3.png")])
+        city_report, flight = fly_city(Path(tmp))
+        run(["plot", str(flight), "--report", str(city_report), "--dpi", "80", "--out", str(out / "flight-city.png")])
         run(["sweep", "--scenario", "paper-2", "--grid", "1500:1950:4,1950", "--seeds", "3", "--quiet",
              "--out", str(Path(tmp) / "sweep-paper-2")])
         run(["plot", str(Path(tmp) / "sweep-paper-2.csv"), "--dpi", "80", "--out", str(out / "sweep-paper-2.png")])
-    for name in ("plan-paper-3.png", "flight-paper-3.png", "sweep-paper-2.png"):
+    for name in ("plan-paper-3.png", "flight-city.png", "sweep-paper-2.png"):
         shrink_png(out / name)
 
 
