@@ -49,6 +49,18 @@ FENCE_GROWTH_FRACTION = 0.9
 #: of 475 items was refused with TOO_MANY_MISSION_ITEMS on ArduCopter SITL); PX4's
 #: dataman holds 64 fence points.
 FENCE_MAX_ITEMS = {Autopilot.ARDUPILOT: 60, Autopilot.PX4: 64, Autopilot.GENERIC: 64}
+#: PX4's geofence predicts where the vehicle would stop and fails safe (HOLD) when that
+#: point is in a zone: seen on PX4 SITL with zones 0.5 m off a 10 m/s track. Zones keep
+#: the braking distance v^2 / (2 a) plus a margin away from the track there.
+PX4_BRAKING_M_S2 = 2.5
+FENCE_STANDOFF_MARGIN_M = 2.0
+
+
+def fence_standoff_m(autopilot: Autopilot, speed_m_s: float) -> float:
+    """How far fence zones keep from the track: 0 on ArduPilot (it fences on entry only)."""
+    if autopilot is Autopilot.ARDUPILOT:
+        return 0.0
+    return speed_m_s**2 / (2.0 * PX4_BRAKING_M_S2) + FENCE_STANDOFF_MARGIN_M
 
 
 class ThenAction(str, enum.Enum):
@@ -178,7 +190,12 @@ def build_mission(
                 )
         add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
     budget = options.max_fence_items if options.max_fence_items is not None else FENCE_MAX_ITEMS[options.autopilot]
-    fence = fence_zones(world, origin, path, max_items=budget) if (options.fence and world is not None) else ()
+    standoff = fence_standoff_m(options.autopilot, options.speed_m_s)
+    fence = (
+        fence_zones(world, origin, path, max_items=budget, standoff_m=standoff)
+        if (options.fence and world is not None)
+        else ()
+    )
     return Mission(
         items=tuple(items),
         home=home,
@@ -206,16 +223,38 @@ def _min_convex_angle_rad(vertices: np.ndarray) -> float:
     return float(angle[convex].min()) if np.any(convex) else math.pi
 
 
+def _swept_track(xy: np.ndarray, reach_m: float):
+    """The ground track with every leg carried on ``reach_m`` past its end.
+
+    At a corner, PX4's geofence predicts the vehicle running on straight ahead.
+    """
+    from shapely.geometry import MultiLineString
+
+    legs = []
+    for a, b in zip(xy[:-1], xy[1:]):
+        length = float(np.hypot(*(b - a)))
+        end = b + (b - a) / length * reach_m if length > 1e-9 else b
+        legs.append([tuple(a), tuple(end)])
+    return MultiLineString(legs) if legs else Point(xy[0])
+
+
 def fence_zones(
-    world: World, origin: GeoPoint, path_enu: np.ndarray | None = None, *, max_items: int | None = None
+    world: World,
+    origin: GeoPoint,
+    path_enu: np.ndarray | None = None,
+    *,
+    max_items: int | None = None,
+    standoff_m: float = 0.0,
 ) -> tuple[FenceZone, ...]:
     """Exclusion zones around the obstacles, inside ``FENCE_GROWTH_FRACTION`` of the clearance.
 
     Circles grow by that fraction; polygons keep their vertex count (a mitre offset,
     shrunk so that even the sharpest corner's tip stays within that fraction). A 2-D
     fence would forbid flying over an obstacle, so an obstacle whose zone the path's
-    ground track crosses gets no zone. With ``max_items``, the zones nearest the track
-    are kept until the autopilot's fence storage is full. Polygons come first, then
+    ground track crosses gets no zone. A zone nearer the track than ``standoff_m`` is
+    shrunk (into the obstacle) until it is that far, or dropped if nothing is left.
+    With ``max_items``, the zones nearest the track are kept until the autopilot's fence
+    storage is full. Polygons come first, then
     circles, the order a ``.plan`` file keeps them in.
     """
     grow_m = FENCE_GROWTH_FRACTION * world.clearance.horizontal_m
@@ -223,10 +262,12 @@ def fence_zones(
     if path_enu is not None:
         xy = np.asarray(path_enu, dtype=float).reshape(-1, 3)[:, :2]
         track = LineString(xy) if len(xy) > 1 else Point(xy[0])
+    ahead = track if (track is None or standoff_m <= 0) else _swept_track(xy, standoff_m)
     candidates: list[tuple[float, FenceZone]] = []
     for obstacle in world.obstacles:
         if isinstance(obstacle, Cylinder):
-            shape = Point(obstacle.center_m).buffer(obstacle.radius_m + grow_m, quad_segs=16)
+            radius_m = obstacle.radius_m + grow_m
+            shape = Point(obstacle.center_m).buffer(radius_m, quad_segs=16)
         else:
             vertices = np.asarray(obstacle.vertices_m, dtype=float)
             shape = Polygon(vertices)
@@ -235,10 +276,21 @@ def fence_zones(
                 shape = shape.buffer(offset_m, join_style="mitre", mitre_limit=10.0)
         if track is not None and shape.intersects(track):
             continue
-        distance_m = 0.0 if track is None else float(shape.distance(track))
+        distance_m = 0.0 if track is None else float(shape.distance(ahead))
+        if track is not None and distance_m < standoff_m:
+            shrink_m = standoff_m - distance_m
+            if isinstance(obstacle, Cylinder):
+                radius_m -= shrink_m
+                if radius_m <= 0:
+                    continue
+            else:
+                shape = shape.buffer(-shrink_m, join_style="mitre", mitre_limit=10.0)
+                if shape.is_empty or shape.geom_type != "Polygon" or shape.distance(ahead) < standoff_m - 1e-6:
+                    continue
+            distance_m = standoff_m
         if isinstance(obstacle, Cylinder):
             lat, lon, _ = enu_to_geodetic(np.array([[*obstacle.center_m, 0.0]]), origin)[0]
-            zone = FenceZone(False, center_deg=(round(float(lat), 7), round(float(lon), 7)), radius_m=obstacle.radius_m + grow_m)
+            zone = FenceZone(False, center_deg=(round(float(lat), 7), round(float(lon), 7)), radius_m=radius_m)
         else:
             ring = np.asarray(shapely.get_coordinates(shape.exterior))[:-1]
             geo = enu_to_geodetic(np.column_stack([ring, np.zeros(len(ring))]), origin)

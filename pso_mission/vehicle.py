@@ -172,6 +172,10 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
             elif item.command == MavCmd.NAV_LOITER_UNLIM and item.frame == MavFrame.MISSION:
                 x, y = (item.x, item.y) if (item.x or item.y) else (last_position or (0, 0))
                 item = replace(item, frame=MavFrame.GLOBAL_RELATIVE_ALT, x=x, y=y)
+            elif item.command == MavCmd.NAV_TAKEOFF and item.x == 0 and item.y == 0:
+                # ArduPilot reads 0, 0 as "here"; PX4 SITL flew off towards 0 N, 0 E
+                # ("First waypoint far away from home") and refused the mission: take off at home.
+                item = replace(item, x=deg_to_e7(mission.home.lat_deg), y=deg_to_e7(mission.home.lon_deg))
             if _positional(item):
                 last_position = (item.x, item.y)
             adapted.append(item)
@@ -306,6 +310,10 @@ def _stored(item: MissionItem, autopilot: Autopilot) -> dict[str, object]:
             values["frame"] = int(MavFrame.GLOBAL)
     elif autopilot is Autopilot.PX4:
         values["frame"] = {0: 5, 3: 6}.get(values["frame"], values["frame"])
+        if int(item.mission_type) != MissionType.MISSION:
+            # Seen on PX4 SITL: fence items read back autocontinue 0 and item 0 as current.
+            values.pop("current")
+            values.pop("autocontinue")
         if values["command"] == MavCmd.NAV_TAKEOFF:
             values.pop("param1")  # pitch: not stored
         if values["command"] == MavCmd.NAV_WAYPOINT:
@@ -606,10 +614,16 @@ class VehicleLink:
 
     @staticmethod
     async def _first(agen):
+        """The first position-like value that is set: finite and not the (0, 0) placeholder.
+
+        Seen on PX4 SITL: before its home is set, PX4 reports a home at 0 N, 0 E.
+        """
         try:
             async for value in agen:
-                if hasattr(value, "latitude_deg") and not math.isfinite(value.latitude_deg):
-                    continue
+                if hasattr(value, "latitude_deg"):
+                    lat, lon = value.latitude_deg, value.longitude_deg
+                    if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0.0 and lon == 0.0):
+                        continue
                 return value
         finally:
             await agen.aclose()

@@ -1,6 +1,7 @@
 """Mission items from a trajectory: order, frames, autopilot rules, fence zones."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -102,7 +103,7 @@ def test_then_needs_a_hold_time_and_options_are_checked():
 
 
 def test_fence_zones_are_grown_obstacles_outside_the_flown_track():
-    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True), world=WORLD)
+    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True, autopilot="ardupilot"), world=WORLD)
     zones = mission.fence
     assert zones and all(not z.inclusion for z in zones)
     track = LineString(PATH[:, :2])
@@ -146,9 +147,10 @@ def test_fence_fits_the_autopilot_storage_keeping_the_zones_nearest_the_track():
     masts = [Cylinder((30.0 + 25.0 * k, 50.0), 5.0, 100.0) for k in range(40)]
     world = World.of(masts, WORLD.clearance)
     path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 30.0], [0.0, 300.0, 30.0]])
-    unlimited = build_mission(path, ORIGIN, MissionOptions(fence=True, max_fence_items=1000), world=world).fence
+    options = MissionOptions(fence=True, autopilot="ardupilot", max_fence_items=1000)
+    unlimited = build_mission(path, ORIGIN, options, world=world).fence
     assert len(unlimited) == 40
-    zones = build_mission(path, ORIGIN, MissionOptions(fence=True, max_fence_items=10), world=world).fence
+    zones = build_mission(path, ORIGIN, replace(options, max_fence_items=10), world=world).fence
     assert sum(fence_item_count(z) for z in zones) == 10
     track = LineString(path[:, :2])
     east = sorted(geodetic_to_enu(np.array([[*z.center_deg, ORIGIN.alt_m]]), ORIGIN)[0, 0] for z in zones)
@@ -160,6 +162,30 @@ def test_fence_fits_the_autopilot_storage_keeping_the_zones_nearest_the_track():
 
 
 def test_rectangular_zone_keeps_four_vertices():
-    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True), world=WORLD)
+    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True, autopilot="ardupilot"), world=WORLD)
     polygons = [z for z in mission.fence if not z.is_circle]
     assert polygons and all(len(z.vertices_deg) == 4 for z in polygons)
+
+
+@pytest.mark.parametrize("speed_m_s", [5.0, 10.0, 15.0])
+def test_px4_zones_keep_the_braking_distance_from_the_track(speed_m_s):
+    """PX4 fails safe when its predicted stopping point is in a zone (seen on PX4 SITL)."""
+    from pso_mission.missionbuild import fence_standoff_m
+
+    mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True, autopilot="px4", speed_m_s=speed_m_s), world=WORLD)
+    standoff = fence_standoff_m(Autopilot.PX4, speed_m_s)
+    assert standoff >= speed_m_s**2 / (2 * 2.5)
+    # every leg carried on by the standoff past its end (PX4 predicts straight ahead)
+    xy = PATH[:, :2]
+    legs = [(a, b + (b - a) / np.hypot(*(b - a)) * standoff) for a, b in zip(xy[:-1], xy[1:]) if np.hypot(*(b - a)) > 0]
+    track = shapely.MultiLineString([[tuple(a), tuple(b)] for a, b in legs])
+    for zone in mission.fence:
+        if zone.is_circle:
+            (x, y, _), = geodetic_to_enu(np.array([[*zone.center_deg, ORIGIN.alt_m]]), ORIGIN)
+            assert Point(x, y).distance(track) - zone.radius_m >= standoff - 0.01
+        else:
+            xy = geodetic_to_enu(np.array([[a, b, ORIGIN.alt_m] for a, b in zone.vertices_deg]), ORIGIN)[:, :2]
+            assert Polygon(xy).distance(track) >= standoff - 0.01
+    # slower flight, smaller standoff: at least as many zones survive
+    slow = build_mission(PATH, ORIGIN, MissionOptions(fence=True, autopilot="px4", speed_m_s=2.0), world=WORLD)
+    assert len(slow.fence) >= len(mission.fence)

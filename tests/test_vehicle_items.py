@@ -172,3 +172,14 @@ def test_ardupilot_fence_store_keeps_type_count_and_position_only():
     assert compare_items(sent, stored, Autopilot.ARDUPILOT) == ()
     assert compare_items(sent, (replace(stored[0], param1=12.0),), Autopilot.ARDUPILOT)
     assert compare_items(sent, (replace(stored[0], y=stored[0].y + 1),), Autopilot.ARDUPILOT)
+
+
+def test_px4_takeoff_without_position_takes_off_at_home():
+    from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+    from pso_mission.vehicle import adapt_items
+    from pso_mission.mission import Autopilot as AP
+
+    home = GeoPoint(47.397742, 8.545594, 488.0)
+    mission = Mission(items=(MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=10.0),), home=home)
+    (takeoff,) = adapt_items(mission, AP.PX4)
+    assert (takeoff.x, takeoff.y) == (deg_to_e7(home.lat_deg), deg_to_e7(home.lon_deg))

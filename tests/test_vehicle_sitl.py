@@ -137,7 +137,7 @@ def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
         assert code == 0, capsys.readouterr().err
         code = main(["fly", str(mission_file), "--connect", url, "--fence", "--log", str(log),
                      "--time-scale", str(SPEEDUP), "--retries", "15", "--timeout", "30", "--flight-timeout", "400",
-                     "--tolerance", "3"])
+                     "--tolerance", "2"])
         out = capsys.readouterr()
         assert code == 0, out.out + out.err
     finally:
@@ -151,20 +151,52 @@ def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
 def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
     build = Path(PX4_DIR).resolve()
-    home = GeoPoint(47.397742, 8.545594, 488.0)
-    env = dict(
-        os.environ,
-        PX4_SIM_MODEL="sihsim_quadx",
-        PX4_SIM_SPEED_FACTOR=str(SPEEDUP),
-        PX4_PARAM_SIH_LOC_LAT0=str(home.lat_deg),
-        PX4_PARAM_SIH_LOC_LON0=str(home.lon_deg),
-        PX4_PARAM_SIH_LOC_H0=str(home.alt_m),
-    )
+    # SIH's home parameters changed type across PX4 versions (degrees vs 1e-7 degrees):
+    # keep the simulator's own home and read it back from the vehicle instead.
+    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(SPEEDUP))
+    console = open(tmp_path / "px4-console.log", "w")  # kept for diagnosis
     proc = subprocess.Popen(
-        [str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path)],
-        cwd=build, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        [str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
+        cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT,
     )
     try:
-        fly_and_check(tmp_path, monkeypatch, "udpin://127.0.0.1:14540", home, capsys)
+        from pso_mission.vehicle import LinkOptions, read_home
+
+        url = "udpin://127.0.0.1:14540"
+        home = read_home(url, options=LinkOptions(connect_timeout_s=60.0))
+        fly_and_check(tmp_path, monkeypatch, url, home, capsys)
     finally:
         stop(proc)
+        console.close()
+
+
+@pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
+@pytest.mark.xfail(strict=False, reason=(
+    "open: on a PX4 main-branch SITL build (Aug 2026) the vehicle passed the city mission's second waypoint "
+    "within 0.2 m, kept reporting it as current and flew on along that leg past the serving point; the same "
+    "build flies missions/city/open.plan and the line mission to the end"))
+def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
+    """plan (home from the vehicle, buildings) -> .plan -> upload -> fly -> log, on PX4."""
+    build = Path(PX4_DIR).resolve()
+    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(SPEEDUP))
+    city = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
+    mission_file, log = tmp_path / "city.plan", tmp_path / "flight.csv"
+    console = open(tmp_path / "px4-console.log", "w")
+    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
+                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT)
+    url = "udpin://127.0.0.1:14540"
+    try:
+        code = main(["plan", "--connect", url, "--user", "47.4008448,8.5499654", "--obstacles", str(city),
+                     "--autopilot", "px4", "--out", str(mission_file)])
+        assert code == 0, capsys.readouterr().err
+        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log),
+                     "--time-scale", str(SPEEDUP), "--flight-timeout", "300", "--tolerance", "2"])
+        out = capsys.readouterr()
+        assert code == 0, out.out + out.err
+    finally:
+        stop(proc)
+        console.close()
+    with open(log, newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) > 20
+    assert rows[-1]["requirement_met"] in ("1", "True", "true")

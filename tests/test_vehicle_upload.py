@@ -30,7 +30,10 @@ def test_upload_verifies_and_vehicle_stores_the_mission(autopilot):
     assert len(stored) == len(mission.items) + offset
     for item in mission.items:
         got = stored[item.seq + offset]
-        assert (got.command, got.x, got.y) == (int(item.command), item.x, item.y)
+        want = report.items[item.seq + offset]  # as adapted: PX4's takeoff at home, not 0 N 0 E
+        assert (got.command, got.x, got.y) == (int(item.command), want.x, want.y)
+        if item.x or item.y:
+            assert (want.x, want.y) == (item.x, item.y)
         assert got.z == pytest.approx(item.z, abs=1e-5)
     if autopilot is Autopilot.ARDUPILOT:
         # The read-back's seq 0 is the vehicle's real home, whatever was uploaded there.
