@@ -54,7 +54,8 @@ else:
     from pso_mission import channel as ch
     from pso_mission.endpoint import Requirement
     from pso_mission.planners import PlanProblem, plan
-    problem = PlanProblem(world=world, start_enu=(20.0, 20.0, 0.0), user_enu=(1980.0, 1980.0, 0.0),
+    # start above the tallest building (300 m): the case measures memory, not a take-off puzzle
+    problem = PlanProblem(world=world, start_enu=(20.0, 20.0, 320.0), user_enu=(1980.0, 1980.0, 0.0),
                           channel=ch.preset("default"), requirement=Requirement("min_plos", 0.75), altitude_m=320.0,
                           climb_limit_deg=30.0, time_limit_s=60.0)
     result = plan(problem, case.split("-")[1], rng=0)
