@@ -77,33 +77,6 @@ def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> No
     assert max(float(r["alt_rel_m"]) for r in rows) < hold.z + 5.0
 
 
-@pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
-def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
-    binary = Path(ARDUPILOT_BIN).resolve()
-    defaults = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
-    if not defaults:
-        # build/sitl/bin/arducopter inside an ArduPilot checkout.
-        candidate = binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
-        defaults = str(candidate) if candidate.exists() else None
-    if not defaults:
-        pytest.skip("no copter.parm found: set PSO_MISSION_ARDUPILOT_DEFAULTS")
-    home = GeoPoint(-35.3632621, 149.1652374, 584.0)
-    port = free_udp_port()
-    cmd = [
-        str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
-        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
-        # SERIAL1/2 default to TCP listeners on every interface: switch them off. (The RC
-        # input UDP port of SITL always binds to every interface; nothing is sent to it.)
-        "--serial1", "none", "--serial2", "none",
-        "-I", "7",
-    ]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        fly_and_check(tmp_path, monkeypatch, f"udpin://127.0.0.1:{port}", home, capsys)
-    finally:
-        stop(proc)
-
-
 def _ardupilot(tmp_path, home: GeoPoint):
     """Start ArduCopter SITL at ``home`` sending to a fresh loopback port; (process, ground URL)."""
     binary = Path(ARDUPILOT_BIN).resolve()
@@ -121,6 +94,16 @@ def _ardupilot(tmp_path, home: GeoPoint):
     ]
     proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return proc, f"udpin://127.0.0.1:{port}"
+
+
+@pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
+def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+    home = GeoPoint(-35.3632621, 149.1652374, 584.0)
+    proc, url = _ardupilot(tmp_path, home)
+    try:
+        fly_and_check(tmp_path, monkeypatch, url, home, capsys)
+    finally:
+        stop(proc)
 
 
 @pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
@@ -148,17 +131,23 @@ def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     assert rows[-1]["requirement_met"] in ("1", "True", "true")
 
 
-@pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
-def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+def _px4(tmp_path):
+    """Start PX4 SITL (SIH quadrotor) with its console in tmp_path; (process, console file).
+
+    SIH's home parameters changed type across PX4 versions (degrees vs 1e-7 degrees):
+    the simulator keeps its own home, and the tests read it back from the vehicle.
+    """
     build = Path(PX4_DIR).resolve()
-    # SIH's home parameters changed type across PX4 versions (degrees vs 1e-7 degrees):
-    # keep the simulator's own home and read it back from the vehicle instead.
     env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(SPEEDUP))
     console = open(tmp_path / "px4-console.log", "w")  # kept for diagnosis
-    proc = subprocess.Popen(
-        [str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
-        cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT,
-    )
+    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
+                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT)
+    return proc, console
+
+
+@pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
+def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+    proc, console = _px4(tmp_path)
     try:
         from pso_mission.vehicle import LinkOptions, read_home
 
@@ -177,13 +166,9 @@ def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
     "build flies missions/city/open.plan and the line mission to the end"))
 def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     """plan (home from the vehicle, buildings) -> .plan -> upload -> fly -> log, on PX4."""
-    build = Path(PX4_DIR).resolve()
-    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(SPEEDUP))
     city = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
     mission_file, log = tmp_path / "city.plan", tmp_path / "flight.csv"
-    console = open(tmp_path / "px4-console.log", "w")
-    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
-                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT)
+    proc, console = _px4(tmp_path)
     url = "udpin://127.0.0.1:14540"
     try:
         code = main(["plan", "--connect", url, "--user", "47.4008448,8.5499654", "--obstacles", str(city),
