@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ from . import channel as ch
 from .atomic import atomic_write_bytes
 from .endpoint import Requirement, RequirementKind, ServingRegion
 from .errors import FileFormatError, InputError
+from .jsonfile import read_json_file
 from .world import Cylinder, Prism, World
 
 __all__ = [
@@ -84,16 +84,7 @@ def require_matplotlib():
 
 def load_report(path: str | Path) -> dict[str, Any]:
     """Read a plan report (``pso-mission plan --report``) and check the keys a figure needs."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"report file {path} does not exist: check the path") from None
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(f"report file {path} is not UTF-8 text: {exc.reason}") from exc
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"report file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from exc
-    except OSError as exc:
-        raise InputError(f"cannot read report file {path}: {exc.strerror}") from exc
+    data = read_json_file(path, "report file")
     if not isinstance(data, dict) or data.get("format") != "pso-mission-report":
         raise FileFormatError(f"{path} is not a pso-mission report: write one with 'pso-mission plan --report FILE.json'")
     missing = [key for key in REPORT_KEYS if key not in data]

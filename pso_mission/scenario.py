@@ -43,6 +43,7 @@ from . import channel as ch
 from .endpoint import Requirement, ServingRegion
 from .energy import EnergyParams
 from .errors import FileFormatError, InputError
+from .jsonfile import read_json_file
 from .mission import GeoPoint
 from .world import Clearance, Cylinder, Prism, World, rectangle, square
 
@@ -115,14 +116,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             raise InputError(f"unknown scenario {text!r}: use one of {known}, or a path to a scenario .json file")
         if not path.is_file():
             raise InputError(f"scenario file {text} does not exist: check the path")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(f"scenario file {path} is not UTF-8 text: {exc.reason}") from exc
-    except json.JSONDecodeError as exc:
-        raise FileFormatError(f"scenario file {path} is not valid JSON (line {exc.lineno}: {exc.msg})") from exc
-    except OSError as exc:
-        raise InputError(f"cannot read scenario file {path}: {exc.strerror}") from exc
+    data = read_json_file(path, "scenario file")
     try:
         return scenario_from_dict(data)
     except FileFormatError as exc:
