@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 from vehicle_support import LossyRelay, SimThread, free_udp_port, line_mission
 
@@ -31,10 +33,13 @@ def test_upload_over_a_link_dropping_a_quarter_of_datagrams(seed, autopilot):
             except VehicleError as exc:
                 report, error = None, exc
             stored = sim.stored_mission()
-    # The relay really dropped about a quarter each way.
+    # The relay really dropped about a quarter each way: within 3.5 binomial standard
+    # deviations (the datagram count depends on timing, so a fixed band would be flaky).
     for direction in ("up", "down"):
-        assert relay.counts[direction] > 20
-        assert 0.15 < relay.counts[direction + "_dropped"] / relay.counts[direction] < 0.35
+        n = relay.counts[direction]
+        assert n > 20
+        ratio = relay.counts[direction + "_dropped"] / n
+        assert abs(ratio - 0.25) < 3.5 * math.sqrt(0.25 * 0.75 / n), (direction, n, ratio)
     if report is None:
         assert str(error)  # a clear message, and no success was reported
         return
