@@ -33,7 +33,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import InfeasibleError, PlanningTimeout
-from .base import PlanProblem, PlanResult, register
+from .base import PlanProblem, PlanResult, merge_options, register
 
 __all__ = ["paper_planner", "direct_planner", "DEFAULTS"]
 
@@ -50,17 +50,6 @@ DEFAULTS: dict[str, float] = {
 }
 
 
-def _options(options: Mapping[str, Any]) -> dict[str, float]:
-    unknown = set(options) - set(DEFAULTS)
-    if unknown:
-        from ..errors import InputError
-
-        raise InputError(f"unknown paper-planner option(s) {sorted(unknown)}: valid are {sorted(DEFAULTS)}")
-    merged = dict(DEFAULTS)
-    merged.update(options)
-    return merged
-
-
 def _next_altitudes(problem: PlanProblem, current: np.ndarray, xy: np.ndarray, climb_step_m: float) -> np.ndarray:
     """Altitude of a candidate next node: one climb step nearer the serving altitude, ``(n,)``."""
     target_z = problem.altitude_m
@@ -73,7 +62,7 @@ def _next_altitudes(problem: PlanProblem, current: np.ndarray, xy: np.ndarray, c
 
 
 def _run(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any], early_stop: bool, name: str) -> PlanResult:
-    opt = _options(options)
+    opt = merge_options("paper", options, DEFAULTS)
     world, region = problem.world, problem.region
     goal = region.point_b
     m = int(opt["n_particles"])
