@@ -1,0 +1,343 @@
+"""The simulated vehicle: MAVSDK's server plugins wired to the state, physics and commands.
+
+It plays the vehicle side of the MAVLink link the way PX4 SITL does: it sends to
+``127.0.0.1:14540`` (the port MAVSDK apps listen on with ``udpin://127.0.0.1:14540``),
+uses system id 1 / component id 1, and answers mission upload and download
+(``mission_raw_server``), arming (``action_server``), takeoff and mode changes, while
+publishing position, home, landed state and battery (``telemetry_server``).
+
+The link is MAVSDK's ``raw://`` connection fed by our own UDP socket bound to the
+loopback address (:mod:`.udp`). Owning the bytes lets the vehicle heartbeat as PX4 or
+ArduPilot and store the mission as that autopilot does (:mod:`.rewrite`), and reject one
+item on request, as a real vehicle's MISSION_ACK error would.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+from dataclasses import replace
+from typing import Callable
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from pso_mission.errors import InputError
+from pso_mission.mission import Autopilot, MavCmd, MissionType
+
+from . import commands, physics
+from .config import SimConfig
+from .physics import SimState, StoredItem
+from .rewrite import rewrite_heartbeat, rewrite_home, rewrite_px4_frame, rewrite_stored_item
+from .telemetry import publish_loop
+from .udp import UdpLink
+
+__all__ = ["SimVehicle", "run_sim"]
+
+
+class SimVehicle:
+    """The simulated vehicle; ``async with SimVehicle(config) as sim: ...`` runs it.
+
+    ``state_snapshot()`` returns (lat_deg, lon_deg, alt_rel_m, mode, current_seq) for
+    tests; everything else is observed through MAVLink.
+    """
+
+    def __init__(self, config: SimConfig = SimConfig()) -> None:
+        if config.speedup <= 0:
+            raise InputError(f"speedup must be positive, got {config.speedup}")
+        if config.autopilot not in (Autopilot.PX4, Autopilot.ARDUPILOT):
+            raise InputError(
+                f"simulated autopilot must be px4 or ardupilot, got {config.autopilot.value}"
+            )
+        self.config = config
+        home = config.home
+        self._state = SimState(home.lat_deg, home.lon_deg, 0.0, speed_m_s=config.cruise_speed_m_s)
+        self._lock = threading.Lock()
+        self._tasks: list[asyncio.Task] = []
+        self._stop = threading.Event()
+        self._mav_out = mavlink2.MAVLink(None, srcSystem=config.system_id, srcComponent=1)
+        self._mav_out.robust_parsing = True
+        self._mav_in = mavlink2.MAVLink(None)
+        self._mav_in.robust_parsing = True
+        self._mavsdk = None
+        self._link: UdpLink | None = None
+        self._reader: threading.Thread | None = None
+        self._rejected_upload = False
+
+    # ------------------------------------------------------------------ lifecycle
+    async def start(self) -> None:
+        from mavsdk import ComponentType
+        from mavsdk.asyncio import Configuration, Mavsdk
+        from mavsdk.asyncio.plugins.action_server import ActionServerAsync
+        from mavsdk.asyncio.plugins.mavlink_direct_server import MavlinkDirectServerAsync
+        from mavsdk.asyncio.plugins.mission_raw_server import MissionRawServerAsync
+        from mavsdk.asyncio.plugins.telemetry_server import TelemetryServerAsync
+
+        cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
+        cfg.system_id = self.config.system_id
+        self._mavsdk = Mavsdk(cfg)
+        if self.config.message_timeout_s is not None:
+            from pso_mission.vehicle.mavsdk_setup import set_message_timeout
+
+            set_message_timeout(self._mavsdk, self.config.message_timeout_s)
+        self._link = UdpLink(self.config.connect_url)
+        # Subscribe first so nothing MAVSDK sends is lost (it warns, harmlessly).
+        self._raw_sub = self._mavsdk._mavsdk.subscribe_raw_bytes_to_be_sent(self._on_outgoing)
+        await self._mavsdk.add_any_connection("raw://")
+        server = await self._mavsdk.server_component()
+        self._mission_server = MissionRawServerAsync(server)
+        self._telemetry = TelemetryServerAsync(server)
+        self._action = ActionServerAsync(server)
+        self._direct = MavlinkDirectServerAsync(server)
+        await self._action.set_armable(True, True)
+        await self._action.set_disarmable(True, True)
+        await self._action.set_allow_takeoff(True)
+        from mavsdk.plugins.action_server import AllowableFlightModes
+
+        await self._action.set_allowable_flight_modes(AllowableFlightModes(*([True] * 7)))
+        self._reader = threading.Thread(target=self._read_loop, name="sim-link", daemon=True)
+        self._reader.start()
+        loop = asyncio.get_running_loop()
+        for coro in (
+            self._watch_incoming_missions(),
+            self._watch_current_item(),
+            self._watch_arm(),
+            self._watch_command(int(MavCmd.NAV_TAKEOFF), self._locked(commands.takeoff, self.config), ack=False),
+            self._watch_command(176, self._on_set_mode_px4, ack=False),  # MAV_CMD_DO_SET_MODE
+            self._watch_command(300, self._locked(commands.mission_start)),  # MAV_CMD_MISSION_START
+            self._watch_command(int(MavCmd.NAV_LAND), self._locked(commands.land)),
+            self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl)),
+            self._physics_loop(),
+            publish_loop(self._telemetry, self.config, self._snapshot),
+        ):
+            self._tasks.append(loop.create_task(coro))
+
+    async def stop(self) -> None:
+        self._stop.set()
+        for task in self._tasks:
+            task.cancel()
+        await asyncio.gather(*self._tasks, return_exceptions=True)
+        self._tasks.clear()
+        if self._reader is not None:
+            self._reader.join(timeout=2.0)
+        if self._mavsdk is not None:
+            self._mavsdk.destroy()
+            self._mavsdk = None
+        if self._link is not None:
+            self._link.close()
+
+    async def __aenter__(self) -> "SimVehicle":
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.stop()
+
+    def state_snapshot(self) -> tuple[float, float, float, str, int]:
+        with self._lock:
+            s = self._state
+            return s.lat_deg, s.lon_deg, s.alt_rel_m, s.mode, s.current_seq
+
+    # ------------------------------------------------------------------ raw link
+    def _read_loop(self) -> None:
+        while not self._stop.is_set():
+            data = self._link.recv() if self._link else None
+            if not data or self._mavsdk is None:
+                continue
+            data = self._filter_incoming(data)
+            if data and self._mavsdk is not None:
+                try:
+                    self._mavsdk._mavsdk.pass_received_raw_bytes(data)
+                except Exception:  # destroyed during shutdown
+                    return
+
+    def _filter_incoming(self, data: bytes) -> bytes:
+        """Pass bytes to MAVSDK, except those this vehicle answers itself.
+
+        That is the item we were told to reject, and on ArduPilot the mode changes
+        (``action_server`` knows only PX4's modes).
+        """
+        if self.config.reject_seq is None and self.config.autopilot is not Autopilot.ARDUPILOT:
+            return data
+        try:
+            msgs = self._mav_in.parse_buffer(data) or []
+        except Exception:
+            return data
+        for msg in msgs:
+            if (
+                self.config.autopilot is Autopilot.ARDUPILOT
+                and msg.get_type() == "COMMAND_LONG"
+                and msg.command == mavlink2.MAV_CMD_DO_SET_MODE
+                and msg.target_system == self.config.system_id
+            ):
+                result = self._on_set_mode({"param2": msg.param2, "param3": msg.param3})
+                ack = self._mav_out.command_ack_encode(
+                    msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                )
+                self._send_own(ack)
+                return b""
+            if (
+                msg.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")
+                and msg.mission_type == MissionType.MISSION
+                and msg.seq == self.config.reject_seq
+            ):
+                ack = self._mav_out.mission_ack_encode(
+                    msg.get_srcSystem(),
+                    msg.get_srcComponent(),
+                    mavlink2.MAV_MISSION_INVALID,
+                    MissionType.MISSION,
+                )
+                self._send_own(ack)
+                self._rejected_upload = True
+                return b""
+        return data
+
+    def _send_own(self, msg) -> None:
+        with self._lock:
+            buf = msg.pack(self._mav_out)
+            self._mav_out.seq = (self._mav_out.seq + 1) % 256
+        if self._link:
+            self._link.send(buf)
+
+    def _on_outgoing(self, data: bytes) -> None:
+        """Rewrite what MAVSDK sends so the vehicle looks like the configured autopilot."""
+        if self._link is None:
+            return
+        parser = mavlink2.MAVLink(None)
+        parser.robust_parsing = True
+        try:
+            msgs = parser.parse_buffer(data) or []
+        except Exception:
+            msgs = []
+        if len(msgs) != 1 or msgs[0].get_type() not in ("HEARTBEAT", "MISSION_ITEM_INT", "HOME_POSITION"):
+            self._link.send(data)
+            return
+        msg = msgs[0]
+        if msg.get_type() == "HEARTBEAT":
+            with self._lock:
+                s = self._state
+                armed, mode, in_air = s.armed, s.mode, s.in_air
+            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, mode=mode, in_air=in_air)
+        elif msg.get_type() == "HOME_POSITION":
+            rewrite_home(msg, self.config)
+        elif msg.mission_type == MissionType.MISSION:
+            rewrite_stored_item(msg, self.config)
+        elif self.config.autopilot is Autopilot.PX4:
+            rewrite_px4_frame(msg)
+        header = msg.get_header()
+        packer = mavlink2.MAVLink(None, srcSystem=header.srcSystem, srcComponent=header.srcComponent)
+        packer.seq = header.seq
+        self._link.send(msg.pack(packer))
+
+    # ------------------------------------------------------------------ commands
+    async def _watch_command(self, command: int, handler: Callable, ack: bool = True) -> None:
+        async for msg in self._direct.subscribe_command(command):
+            try:
+                result = handler(json.loads(msg.fields_json))
+            except (ValueError, TypeError, KeyError):
+                result = mavlink2.MAV_RESULT_FAILED
+            if ack:
+                await self._ack(msg, command, result)
+
+    async def _ack(self, msg, command: int, result: int) -> None:
+        from mavsdk.plugins.mavlink_direct_server import MavlinkMessage
+
+        fields = {
+            "command": command,
+            "result": result,
+            "progress": 0,
+            "result_param2": 0,
+            "target_system": msg.system_id,
+            "target_component": msg.component_id,
+        }
+        await self._direct.send_message(
+            MavlinkMessage(
+                "COMMAND_ACK", self.config.system_id, 1, msg.system_id, msg.component_id,
+                json.dumps(fields),
+            )
+        )
+
+    def _locked(self, handler: Callable, *args) -> Callable[[dict], int]:
+        """``handler(state, *args, fields)`` run under the state's lock."""
+
+        def run(fields: dict) -> int:
+            with self._lock:
+                return handler(self._state, *args, fields)
+
+        return run
+
+    def _on_set_mode(self, fields: dict) -> int:
+        with self._lock:
+            return commands.set_mode(self._state, self.config, fields)
+
+    def _on_set_mode_px4(self, fields: dict) -> int:
+        if self.config.autopilot is Autopilot.ARDUPILOT:
+            return mavlink2.MAV_RESULT_ACCEPTED  # answered in _filter_incoming
+        return self._on_set_mode(fields)
+
+    async def _watch_arm(self) -> None:
+        async for _result, arm in self._action.subscribe_arm_disarm():
+            with self._lock:
+                s = self._state
+                if arm.arm:
+                    s.armed = True
+                elif not s.in_air or arm.force:
+                    s.armed = False
+                    s.in_air = False
+                    s.mode = physics.MODE_READY
+
+    async def _watch_incoming_missions(self) -> None:
+        async for _result, plan in self._mission_server.subscribe_incoming_mission():
+            items = [
+                StoredItem(
+                    i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1, i.param2,
+                    i.param3, i.param4, i.x, i.y, i.z, i.mission_type,
+                )
+                for i in plan.mission_items
+            ]
+            if not items or items[0].mission_type != MissionType.MISSION:
+                continue  # fence and rally are stored by the server; not flown here
+            with self._lock:
+                self._state.mission = items
+                self._state.current_seq = 0
+                self._state.reached_seq = -1
+
+    async def _watch_current_item(self) -> None:
+        async for item in self._mission_server.subscribe_current_item_changed():
+            with self._lock:
+                self._state.current_seq = int(item.seq)
+
+    # ------------------------------------------------------------------ flight
+    async def _physics_loop(self) -> None:
+        dt_wall_s = 1.0 / self.config.step_hz
+        while True:
+            await asyncio.sleep(dt_wall_s)
+            completed = self._step(dt_wall_s * self.config.speedup)
+            for _ in range(completed):
+                try:
+                    await self._mission_server.set_current_item_complete()
+                except Exception:
+                    pass
+
+    def _step(self, dt_s: float) -> int:
+        """Advance the simulation by ``dt_s``; return how many mission items completed."""
+        with self._lock:
+            return physics.step(self._state, self.config, dt_s)
+
+    def _snapshot(self) -> SimState:
+        with self._lock:
+            return replace(self._state, mission=[])
+
+
+async def run_sim(
+    config: SimConfig, *, duration_s: float | None = None, on_ready=None, stop: asyncio.Event | None = None
+) -> None:
+    """Run the simulated vehicle until ``stop`` is set or cancelled (or for ``duration_s`` wall seconds)."""
+    stop = stop or asyncio.Event()
+    async with SimVehicle(config) as sim:
+        if on_ready is not None:
+            on_ready(sim)
+        try:
+            await asyncio.wait_for(stop.wait(), duration_s)
+        except asyncio.TimeoutError:
+            pass

@@ -1,0 +1,49 @@
+"""The simulated vehicle's telemetry: position, landed state, home, battery via ``telemetry_server``."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Callable
+
+from .config import SimConfig
+from .physics import SimState
+
+__all__ = ["publish_loop"]
+
+
+async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimState]) -> None:
+    """Publish through ``telemetry`` (a ``TelemetryServerAsync``) at ``cfg.position_hz`` until cancelled.
+
+    ``snapshot()`` returns a copy of the state, taken under the simulator's lock.
+    """
+    from mavsdk.plugins.telemetry_server import (
+        Battery,
+        Heading,
+        LandedState,
+        Position,
+        VelocityNed,
+        VtolState,
+    )
+
+    period_s = 1.0 / cfg.position_hz
+    home = cfg.home
+    home_pos = Position(home.lat_deg, home.lon_deg, home.alt_m, 0.0)
+    tick = 0
+    while True:
+        s = snapshot()
+        position = Position(s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, s.alt_rel_m)
+        try:
+            await telemetry.publish_position(position, VelocityNed(0.0, 0.0, 0.0), Heading(0.0))
+            if tick % max(1, round(cfg.position_hz / 2)) == 0:
+                landed = LandedState.IN_AIR if s.in_air else LandedState.ON_GROUND
+                await telemetry.publish_extended_sys_state(VtolState.UNDEFINED, landed)
+            if tick % max(1, round(cfg.position_hz)) == 0:
+                await telemetry.publish_home(home_pos)
+                remaining = max(0.0, 100.0 * (1.0 - s.sim_time_s / cfg.battery_capacity_s))
+                battery = Battery(16.0, remaining)
+                await telemetry.publish_sys_status(battery, True, True, True, True, True)
+                await telemetry.publish_battery(battery)
+        except Exception:
+            pass  # a publish racing shutdown
+        tick += 1
+        await asyncio.sleep(period_s)

@@ -1,0 +1,429 @@
+"""The async vehicle link: connect, detect the autopilot, upload and verify, arm, start, watch.
+
+The only ground-side module that talks to ``mavsdk`` (the native binding, 4.x). An
+upload is reported as done only after a read-back matched (:func:`compare_items`).
+
+Example (against ``pso-mission sim``)::
+
+    async with await VehicleLink.connect("udpin://127.0.0.1:14540") as link:
+        report = await link.upload(mission)
+        await link.arm_and_takeoff()
+        await link.start_mission()
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from dataclasses import dataclass
+from typing import AsyncIterator
+
+from pso_mission.errors import InputError, VehicleError
+from pso_mission.mission import Autopilot, GeoPoint, Mission, MissionItem
+
+from .convert import from_mavsdk as _from_mavsdk
+from .convert import to_mavsdk as _to_mavsdk
+from .items import adapt_items, fence_items
+from .mavsdk_setup import set_message_timeout
+from .storage import compare_items
+
+__all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TelemetrySample", "VehicleLink"]
+
+#: Where MAVSDK apps listen for PX4 SITL (and ``pso-mission sim``).
+DEFAULT_CONNECT_URL = "udpin://127.0.0.1:14540"
+
+
+@dataclass(frozen=True)
+class LinkOptions:
+    """Timeouts (seconds, wall clock) and retry counts of the vehicle link."""
+
+    connect_timeout_s: float = 20.0
+    transfer_timeout_s: float = 60.0
+    retries: int = 3
+    retry_delay_s: float = 1.0
+    arm_timeout_s: float = 60.0
+    takeoff_timeout_s: float = 60.0
+    mode_timeout_s: float = 10.0
+    message_timeout_s: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("connect_timeout_s", "transfer_timeout_s", "arm_timeout_s", "takeoff_timeout_s", "mode_timeout_s"):
+            if not getattr(self, name) > 0:
+                raise InputError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if self.retries < 1:
+            raise InputError(f"retries must be at least 1, got {self.retries}")
+
+
+@dataclass(frozen=True)
+class UploadReport:
+    """What was uploaded and read back; only built once the read-back matched."""
+
+    autopilot: Autopilot
+    items: tuple[MissionItem, ...]
+    read_back: tuple[MissionItem, ...]
+    fence: tuple[MissionItem, ...]
+    fence_read_back: tuple[MissionItem, ...]
+    attempts: int
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class TelemetrySample:
+    """One position report with the state around it. ``time_s`` is wall clock since the watch began."""
+
+    time_s: float
+    lat_deg: float
+    lon_deg: float
+    alt_rel_m: float
+    alt_amsl_m: float
+    mission_current: int
+    mission_total: int
+    armed: bool
+    in_air: bool
+    flight_mode: str
+
+# Transfer results worth another try: a lost datagram, a vehicle still booting (ArduPilot
+# answers NO_SPACE), or a vehicle that gave up on a stalled transfer (CANCELLED).
+_TRANSIENT = {
+    "TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN", "TRANSFER_CANCELLED",
+}
+
+
+class VehicleLink:
+    """A MAVSDK connection to one autopilot. Use :meth:`connect`; close with ``async with``."""
+
+    def __init__(self, mavsdk, system, autopilot: Autopilot, url: str, options: LinkOptions) -> None:
+        from mavsdk.asyncio.plugins.action import ActionAsync
+        from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+        from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+        self._mavsdk = mavsdk
+        self._system = system
+        self.autopilot = autopilot
+        self.url = url
+        self.options = options
+        self._mission = MissionRawAsync(system)
+        self._telemetry = TelemetryAsync(system)
+        self._action = ActionAsync(system)
+        self._state: dict[str, object] = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
+        self._watchers: list[asyncio.Future] = []
+
+    @classmethod
+    async def connect(cls, url: str = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
+        """Open ``url`` (a MAVSDK connection URL) and wait for an autopilot's heartbeat."""
+        from mavsdk import Autopilot as MavsdkAutopilot
+        from mavsdk import ComponentType
+        from mavsdk.asyncio import Configuration, Mavsdk
+
+        mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        if options.message_timeout_s is not None:
+            set_message_timeout(mavsdk, options.message_timeout_s)
+        try:
+            try:
+                await mavsdk.add_any_connection(url)
+            except Exception as exc:
+                raise VehicleError(f"cannot open connection {url!r}: {exc}") from exc
+            system = await mavsdk.first_autopilot(timeout_s=options.connect_timeout_s)
+            if system is None:
+                raise VehicleError(
+                    f"no autopilot heartbeat on {url} within {options.connect_timeout_s:g} s "
+                    "(is the vehicle or 'pso-mission sim' running, and sending to this address?)"
+                )
+            kind = await system.autopilot_type()
+            autopilot = {
+                MavsdkAutopilot.PX4: Autopilot.PX4,
+                MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
+            }.get(kind, Autopilot.GENERIC)
+            link = cls(mavsdk, system, autopilot, url, options)
+            link._start_watchers()
+            await link._request_rates()
+            return link
+        except BaseException:
+            mavsdk.destroy()
+            raise
+
+    async def _request_rates(self) -> None:
+        # ArduPilot streams nothing unless asked (AUTOPILOT-NOTES); PX4 ignores the ask.
+        if self.autopilot is not Autopilot.ARDUPILOT:
+            return
+        for call, rate_hz in (
+            (self._telemetry.set_rate_position, 5.0),
+            (self._telemetry.set_rate_home, 1.0),
+            (self._telemetry.set_rate_in_air, 2.0),
+            (self._telemetry.set_rate_battery, 1.0),
+        ):
+            try:
+                await asyncio.wait_for(call(rate_hz), self.options.mode_timeout_s)
+            except Exception:
+                pass  # a missing stream shows up later as a clear timeout
+
+    async def close(self) -> None:
+        for task in self._watchers:
+            task.cancel()
+        await asyncio.gather(*self._watchers, return_exceptions=True)
+        self._mavsdk.destroy()
+
+    async def __aenter__(self) -> "VehicleLink":
+        return self
+
+    async def __aexit__(self, *exc) -> None:
+        await self.close()
+
+    # -------------------------------------------------------------- transfers
+    async def _attempt(self, what: str, make_call, cancel=None) -> tuple[bool, object]:
+        """One MAVSDK transfer: (True, result), or (False, reason) for a transient failure.
+
+        A refusal that another try cannot fix raises :class:`VehicleError` at once.
+        """
+        from mavsdk.plugins.mission_raw import MissionRawError
+
+        timeout_s = self.options.transfer_timeout_s
+        try:
+            return True, await asyncio.wait_for(make_call(), timeout_s)
+        except asyncio.TimeoutError:
+            if cancel is not None:
+                try:
+                    await asyncio.wait_for(cancel(), 2.0)
+                except Exception:
+                    pass
+            return False, f"no answer within {timeout_s:g} s"
+        except MissionRawError as exc:
+            name = getattr(exc.result, "name", str(exc.result))
+            if name not in _TRANSIENT:
+                raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
+            return False, f"vehicle answered {name}"
+
+    async def _transfer(self, what: str, make_call, cancel=None):
+        """Run a transfer with the retries; return (result, attempts) or raise VehicleError."""
+        opts = self.options
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            ok, value = await self._attempt(what, make_call, cancel)
+            if ok:
+                return value, attempt
+            last = value
+            if attempt < opts.retries:
+                await asyncio.sleep(opts.retry_delay_s)
+        raise VehicleError(f"{what} failed after {opts.retries} attempt(s): {last}")
+
+    async def _upload_verified(self, what: str, items: tuple[MissionItem, ...], upload, download) -> tuple[tuple[MissionItem, ...], int]:
+        """Upload ``items`` and read them back until they match; (read-back, attempts).
+
+        An upload that timed out may still have completed (only the final ack was
+        lost), so the read-back decides; an upload the vehicle acknowledged but stores
+        differently is an error at once, since sending it again cannot change that.
+        """
+        opts = self.options
+        raw = [_to_mavsdk(i) for i in items]
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
+            if not acked:
+                last = value
+            # One download per attempt: nested retries would multiply the worst case.
+            got, value = await self._attempt(f"{what} download", download, self._mission.cancel_mission_download)
+            read_back = tuple(_from_mavsdk(r) for r in value) if got else None
+            if not got:
+                last = f"{last}; download: {value}" if not acked else f"download: {value}"
+            if read_back is not None:
+                problems = compare_items(items, read_back, self.autopilot)
+                if not problems:
+                    return read_back, attempt
+                if acked:
+                    raise VehicleError(
+                        f"{what} read back from the vehicle differs from the upload ({len(problems)} "
+                        f"difference(s)): {problems[0]}"
+                    )
+                last = f"{last}; read-back incomplete ({problems[0]})"
+            if attempt < opts.retries:
+                await asyncio.sleep(opts.retry_delay_s)
+        raise VehicleError(f"{what} upload not verified after {opts.retries} attempt(s): {last}")
+
+    async def download_mission(self) -> tuple[MissionItem, ...]:
+        raw, _ = await self._transfer(
+            "mission download", self._mission.download_mission, self._mission.cancel_mission_download
+        )
+        return tuple(_from_mavsdk(r) for r in raw)
+
+    async def download_fence(self) -> tuple[MissionItem, ...]:
+        raw, _ = await self._transfer(
+            "fence download", self._mission.download_geofence, self._mission.cancel_mission_download
+        )
+        return tuple(_from_mavsdk(r) for r in raw)
+
+    async def upload(self, mission: Mission, *, fence: bool = False) -> UploadReport:
+        """Adapt, upload, read back and compare; raise :class:`VehicleError` unless they match."""
+        start = time.monotonic()
+        items = adapt_items(mission, self.autopilot)
+        if not items:
+            raise InputError("the mission has no items to upload")
+        read_back, attempts = await self._upload_verified(
+            "mission", items, self._mission.upload_mission, self._mission.download_mission
+        )
+        fence_sent: tuple[MissionItem, ...] = ()
+        fence_back: tuple[MissionItem, ...] = ()
+        if fence:
+            fence_sent = fence_items(mission.fence)
+            if not fence_sent:
+                raise InputError("--fence given but the mission has no fence zones")
+            fence_back, _ = await self._upload_verified(
+                "fence", fence_sent, self._mission.upload_geofence, self._mission.download_geofence
+            )
+        return UploadReport(self.autopilot, items, read_back, fence_sent, fence_back, attempts, time.monotonic() - start)
+
+    # -------------------------------------------------------------- state
+    async def home(self, timeout_s: float | None = None) -> GeoPoint:
+        """The vehicle's home position (AMSL altitude)."""
+        timeout_s = timeout_s or self.options.connect_timeout_s
+        try:
+            home = await asyncio.wait_for(self._first(self._telemetry.subscribe_home()), timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(f"the vehicle reported no home position within {timeout_s:g} s") from None
+        if not (math.isfinite(home.latitude_deg) and math.isfinite(home.longitude_deg)):
+            raise VehicleError("the vehicle's home position is not set yet")
+        return GeoPoint(home.latitude_deg, home.longitude_deg, home.absolute_altitude_m)
+
+    async def position(self, timeout_s: float | None = None) -> GeoPoint:
+        """The vehicle's current position (AMSL altitude)."""
+        timeout_s = timeout_s or self.options.connect_timeout_s
+        try:
+            pos = await asyncio.wait_for(self._first(self._telemetry.subscribe_position()), timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(f"the vehicle reported no position within {timeout_s:g} s") from None
+        return GeoPoint(pos.latitude_deg, pos.longitude_deg, pos.absolute_altitude_m)
+
+    @staticmethod
+    async def _first(agen):
+        """The first position-like value that is set: finite and not the (0, 0) placeholder.
+
+        Seen on PX4 SITL: before its home is set, PX4 reports a home at 0 N, 0 E.
+        """
+        try:
+            async for value in agen:
+                if hasattr(value, "latitude_deg"):
+                    lat, lon = value.latitude_deg, value.longitude_deg
+                    if not (math.isfinite(lat) and math.isfinite(lon)) or (lat == 0.0 and lon == 0.0):
+                        continue
+                return value
+        finally:
+            await agen.aclose()
+
+    async def arm_and_takeoff(self, min_alt_rel_m: float = 1.0) -> None:
+        """Arm, take off (GUIDED on ArduPilot, TAKEOFF on PX4) and wait until airborne."""
+        from mavsdk.plugins.action import ActionError
+
+        opts = self.options
+        # Arm and takeoff are retried as a pair: ArduPilot may arm in STABILIZE while GUIDED
+        # still refuses the takeoff, and then disarms itself after a few seconds.
+        deadline = time.monotonic() + opts.arm_timeout_s
+        step = "arming"
+        while True:
+            try:
+                step = "arming"
+                await asyncio.wait_for(self._action.arm(), opts.mode_timeout_s)
+                step = "takeoff"
+                await asyncio.wait_for(self._action.takeoff(), opts.mode_timeout_s)
+                break
+            except (ActionError, asyncio.TimeoutError) as exc:
+                if time.monotonic() >= deadline:
+                    reason = getattr(getattr(exc, "result", None), "name", "no answer")
+                    raise VehicleError(f"{step} refused by the vehicle for {opts.arm_timeout_s:g} s: {reason}") from exc
+            await asyncio.sleep(opts.retry_delay_s)
+
+        async def airborne() -> None:
+            agen = self._telemetry.subscribe_position()
+            try:
+                async for pos in agen:
+                    if pos.relative_altitude_m >= min_alt_rel_m:
+                        return
+            finally:
+                await agen.aclose()
+
+        try:
+            await asyncio.wait_for(airborne(), opts.takeoff_timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(
+                f"the vehicle did not climb to {min_alt_rel_m:g} m within {opts.takeoff_timeout_s:g} s of takeoff"
+            ) from None
+
+    async def start_mission(self) -> None:
+        """Start the mission and confirm the vehicle really is in mission mode.
+
+        PX4 acknowledges the start even when it refuses the mission (AUTOPILOT-NOTES),
+        so the flight mode is watched, not just the answer.
+        """
+        from mavsdk.plugins.mission_raw import MissionRawError
+        from mavsdk.plugins.telemetry import FlightMode
+
+        try:
+            await asyncio.wait_for(self._mission.start_mission(), self.options.mode_timeout_s)
+        except MissionRawError as exc:
+            raise VehicleError(f"the vehicle refused to start the mission: {exc.result.name}") from exc
+        except asyncio.TimeoutError:
+            raise VehicleError("no answer to the mission start command") from None
+
+        async def in_mission() -> None:
+            agen = self._telemetry.subscribe_flight_mode()
+            try:
+                async for mode in agen:
+                    if mode == FlightMode.MISSION:
+                        return
+            finally:
+                await agen.aclose()
+
+        try:
+            await asyncio.wait_for(in_mission(), self.options.mode_timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(
+                f"the vehicle accepted the mission start but did not enter mission mode within "
+                f"{self.options.mode_timeout_s:g} s (invalid mission, or a fence violation?)"
+            ) from None
+
+    def _start_watchers(self) -> None:
+        """Follow progress, arming, air and mode for the link's life (MAVSDK reports changes only)."""
+        state = self._state
+
+        async def follow(agen, update) -> None:
+            try:
+                async for value in agen:
+                    update(value)
+            finally:
+                await agen.aclose()
+
+        def on_progress(p) -> None:
+            state["current"], state["total"] = int(p.current), int(p.total)
+
+        self._watchers = [
+            asyncio.ensure_future(follow(self._mission.subscribe_mission_progress(), on_progress)),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v)))),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_in_air(), lambda v: state.update(in_air=bool(v)))),
+            asyncio.ensure_future(
+                follow(self._telemetry.subscribe_flight_mode(), lambda v: state.update(mode=getattr(v, "name", str(v))))
+            ),
+        ]
+
+    async def samples(self) -> AsyncIterator[TelemetrySample]:
+        """One :class:`TelemetrySample` per position report, until the caller stops."""
+        state = self._state
+        start = time.monotonic()
+        positions = self._telemetry.subscribe_position()
+        try:
+            async for pos in positions:
+                if not math.isfinite(pos.latitude_deg):
+                    continue
+                yield TelemetrySample(
+                    time_s=time.monotonic() - start,
+                    lat_deg=pos.latitude_deg,
+                    lon_deg=pos.longitude_deg,
+                    alt_rel_m=pos.relative_altitude_m,
+                    alt_amsl_m=pos.absolute_altitude_m,
+                    mission_current=state["current"],
+                    mission_total=state["total"],
+                    armed=state["armed"],
+                    in_air=state["in_air"],
+                    flight_mode=state["mode"],
+                )
+        finally:
+            await positions.aclose()
+

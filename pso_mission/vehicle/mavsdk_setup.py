@@ -1,0 +1,29 @@
+"""Process-wide MAVSDK settings the binding does not wrap: its message timeout (ctypes) and its console log."""
+
+from __future__ import annotations
+
+from pso_mission.errors import InputError
+
+__all__ = ["set_message_timeout", "quiet_mavsdk"]
+
+
+def set_message_timeout(mavsdk, timeout_s: float) -> None:
+    """MAVSDK's per-message timeout (default 0.5 s) before it resends; not wrapped by the binding."""
+    import ctypes
+
+    from mavsdk.cmavsdk_loader import _cmavsdk_lib as lib
+
+    lib.mavsdk_set_timeout_s.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    lib.mavsdk_set_timeout_s.restype = None
+    lib.mavsdk_set_timeout_s(mavsdk._mavsdk._handle, float(timeout_s))
+
+
+def quiet_mavsdk(min_level: str = "ERROR") -> None:
+    """Keep MAVSDK's own console log below ``min_level`` (DEBUG, INFO, WARN, ERROR) quiet."""
+    from mavsdk import LogLevel, log_subscribe
+
+    try:
+        floor = LogLevel[min_level.upper()]
+    except KeyError:
+        raise InputError(f"unknown log level {min_level!r}: use DEBUG, INFO, WARN or ERROR") from None
+    log_subscribe(lambda level, _message, _file, _line: level < floor)
