@@ -1,22 +1,35 @@
 """Atomic file output: write a temporary file beside the target, then rename.
 
 A failed run leaves no partial file and never replaces a good file with a bad one.
+The name ``-`` (:data:`STDOUT`) means standard output, as in most Unix tools: the whole
+text is written there at once, at the point where the file would have been renamed.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["atomic_write_text", "atomic_write_bytes", "check_writable"]
+__all__ = ["atomic_write_text", "atomic_write_bytes", "check_writable", "is_stdout", "STDOUT"]
+
+#: The file name that means standard output.
+STDOUT = "-"
+
+
+def is_stdout(path: str | os.PathLike | None) -> bool:
+    """Whether ``path`` is ``-``, standard output."""
+    return path is not None and os.fspath(path) == STDOUT
 
 
 def check_writable(path: str | os.PathLike) -> Path:
-    """Fail early, with a fix, when ``path`` cannot be written."""
+    """Fail early, with a fix, when ``path`` cannot be written (``-``, stdout, always can)."""
     target = Path(path)
+    if is_stdout(path):
+        return target
     parent = target.parent if str(target.parent) else Path(".")
     if target.is_dir():
         raise InputError(f"output path {target} is a directory: give a file name")
@@ -28,8 +41,19 @@ def check_writable(path: str | os.PathLike) -> Path:
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically; returns the path."""
+    """Write ``data`` to ``path`` atomically (``-``: to stdout); returns the path."""
     target = check_writable(path)
+    if is_stdout(path):
+        stream = sys.stdout
+        stream.flush()
+        buffer = getattr(stream, "buffer", None)
+        if buffer is not None:
+            buffer.write(data)
+            buffer.flush()
+        else:  # a text-only stream (pytest's capture): decode what we were given
+            stream.write(data.decode("utf-8"))
+            stream.flush()
+        return target
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
         with os.fdopen(fd, "wb") as handle:

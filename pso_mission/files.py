@@ -26,7 +26,7 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-from .atomic import atomic_write_text
+from .atomic import atomic_write_text, is_stdout
 from .errors import FileFormatError, InputError
 from .mission import (
     Autopilot,
@@ -565,9 +565,10 @@ def write_mission(path: str | Path, mission: Mission) -> Path:
     """Write ``mission`` to ``path`` atomically; the format follows the extension.
 
     A ``.waypoints`` file gets its sidecar ``FILE.waypoints.json`` (metadata, fence, rally).
+    ``-`` writes the ``.plan`` JSON to stdout.
     """
     target = Path(path)
-    if _kind(target) == ".plan":
+    if is_stdout(path) or _kind(target) == ".plan":
         return atomic_write_text(target, _dump_json(plan_to_dict(mission)))
     text = waypoints_to_text(mission)
     sidecar = _dump_json(_sidecar_dict(mission))

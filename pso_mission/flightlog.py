@@ -13,6 +13,7 @@ Positions are converted to a local ENU frame centred on the user's ground positi
 from __future__ import annotations
 
 import csv
+import io
 import math
 from dataclasses import asdict, dataclass, fields
 from typing import Callable, Iterable, Mapping, Sequence
@@ -20,6 +21,7 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 import pymap3d
 
+from pso_mission.atomic import atomic_write_text
 from pso_mission.errors import InputError
 from pso_mission.mission import GeoPoint
 
@@ -304,13 +306,14 @@ def summarize(
 
 
 def write_csv(path, rows: Iterable[LogRow]) -> None:
-    """Write rows as CSV with a header of the :class:`LogRow` field names."""
+    """Write rows as CSV with a header of the :class:`LogRow` field names (atomically; ``-``: stdout)."""
     names = [f.name for f in fields(LogRow)]
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        writer = csv.DictWriter(fh, fieldnames=names)
-        writer.writeheader()
-        for row in rows:
-            values = asdict(row)
-            values["ray_blocked"] = "" if values["ray_blocked"] is None else int(values["ray_blocked"])
-            values["requirement_met"] = int(values["requirement_met"])
-            writer.writerow(values)
+    buffer = io.StringIO(newline="")
+    writer = csv.DictWriter(buffer, fieldnames=names)
+    writer.writeheader()
+    for row in rows:
+        values = asdict(row)
+        values["ray_blocked"] = "" if values["ray_blocked"] is None else int(values["ray_blocked"])
+        values["requirement_met"] = int(values["requirement_met"])
+        writer.writerow(values)
+    atomic_write_text(path, buffer.getvalue(), newline="\n")

@@ -63,7 +63,7 @@ def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> No
     code = main([
         "fly", "m.plan", "--connect", url, "--fence", "--log", str(log), "--time-scale", str(SPEEDUP),
         "--connect-timeout", "60", "--retries", "15", "--timeout", "30", "--flight-timeout", "300",
-        "--tolerance", "3",
+        "--arrival-radius", "3",
     ])
     out = capsys.readouterr()
     assert code == 0, out.err
@@ -120,7 +120,7 @@ def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
         assert code == 0, capsys.readouterr().err
         code = main(["fly", str(mission_file), "--connect", url, "--fence", "--log", str(log),
                      "--time-scale", str(SPEEDUP), "--retries", "15", "--timeout", "30", "--flight-timeout", "400",
-                     "--tolerance", "2"])
+                     "--arrival-radius", "2"])
         out = capsys.readouterr()
         assert code == 0, out.out + out.err
     finally:
@@ -175,7 +175,7 @@ def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
                      "--autopilot", "px4", "--out", str(mission_file)])
         assert code == 0, capsys.readouterr().err
         code = main(["fly", str(mission_file), "--connect", url, "--log", str(log),
-                     "--time-scale", str(SPEEDUP), "--flight-timeout", "300", "--tolerance", "2"])
+                     "--time-scale", str(SPEEDUP), "--flight-timeout", "300", "--arrival-radius", "2"])
         out = capsys.readouterr()
         assert code == 0, out.out + out.err
     finally:

@@ -9,7 +9,10 @@ from __future__ import annotations
 import argparse
 import enum
 import importlib
+import os
+import re
 import sys
+import textwrap
 from typing import Sequence
 
 from ..errors import PsoMissionError
@@ -30,8 +33,37 @@ class ExitCode(enum.IntEnum):
 COMMAND_MODULES = ("plan", "link", "vehicle", "plot", "sweep")
 
 
+#: A value that starts with "-" but is a number or a comma list of numbers
+#: (``-35.36,149.16``, ``-100,50,60``, ``-5``): argparse's own test takes only plain
+#: negative numbers, so ``--home -35.36,149.16`` would be read as an unknown option.
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+NEGATIVE_VALUE = re.compile(rf"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:\s*,\s*{_NUMBER})*\s*$")
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """Descriptions wrap paragraph by paragraph; lines indented by two spaces (examples) stay as written."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        out = []
+        for block in text.split("\n"):
+            if block.startswith("  ") or not block.strip():
+                out.append(indent + block)
+            else:
+                out.append(textwrap.fill(block, width, initial_indent=indent, subsequent_indent=indent))
+        return "\n".join(out)
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse that reports usage errors in our one-line style (exit 2)."""
+    """argparse that reads ``-35.3,149.1`` as a value and reports usage errors in one line (exit 2).
+
+    Every parser and sub-parser of the CLI is one of these, so every coordinate option,
+    present and future, takes negative values typed with a space.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_VALUE
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(ExitCode.BAD_INPUT, f"pso-mission: error: {message} (see '{self.prog} --help')\n")
@@ -70,6 +102,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pso-mission: interrupted", file=sys.stderr)
         return int(ExitCode.INTERRUPTED)
+    except BrokenPipeError:  # `pso-mission ... | head`: the reader left, nothing to report
+        try:
+            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - so the interpreter's final flush is quiet
+        except OSError:
+            pass
+        return int(ExitCode.ERROR)
 
 
 if __name__ == "__main__":  # pragma: no cover

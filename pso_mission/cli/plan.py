@@ -18,7 +18,7 @@ import numpy as np
 from .. import channel as ch
 from ..atomic import check_writable
 from ..endpoint import Requirement
-from ..errors import InputError
+from ..errors import InputError, VehicleError
 from ..files import write_mission
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..geojson import load_obstacles
@@ -29,7 +29,8 @@ from ..report import build_report, write_report
 from ..scenario import Scenario, load_scenario
 from ..trajectory import Trajectory, TrajectoryOptions, build_trajectory
 from ..world import Clearance, World
-from .common import non_negative_float, positive_float
+from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
+from .common import CONNECT_FORMS_HELP, announce, connection_from_args, link_options, non_negative_float, positive_float, positive_int
 
 #: The planner used when ``--planner`` is not given (the one place it is named).
 DEFAULT_PLANNER = "swarm"
@@ -45,6 +46,8 @@ DEFAULT_TOLERANCE_M = 1.0  # waypoint polyline within this distance of the splin
 #: metres of it (GPS error, acceptance radius) still meets the requirement.
 DEFAULT_SERVING_MARGIN_M = 3.0
 DEFAULT_CHANNEL = "default"
+#: ``plan`` waits less than the vehicle commands: without a vehicle the fix is --home.
+DEFAULT_PLAN_CONNECT_TIMEOUT_S = 10.0
 MAX_ALTITUDE_M = 10_000.0  # above this the number is a unit mistake (feet, mm), not a flight
 #: P_LoS 0.75 needs an elevation of 48 deg: at 60 m a disc of ~54 m radius around B,
 #: at whose edge the rate is 89 % of the rate at B (default channel).
@@ -56,14 +59,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "plan",
         help="plan a path into the serving region, report it, and write the mission",
-        description="Plan a path for a scenario, or from a home to a user position, and write the mission.",
+        description=(
+            "Plan the cheapest collision-free path from the start into the region where the ground user's "
+            "link meets the requirement, print it, and with --out write the mission.\n"
+            "The start is --home, or the home of the vehicle on --connect; with --user alone it is the "
+            f"vehicle on {DEFAULT_CONNECT_URL} (PX4 SITL, 'pso-mission sim'). --scenario plans a scenario file "
+            "instead (a Table-5-like summary).\n\n"
+            "examples:\n"
+            "  pso-mission plan --user 47.4008448,8.5499654 --out mission.plan\n"
+            "  pso-mission plan --home -35.363261,149.165230,584 --user -35.3610,149.1680 --obstacles city.geojson \\\n"
+            "      --fence --out mission.waypoints --report plan.json\n"
+            "  pso-mission plan --scenario paper-1 --json"
+        ),
     )
-    source = p.add_mutually_exclusive_group(required=True)
-    source.add_argument("--scenario", metavar="NAME|FILE", help="built-in name (paper-1) or scenario .json")
-    source.add_argument("--home", metavar="LAT,LON[,ALT]", help="take-off position (decimal degrees, ALT metres AMSL)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--scenario", metavar="NAME|FILE", help="built-in name (paper-1, paper-2, paper-3) or scenario .json")
+    source.add_argument("--home", metavar="LAT,LON[,ALT]",
+                        help="take-off position, decimal degrees; ALT metres above mean sea level (default: 0, said so)")
     source.add_argument("--connect", metavar="URL",
-                        help="take home from the connected vehicle or SITL (e.g. udpin://127.0.0.1:14540) instead of --home")
-    p.add_argument("--user", metavar="LAT,LON", help="ground user to serve (same ground level as home); needs --home")
+                        help=f"take home from this vehicle or SITL instead of --home (default with --user alone: "
+                             f"{DEFAULT_CONNECT_URL}); {CONNECT_FORMS_HELP}")
+    p.add_argument("--baud", type=positive_int, metavar="N", help=f"baud rate of a serial --connect (default {DEFAULT_BAUD})")
+    p.add_argument("--connect-timeout", type=positive_float, default=DEFAULT_PLAN_CONNECT_TIMEOUT_S, metavar="S",
+                   help=f"give up when no heartbeat came within S seconds (default {DEFAULT_PLAN_CONNECT_TIMEOUT_S:g})")
+    p.add_argument("--user", metavar="LAT,LON",
+                   help="ground user to serve, decimal degrees (on home's ground level); alone: start at the vehicle's home")
     p.add_argument("--obstacles", metavar="FILE.geojson", help="buildings (Polygon/MultiPolygon with height) and Point cylinders")
     p.add_argument("--altitude", type=positive_float, metavar="M", help=f"serving altitude above the user (default {DEFAULT_ALTITUDE_M:g} m)")
     req = p.add_mutually_exclusive_group()
@@ -140,7 +160,12 @@ def _check_combination(args: argparse.Namespace) -> None:
             flag = "--" + given[0].replace("_", "-")
             raise InputError(f"{flag} goes with --home/--user; a scenario file sets it (edit the scenario instead)")
     elif not args.user:
+        if not (args.home or args.connect):
+            raise InputError("give --user LAT,LON (the ground user to serve; the start is --home or the vehicle), "
+                             "or --scenario NAME|FILE")
         raise InputError(f"{'--connect' if args.connect else '--home'} needs --user LAT,LON: the ground user to serve")
+    if args.baud is not None and not (args.connect or not (args.scenario or args.home)):
+        raise InputError("--baud goes with a serial --connect")
     if not args.out:
         given = [name for name in _MISSION_ONLY if getattr(args, name) not in (None, False)]
         if given:
@@ -150,11 +175,18 @@ def _check_combination(args: argparse.Namespace) -> None:
 
 def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
     """The PlanProblem of ``--home/--user``: origin = home, user on home's ground level."""
-    if args.connect:
+    if not args.home:
         from ..vehicle import quiet_mavsdk, read_home  # only the vehicle link imports mavsdk
 
+        connection = connection_from_args(args, url=args.connect or DEFAULT_CONNECT_URL)
         quiet_mavsdk("ERROR")
-        home = read_home(args.connect)
+        announce(connection)
+        try:
+            home = read_home(connection, options=link_options(args))
+        except VehicleError as exc:
+            if args.connect:
+                raise
+            raise VehicleError(f"{exc}; or plan without a vehicle: --home LAT,LON[,ALT]") from None
     else:
         home = parse_lat_lon(args.home, "--home", with_alt=True)
     user = parse_lat_lon(args.user, "--user")

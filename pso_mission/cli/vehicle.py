@@ -11,7 +11,10 @@ from pso_mission.errors import InputError
 from pso_mission.geodesy import parse_lat_lon
 from pso_mission.mission import Autopilot, GeoPoint, Mission
 
-from .common import positive_float
+from .common import Output, add_connection_arguments, announce, add_json_argument, connection_from_args, link_options, positive_float
+
+#: MAVSDK's log levels, least to most severe (``--mavsdk-log``).
+MAVSDK_LOG_LEVELS = ("DEBUG", "INFO", "WARN", "ERROR")
 
 __all__ = ["register", "read_mission_file"]
 
@@ -24,28 +27,43 @@ def read_mission_file(path: str) -> Mission:
 
 
 def _link_arguments(p: argparse.ArgumentParser) -> None:
-    from pso_mission.vehicle import DEFAULT_CONNECT_URL
-
     p.add_argument("file", metavar="FILE", help="mission file (.plan or .waypoints)")
-    p.add_argument(
-        "--connect", default=DEFAULT_CONNECT_URL, metavar="URL",
-        help=f"MAVSDK connection URL of the vehicle (default {DEFAULT_CONNECT_URL}, PX4 SITL and 'pso-mission sim')",
-    )
+    add_connection_arguments(p)
     p.add_argument("--fence", action="store_true", help="upload and verify the mission's geofence too")
-    p.add_argument("--connect-timeout", type=positive_float, default=20.0, metavar="S", help="wait this long for a heartbeat (default 20)")
-    p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S", help="timeout of one upload or download (default 60)")
+    p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
+                   help="time-out of one upload or download, seconds (default 60)")
     p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
-    p.add_argument("--mavsdk-log", default="ERROR", metavar="LEVEL", help="MAVSDK's own log level (default ERROR)")
+    p.add_argument("--mavsdk-log", default="ERROR", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
+                   help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, "
+                        "ERROR (failures only; default)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("upload", help="upload a mission to a vehicle, read it back and verify it")
+    p = sub.add_parser(
+        "upload", help="upload a mission to a vehicle, read it back and verify it",
+        description=(
+            "Upload a .plan or .waypoints mission (and, with --fence, its geofence) to the vehicle, read it back "
+            "and compare every field the autopilot stores. Succeeds only when the read-back matches.\n\n"
+            "example:\n  pso-mission sim &\n  pso-mission upload missions/city/city-px4.plan --fence\n"
+            "  pso-mission upload mission.waypoints --connect tcp:127.0.0.1:5760 --json"
+        ),
+    )
     _link_arguments(p)
+    add_json_argument(p, "the verified upload")
     p.set_defaults(func=run_upload)
 
-    p = sub.add_parser("fly", help="upload, arm, take off and fly a mission to its serving point, logging the link")
+    p = sub.add_parser(
+        "fly", help="upload, arm, take off and fly a mission to its serving point, logging the link",
+        description=(
+            "Upload and verify the mission, arm, take off, start it and follow it to the serving point, "
+            "showing item i/n, distance to go and the link rate; log every telemetry sample with its P_LoS "
+            "and rate, and print a summary (time, distance, energy, rates, time served).\n\n"
+            "example:\n  pso-mission sim --speedup 10 &\n"
+            "  pso-mission fly mission.plan --log flight.csv --time-scale 10"
+        ),
+    )
     _link_arguments(p)
-    p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here")
+    p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here ('-': stdout)")
     p.add_argument("--user", metavar="LAT,LON", help="ground user position (default: the mission file's metadata)")
     p.add_argument(
         "--time-scale", type=positive_float, default=1.0, metavar="K",
@@ -54,19 +72,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--flight-timeout", type=positive_float, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
     p.add_argument("--stall-timeout", type=positive_float, default=60.0, metavar="S",
                    help="fail if the vehicle makes no progress for this long (wall clock, default 60)")
-    p.add_argument("--tolerance", type=positive_float, default=2.0, metavar="M", help="serving point reached within this 3D distance (default 2)")
+    p.add_argument("--arrival-radius", type=positive_float, default=2.0, metavar="M",
+                   help="the serving point counts as reached within this 3D distance, metres (default 2)")
     p.add_argument(
         "--scenario", metavar="NAME|FILE",
         help="scenario whose obstacles decide the logged ray_blocked column (default: the mission's metadata 'scenario', if any)",
     )
     p.set_defaults(func=run_fly)
 
-    p = sub.add_parser("sim", help="run the built-in simulated multicopter (PX4 SITL conventions)")
     from pso_mission.sim import DEFAULT_HOME, DEFAULT_SIM_URL
 
+    p = sub.add_parser(
+        "sim", help="run the built-in simulated multicopter (PX4 SITL conventions)",
+        description=(
+            "A simulated multicopter that speaks MAVLink like PX4 SITL (or ArduPilot with --autopilot ardupilot): "
+            "stores missions and fences, arms, takes off, flies missions, holds, returns and lands, with "
+            "simulated time running --speedup times faster than the wall clock. It runs until Ctrl-C "
+            "(or --duration).\n\n"
+            "example:\n  pso-mission sim --speedup 10 &\n"
+            "  pso-mission sim --home -35.363261,149.165230,584 --autopilot ardupilot --connect udpout:127.0.0.1:14550"
+        ),
+    )
     p.add_argument(
         "--connect", default=DEFAULT_SIM_URL, metavar="URL",
-        help=f"where to send MAVLink: udpout://HOST:PORT or udpin://HOST:PORT (default {DEFAULT_SIM_URL})",
+        help=f"where the vehicle talks, on loopback: udpout://HOST:PORT (send to a listening ground station, "
+             f"as PX4 SITL does; also udpout:HOST:PORT) or udpin://HOST:PORT (listen; also udp:HOST:PORT, "
+             f"HOST:PORT) (default {DEFAULT_SIM_URL})",
     )
     p.add_argument(
         "--home", metavar="LAT,LON,ALT",
@@ -74,33 +105,48 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--speedup", type=positive_float, default=1.0, metavar="K", help="simulated seconds per wall second (default 1)")
     p.add_argument("--autopilot", choices=[a.value for a in (Autopilot.PX4, Autopilot.ARDUPILOT)], default="px4",
-                   help="heartbeat and mission rules of this autopilot (default px4)")
-    p.add_argument("--speed", type=positive_float, default=5.0, metavar="M_S", help="cruise speed until DO_CHANGE_SPEED (default 5)")
-    p.add_argument("--climb", type=positive_float, default=3.0, metavar="M_S", help="climb rate limit (default 3)")
+                   help="heartbeat and mission rules of this autopilot: px4 (PX4 SITL's) or ardupilot "
+                        "(ArduCopter's: seq 0 is home) (default px4)")
+    p.add_argument("--speed", type=positive_float, default=5.0, metavar="M/S", help="cruise speed until DO_CHANGE_SPEED, m/s (default 5)")
+    p.add_argument("--climb", type=positive_float, default=3.0, metavar="M/S", help="climb rate limit, m/s (default 3)")
     p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
     p.set_defaults(func=run_sim)
 
 
 def _options(args: argparse.Namespace):
-    from pso_mission.vehicle import LinkOptions, quiet_mavsdk
+    from pso_mission.vehicle import quiet_mavsdk
 
     quiet_mavsdk(args.mavsdk_log)
-    return LinkOptions(connect_timeout_s=args.connect_timeout, transfer_timeout_s=args.timeout, retries=args.retries)
+    return link_options(args, transfer_timeout_s=args.timeout, retries=args.retries)
 
 
 def run_upload(args: argparse.Namespace) -> int:
     from pso_mission.vehicle import upload_mission
 
+    output = Output(json_mode=args.json)
+    connection = connection_from_args(args)
     options = _options(args)
     mission = read_mission_file(args.file)
-    report = upload_mission(args.connect, mission, fence=args.fence, options=options)
-    fence = f" and {len(report.fence)} fence items" if args.fence else ""
-    print(
-        f"uploaded {len(report.items)} mission items{fence} to the {report.autopilot.value} vehicle at {args.connect}; "
-        f"read back and verified ({report.attempts} attempt(s), {report.duration_s:.2f} s)"
+    announce(connection)
+    report = upload_mission(connection, mission, fence=args.fence, options=options)
+    fence = f" and {_count(len(report.fence), 'fence item')}" if args.fence else ""
+    output.say(
+        f"uploaded {_count(len(report.items), 'mission item')}{fence} to the {report.autopilot.value} vehicle at "
+        f"{connection.url}; read back and verified ({_count(report.attempts, 'attempt')}, {report.duration_s:.2f} s)"
     )
+    output.emit({
+        "command": "upload", "file": str(args.file), "connect": connection.url, "connect_given": connection.given,
+        "autopilot": report.autopilot.value, "mission_items": len(report.items),
+        "fence_items": len(report.fence) if args.fence else None, "verified": True,
+        "attempts": report.attempts, "duration_s": round(report.duration_s, 3),
+    })
     return 0
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 mission item``, ``2 mission items``."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 class _Progress:
@@ -132,6 +178,12 @@ def run_fly(args: argparse.Namespace) -> int:
     from pso_mission import flightlog
     from pso_mission.vehicle import VehicleLink, fly
 
+    from pso_mission.atomic import check_writable
+
+    output = Output(stdout_files=[("--log", args.log)])
+    if args.log:
+        check_writable(args.log)
+    connection = connection_from_args(args)
     options = _options(args)
     mission = read_mission_file(args.file)
     user = parse_lat_lon(args.user, "--user") if args.user else flightlog.user_from_metadata(mission.metadata)
@@ -146,12 +198,13 @@ def run_fly(args: argparse.Namespace) -> int:
     if link_model is None:
         print("pso-mission: warning: channel model not available; P_LoS and rate not computed", file=sys.stderr)
     origin, ray_check = _obstacles(args.scenario or mission.metadata.get("scenario"))
+    announce(connection)
     progress = _Progress()
     scale = args.time_scale
     state: dict[str, object] = {}
 
     async def run():
-        async with await VehicleLink.connect(args.connect, options) as link:
+        async with await VehicleLink.connect(connection, options) as link:
             home = await link.home()
             offset_m = _horizontal_m(home, mission.home)
             if offset_m > 20.0:
@@ -179,7 +232,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
             return await fly(
                 link, mission, fence=args.fence, on_sample=on_sample, on_upload=on_upload,
-                timeout_s=args.flight_timeout, tolerance_m=args.tolerance, stall_s=args.stall_timeout,
+                timeout_s=args.flight_timeout, tolerance_m=args.arrival_radius, stall_s=args.stall_timeout,
             )
 
     try:
@@ -192,7 +245,7 @@ def run_fly(args: argparse.Namespace) -> int:
     logger = state["logger"]
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
-    _print_summary(summary, outcome)
+    _print_summary(summary, outcome, output.say)
     if not outcome.reached:
         from pso_mission.errors import VehicleError
 
@@ -221,19 +274,19 @@ def _obstacles(spec):
     return loaded.origin, world_ray_check(loaded.world)
 
 
-def _print_summary(summary, outcome) -> None:
+def _print_summary(summary, outcome, say=print) -> None:
     def fmt(value: float | None, unit: str, digits: int = 1) -> str:
         return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f} {unit}"
 
-    print(f"result:            {outcome.reason}")
-    print(f"time flown:        {fmt(summary.time_flown_s, 's')}")
-    print(f"distance:          {fmt(summary.distance_m, 'm')}")
-    print(f"energy (0.7 J/m):  {fmt(summary.energy_j, 'J')}")
-    print(f"mean rate:         {fmt(summary.mean_rate_mbps, 'Mbit/s', 2)}")
-    print(f"minimum rate:      {fmt(summary.min_rate_mbps, 'Mbit/s', 2)}")
-    print(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the time")
-    print(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
-    print(f"samples:           {summary.samples}")
+    say(f"result:            {outcome.reason}")
+    say(f"time flown:        {fmt(summary.time_flown_s, 's')}")
+    say(f"distance:          {fmt(summary.distance_m, 'm')}")
+    say(f"energy (0.7 J/m):  {fmt(summary.energy_j, 'J')}")
+    say(f"mean rate:         {fmt(summary.mean_rate_mbps, 'Mbit/s', 2)}")
+    say(f"minimum rate:      {fmt(summary.min_rate_mbps, 'Mbit/s', 2)}")
+    say(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the time")
+    say(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
+    say(f"samples:           {summary.samples}")
 
 
 def run_sim(args: argparse.Namespace) -> int:
@@ -242,8 +295,11 @@ def run_sim(args: argparse.Namespace) -> int:
 
     quiet_mavsdk("ERROR")
     home = parse_lat_lon(args.home, "--home", with_alt=True) if args.home else DEFAULT_HOME
+    connection = connection_from_args(args)
+    if connection.kind not in ("udpin", "udpout"):
+        raise InputError(f"the simulator speaks UDP only: give --connect udpout://HOST:PORT or udpin://HOST:PORT, not {args.connect}")
     config = SimConfig(
-        connect_url=args.connect, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
+        connect_url=connection.url, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
         cruise_speed_m_s=args.speed, climb_speed_m_s=args.climb, reject_seq=args.reject_seq,
     )
 

@@ -16,9 +16,10 @@ from __future__ import annotations
 import asyncio
 import math
 import time
-from dataclasses import dataclass
-from typing import AsyncIterator
+from dataclasses import dataclass, field
+from typing import AsyncIterator, Callable
 
+from pso_mission.connection import DEFAULT_CONNECT_URL  # where MAVSDK apps listen for PX4 SITL (re-exported)
 from pso_mission.errors import InputError, VehicleError
 from pso_mission.mission import Autopilot, GeoPoint, Mission, MissionItem
 
@@ -30,8 +31,6 @@ from .storage import compare_items
 
 __all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TelemetrySample", "VehicleLink"]
 
-#: Where MAVSDK apps listen for PX4 SITL (and ``pso-mission sim``).
-DEFAULT_CONNECT_URL = "udpin://127.0.0.1:14540"
 
 
 @dataclass(frozen=True)
@@ -46,6 +45,9 @@ class LinkOptions:
     takeoff_timeout_s: float = 60.0
     mode_timeout_s: float = 10.0
     message_timeout_s: float | None = None
+    #: Called once with a "waiting for a vehicle on URL ..." line when no heartbeat came
+    #: within :data:`pso_mission.connection.WAITING_AFTER_S` (the CLI prints it on stderr).
+    on_waiting: Callable[[str], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         for name in ("connect_timeout_s", "transfer_timeout_s", "arm_timeout_s", "takeoff_timeout_s", "mode_timeout_s"):
@@ -110,12 +112,19 @@ class VehicleLink:
         self._watchers: list[asyncio.Future] = []
 
     @classmethod
-    async def connect(cls, url: str = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
-        """Open ``url`` (a MAVSDK connection URL) and wait for an autopilot's heartbeat."""
+    async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
+        """Open ``url`` (any form :func:`pso_mission.connection.parse_connection` reads) and wait for a heartbeat."""
         from mavsdk import Autopilot as MavsdkAutopilot
         from mavsdk import ComponentType
         from mavsdk.asyncio import Configuration, Mavsdk
 
+        from pso_mission.connection import (
+            Connection, check_device, first_autopilot, no_heartbeat_message, open_error_message, parse_connection,
+        )
+
+        conn = url if isinstance(url, Connection) else parse_connection(url)
+        check_device(conn)
+        url = conn.url
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         if options.message_timeout_s is not None:
             set_message_timeout(mavsdk, options.message_timeout_s)
@@ -123,13 +132,10 @@ class VehicleLink:
             try:
                 await mavsdk.add_any_connection(url)
             except Exception as exc:
-                raise VehicleError(f"cannot open connection {url!r}: {exc}") from exc
-            system = await mavsdk.first_autopilot(timeout_s=options.connect_timeout_s)
+                raise VehicleError(open_error_message(conn, exc)) from exc
+            system = await first_autopilot(mavsdk, conn, options.connect_timeout_s, on_waiting=options.on_waiting)
             if system is None:
-                raise VehicleError(
-                    f"no autopilot heartbeat on {url} within {options.connect_timeout_s:g} s "
-                    "(is the vehicle or 'pso-mission sim' running, and sending to this address?)"
-                )
+                raise VehicleError(no_heartbeat_message(conn, options.connect_timeout_s))
             kind = await system.autopilot_type()
             autopilot = {
                 MavsdkAutopilot.PX4: Autopilot.PX4,
