@@ -26,7 +26,7 @@ import numpy as np
 
 from .atomic import atomic_write_text
 from .errors import FileFormatError, InfeasibleError, InputError, PsoMissionError
-from .planners import plan, planner_names, problem_from_scenario
+from .planners import DEFAULT_PLANNER, plan, planner_names, problem_from_scenario
 from .report import endpoint_link
 from .scenario import Scenario
 from .world import Clearance
@@ -142,9 +142,8 @@ def default_grid(scenario: Scenario, n: int = 3) -> np.ndarray:
 
 
 def default_planners() -> list[str]:
-    """The paper's planner and ours: ``paper,swarm`` when swarm is registered, else ``paper,direct``."""
-    names = planner_names()
-    return ["paper", "swarm"] if "swarm" in names else ["paper", "direct"]
+    """The paper's planner and the default one."""
+    return ["paper", DEFAULT_PLANNER]
 
 
 def make_jobs(

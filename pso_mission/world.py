@@ -318,9 +318,11 @@ class World:
         a = np.asarray(start_enu, dtype=float).reshape(-1, 3)
         b = np.asarray(end_enu, dtype=float).reshape(-1, 3)
         blocked = np.zeros(len(a), dtype=bool)
-        for si, t0, t1, top in self._segment_intervals(a, b):
-            hit = _interval_below_top(t0, t1, a[si, 2], b[si, 2], top)
-            blocked[si[hit]] = True
+        for lo in range(0, len(a), SEGMENT_CHUNK):
+            ca, cb = a[lo : lo + SEGMENT_CHUNK], b[lo : lo + SEGMENT_CHUNK]
+            for _, si, t0, t1, top in self._segment_intervals(ca, cb):
+                hit = _interval_below_top(t0, t1, ca[si, 2], cb[si, 2], top)
+                blocked[lo + si[hit]] = True
         return blocked
 
     def segments_penetration_m(self, start_enu: np.ndarray, end_enu: np.ndarray) -> np.ndarray:
@@ -333,13 +335,15 @@ class World:
         a = np.asarray(start_enu, dtype=float).reshape(-1, 3)
         b = np.asarray(end_enu, dtype=float).reshape(-1, 3)
         inside = np.zeros(len(a))
-        for si, t0, t1, top in self._segment_intervals(a, b):
-            np.add.at(inside, si, _fraction_below_top(t0, t1, a[si, 2], b[si, 2], top))
+        for lo in range(0, len(a), SEGMENT_CHUNK):
+            ca, cb = a[lo : lo + SEGMENT_CHUNK], b[lo : lo + SEGMENT_CHUNK]
+            for _, si, t0, t1, top in self._segment_intervals(ca, cb):
+                np.add.at(inside, lo + si, _fraction_below_top(t0, t1, ca[si, 2], cb[si, 2], top))
         return inside * np.linalg.norm(b - a, axis=1)
 
     def _segment_intervals(self, a: np.ndarray, b: np.ndarray):
-        """(segment index (m,), t0 (m,), t1 (m,), top (m,)) per obstacle kind: open
-        parameter intervals where segment ``a + t (b - a)`` is inside a grown footprint."""
+        """Per obstacle kind: (owner obstacle (m,), segment index (m,), t0 (m,), t1 (m,), top (m,)),
+        the open parameter intervals where segment ``a + t (b - a)`` is inside a grown footprint."""
         if len(a) == 0 or not self.obstacles:
             return
         seg_box = np.concatenate([np.minimum(a[:, :2], b[:, :2]), np.maximum(a[:, :2], b[:, :2])], axis=1)
@@ -351,7 +355,7 @@ class World:
             si, oi = _candidate_pairs(seg_box, seg_zmin, box, tops, self._index("cyl_index", box), a, b)
             if len(si):
                 t0, t1 = _disc_interval(a[si, :2], b[si, :2] - a[si, :2], centres[oi], radii[oi])
-                yield si, t0, t1, tops[oi]
+                yield self._cylinders[3][oi], si, t0, t1, tops[oi]
 
         pieces = self._pieces
         if len(pieces.top_m):
@@ -366,7 +370,7 @@ class World:
                     pieces.internal[pi],
                     self.clearance.horizontal_m,
                 )
-                yield si, t0, t1, pieces.top_m[pi]
+                yield pieces.owner[pi], si, t0, t1, pieces.top_m[pi]
 
     def _index(self, key: str, boxes: np.ndarray) -> GridIndex | None:
         """A grid index over ``boxes`` once there are enough of them to pay off."""
@@ -384,13 +388,16 @@ class World:
         return bool(np.any(self.segments_blocked(path[:-1], path[1:])))
 
     def blocking_obstacles(self, path_enu: np.ndarray) -> list[int]:
-        """Indices of the obstacles a polyline ``(k, 3)`` runs into (for error messages)."""
+        """Indices of the obstacles a polyline ``(k, 3)`` (or one point) runs into, sorted."""
         path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
-        hits = []
-        for index, obstacle in enumerate(self.obstacles):
-            if World((obstacle,), self.clearance).path_blocked(path):
-                hits.append(index)
-        return hits
+        a, b = (path, path) if len(path) == 1 else (path[:-1], path[1:])
+        hits: set[int] = set()
+        for lo in range(0, len(a), SEGMENT_CHUNK):
+            ca, cb = a[lo : lo + SEGMENT_CHUNK], b[lo : lo + SEGMENT_CHUNK]
+            for owner, si, t0, t1, top in self._segment_intervals(ca, cb):
+                hit = _interval_below_top(t0, t1, ca[si, 2], cb[si, 2], top)
+                hits.update(int(i) for i in owner[hit])
+        return sorted(hits)
 
 
 def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=None):
@@ -422,6 +429,8 @@ def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=
 # Below these sizes the all-pairs bounding-box test is cheaper than the grid index.
 INDEX_MIN_OBJECTS = 150
 INDEX_MIN_PAIRS = 200_000
+# Segments tested at once: the candidate pairs of one chunk bound the query's memory.
+SEGMENT_CHUNK = 2048
 
 
 def _interval_below_top(t0, t1, za, zb, top):

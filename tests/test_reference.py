@@ -78,3 +78,14 @@ def test_paper_references_are_feasible_and_bracketed(name, clearance):
     assert ref.lower_m >= straight - 1e-6
     if ref.exact:
         assert (ref.upper_m - ref.lower_m) / ref.upper_m < 1e-3
+
+
+def test_size_guard_refuses_a_map_too_large_with_one_line():
+    from pso_mission.citygen import random_city
+    from pso_mission.errors import InputError
+
+    world = random_city(np.random.default_rng(0), 300, keep_clear_m=[(50, 50, 30), (1950, 1950, 30)],
+                        height_range_m=(500.0, 600.0), clearance=Clearance(5.0, 5.0))
+    with pytest.raises(InputError) as info:
+        shortest_path_2d(world, (50.0, 50.0), (1950.0, 1950.0), 50.0, 100.0)
+    assert "at most" in str(info.value) and "\n" not in str(info.value)

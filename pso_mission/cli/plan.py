@@ -24,16 +24,13 @@ from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..geojson import load_obstacles
 from ..mission import Autopilot, GeoPoint, MavCmd
 from ..missionbuild import MissionOptions, build_mission, mission_metadata
-from ..planners import PlanProblem, plan, planner_names, problem_from_scenario
+from ..planners import DEFAULT_PLANNER, PlanProblem, plan, planner_names, problem_from_scenario
 from ..report import build_report, write_report
 from ..scenario import Scenario, load_scenario
 from ..trajectory import Trajectory, TrajectoryOptions, build_trajectory
 from ..world import Clearance, World
 from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
 from .common import CONNECT_FORMS_HELP, announce, connection_from_args, link_options, non_negative_float, positive_float, positive_int
-
-#: The planner used when ``--planner`` is not given (the one place it is named).
-DEFAULT_PLANNER = "swarm"
 
 # Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
 DEFAULT_ALTITUDE_M = 60.0  # serving altitude above the user; EU/US limits are 120 m
@@ -291,7 +288,7 @@ def run(args: argparse.Namespace) -> int:
     if args.time_limit is not None:
         problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
-    result = plan(problem, args.planner, rng=np.random.default_rng(args.seed), seed=args.seed)
+    result = plan(problem, args.planner, rng=args.seed)
     trajectory = None
     mission = None
     if args.out:

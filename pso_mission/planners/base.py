@@ -1,11 +1,14 @@
-"""The planning problem, the result type every planner returns, and the registry."""
+"""The planning problem, the result type every planner returns, and the path check.
+
+Planners import this module; the registry and :func:`pso_mission.planners.plan` live
+in the package (``planners/__init__.py``), which imports the planners: one direction.
+"""
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -15,9 +18,7 @@ from ..energy import EnergyParams, PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
 from ..world import Clearance, World
 
-__all__ = [
-    "PlanProblem", "PlanResult", "PLANNERS", "register", "plan", "planner_names", "problem_from_scenario", "merge_options",
-]
+__all__ = ["PlanProblem", "PlanResult", "check_path", "problem_from_scenario", "merge_options"]
 
 
 @dataclass(frozen=True)
@@ -130,74 +131,12 @@ class PlanResult:
         return path_metrics(self.path_enu, problem.energy, problem.speed_m_s)
 
 
-PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], PlanResult]
-PLANNERS: dict[str, PlannerFn] = {}
-
-
-def register(name: str) -> Callable[[PlannerFn], PlannerFn]:
-    def deco(fn: PlannerFn) -> PlannerFn:
-        PLANNERS[name] = fn
-        return fn
-
-    return deco
-
-
 def merge_options(planner: str, options: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:
     """``defaults`` updated by ``options``; an unknown option name is an InputError listing the valid ones."""
     unknown = set(options) - set(defaults)
     if unknown:
         raise InputError(f"unknown {planner}-planner option(s) {sorted(unknown)}: valid are {sorted(defaults)}")
     return {**defaults, **options}
-
-
-def _load_builtin() -> None:
-    from . import paper  # noqa: F401  (registers "paper" and "direct")
-
-    try:
-        from . import swarm  # noqa: F401
-    except ImportError:  # pragma: no cover - the swarm planner is optional while it is built
-        pass
-
-
-def planner_names() -> list[str]:
-    _load_builtin()
-    return sorted(PLANNERS)
-
-
-def plan(
-    problem: PlanProblem,
-    planner: str = "paper",
-    *,
-    rng: np.random.Generator | int | None = None,
-    seed: int | None = None,
-    options: Mapping[str, Any] | None = None,
-) -> PlanResult:
-    """Plan with the named planner, then check the path (collision, area, climb).
-
-    ``rng`` may be a Generator or an int seed; ``seed`` is recorded in the result.
-    """
-    _load_builtin()
-    if planner not in PLANNERS:
-        raise InputError(f"unknown planner {planner!r}: use one of {', '.join(sorted(PLANNERS))}")
-    if isinstance(rng, (int, np.integer)) or rng is None:
-        seed = int(rng) if rng is not None else (seed if seed is not None else 0)
-        rng = np.random.default_rng(seed)
-    problem.validate()
-    t0 = time.perf_counter()
-    result = PLANNERS[planner](problem, rng, dict(options or {}))
-    elapsed = time.perf_counter() - t0
-    check_path(problem, result.path_enu)
-    return PlanResult(
-        path_enu=np.asarray(result.path_enu, dtype=float),
-        planner=planner,
-        success=result.success,
-        message=result.message,
-        nit=result.nit,
-        nfev=result.nfev,
-        seed=seed,
-        planning_time_s=elapsed,
-        info=result.info,
-    )
 
 
 def check_path(problem: PlanProblem, path_enu: np.ndarray) -> None:

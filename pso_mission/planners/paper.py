@@ -33,7 +33,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import InfeasibleError, PlanningTimeout
-from .base import PlanProblem, PlanResult, merge_options, register
+from . import pso
+from .base import PlanProblem, PlanResult, merge_options
 
 __all__ = ["paper_planner", "direct_planner", "DEFAULTS"]
 
@@ -115,30 +116,28 @@ def _run(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, A
         v = rng.uniform(-v_max, v_max, (m, 2)) * 0.1
         f, points = fitness(current, x)
         nfev += m
-        pbest, pbest_f, pbest_pts = x.copy(), f.copy(), points.copy()
-        g = int(np.argmin(pbest_f))
-        gbest, gbest_f, gbest_pt = pbest[g].copy(), pbest_f[g], pbest_pts[g].copy()
+        swarm = pso.Swarm.start(x, v, f)
+        best_pt = points[int(np.argmin(f))]
         reached = False
         for _ in range(int(opt["n_iterations"])):
             nit += 1
-            r1 = rng.uniform(0.0, 1.0, (m, 2))
-            r2 = rng.uniform(0.0, 1.0, (m, 2))
-            v = opt["w"] * v + opt["c1"] * r1 * (pbest - x) + opt["c2"] * r2 * (gbest - x)
-            v = np.clip(v, -v_max, v_max)
-            x = x + v
+            v = pso.compute_velocity(swarm, rng, w=opt["w"], c1=opt["c1"], c2=opt["c2"], v_max=v_max)
+            x = pso.compute_position(swarm, v)
+            # A node lies within one step of the current node.
             offset = x - current[:2]
             dist = np.hypot(offset[:, 0], offset[:, 1])
             x = np.where((dist > step_m)[:, None], current[:2] + offset * (step_m / np.maximum(dist, 1e-12))[:, None], x)
             f, points = fitness(current, x)
             nfev += m
-            better = f < pbest_f
-            pbest[better], pbest_f[better], pbest_pts[better] = x[better], f[better], points[better]
-            g = int(np.argmin(pbest_f))
-            if pbest_f[g] < gbest_f:
-                gbest, gbest_f, gbest_pt = pbest[g].copy(), pbest_f[g], pbest_pts[g].copy()
-                if early_stop and region.satisfied(gbest_pt)[0]:
+            improved = f < swarm.pbest_cost[swarm.best_index()[0]]
+            swarm = swarm.moved(x, v, f)
+            if np.any(improved):
+                best_pt = points[int(np.argmin(np.where(improved, f, np.inf)))]
+                if early_stop and region.satisfied(best_pt)[0]:
                     reached = True
                     break
+        gbest_f = float(swarm.pbest_cost[swarm.best_index()[0]])
+        gbest_pt = best_pt
         if not math.isfinite(gbest_f):
             raise InfeasibleError(
                 f"{name} planner is stuck at node {len(nodes)} ({current[0]:.0f}, {current[1]:.0f}, {current[2]:.0f}) m: "
@@ -153,13 +152,11 @@ def _run(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, A
     )
 
 
-@register("paper")
 def paper_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
     """Node-by-node PSO that stops at the first node meeting the requirement (SPEC §5)."""
     return _run(problem, rng, options, early_stop=True, name="paper")
 
 
-@register("direct")
 def direct_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
     """The conventional planner: the same swarm, goal B, no early stop."""
     return _run(problem, rng, options, early_stop=False, name="direct")

@@ -48,6 +48,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import LineString, Point, Polygon
 
+from ..errors import InputError
 from ..world import Cylinder, World
 from .base import PlanProblem
 
@@ -55,6 +56,10 @@ __all__ = ["Reference", "shortest_path_2d", "reference_solution"]
 
 QUAD_SEGS = 16
 _OUTSET_M = 1e-6
+#: The visibility graph here tests all vertex pairs (memory and time grow with the
+#: square): beyond this many convex corners it refuses (1,000 city buildings, about
+#: 30,000 corners, once took 488 s and 16.9 GB).
+MAX_CORNERS = 3000
 
 
 @dataclass(frozen=True)
@@ -189,6 +194,11 @@ def shortest_path_2d(
     keep = _in_area(world, vert)
     vert, vprev, vnext = vert[keep], vprev[keep], vnext[keep]
     n_v = len(vert)
+    if n_v > MAX_CORNERS:
+        raise InputError(
+            f"the reference solver handles at most {MAX_CORNERS} obstacle corners, this map has {n_v} at "
+            f"{alt_m:g} m: use it on smaller maps (planners.visgraph scales to whole cities)"
+        )
     nodes = np.vstack([start[None], vert])  # node 0 = S
     n = len(nodes)
 

@@ -54,7 +54,8 @@ import numpy as np
 
 from ..energy import batch_energy_j
 from ..errors import InfeasibleError, InputError, PlanningTimeout
-from .base import PlanProblem, PlanResult, merge_options, register
+from . import pso, visgraph
+from .base import PlanProblem, PlanResult, merge_options
 
 __all__ = ["swarm_planner", "DEFAULTS"]
 
@@ -68,6 +69,10 @@ DEFAULTS: dict[str, Any] = {
     "refine_rounds": 3,
     "grid_seed": True,
     "max_routes": 3,
+    "graph_seed": True,
+    "swarm_with_seed": False,
+    "n_circle": 32,
+    "max_thresholds": 8,
 }
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
@@ -283,38 +288,100 @@ def _run_swarm(setup: _Setup, rng: np.random.Generator, opt: Mapping[str, Any], 
     v_max = 0.2 * (hi - lo)
     x = _initial_swarm(setup, rng, n, k)
     v = rng.uniform(-1.0, 1.0, x.shape) * v_max * 0.1
-    cost, feasible = _cost(setup, _decode(setup, x, k))
+    cost, _ = _cost(setup, _decode(setup, x, k))
+    swarm = pso.Swarm.start(x, v, cost, n_groups=n_swarms)
     nfev = n
-    pbest, pbest_cost = x.copy(), cost.copy()
     n_iter = int(opt["n_iterations"])
     nit = 0
-    angle_dim = _dims(setup, k)[0] * k
+    # The endpoint angle wraps around: the operators steer it the short way round.
+    angle_dims = [_dims(setup, k)[0] * k]
     for it in range(n_iter):
         if time.perf_counter() > deadline:
             break
         nit += 1
         w = 0.9 - 0.5 * it / max(n_iter - 1, 1)
-        grouped = pbest_cost.reshape(n_swarms, m)
-        g_idx = np.argmin(grouped, axis=1) + np.arange(n_swarms) * m
-        gbest = np.repeat(pbest[g_idx], m, axis=0)
-        r1 = rng.uniform(size=x.shape)
-        r2 = rng.uniform(size=x.shape)
-        to_p, to_g = pbest - x, gbest - x
-        # The endpoint angle wraps around: steer the short way round.
-        for arr in (to_p, to_g):
-            arr[:, angle_dim] = (arr[:, angle_dim] + math.pi) % (2 * math.pi) - math.pi
-        v = np.clip(w * v + 1.5 * r1 * to_p + 1.5 * r2 * to_g, -v_max, v_max)
-        x = x + v
-        x[:, angle_dim] = (x[:, angle_dim] + math.pi) % (2 * math.pi) - math.pi
-        x = np.clip(x, lo, hi)
-        cost, feasible = _cost(setup, _decode(setup, x, k))
+        v = pso.compute_velocity(swarm, rng, w=w, c1=1.5, c2=1.5, v_max=v_max, angle_dims=angle_dims)
+        x = pso.compute_position(swarm, v, lo, hi, angle_dims)
+        cost, _ = _cost(setup, _decode(setup, x, k))
         nfev += n
-        better = cost < pbest_cost
-        pbest[better], pbest_cost[better] = x[better], cost[better]
-    grouped = pbest_cost.reshape(n_swarms, m)
-    g_idx = np.argmin(grouped, axis=1) + np.arange(n_swarms) * m
-    paths = _decode(setup, pbest[g_idx], k)
-    return _SwarmOutcome(paths, pbest_cost[g_idx] < _INFEASIBLE_COST, nit, nfev)
+        swarm = swarm.moved(x, v, cost)
+    g_idx = swarm.best_index()
+    paths = _decode(setup, swarm.pbest_pos[g_idx], k)
+    return _SwarmOutcome(paths, swarm.pbest_cost[g_idx] < _INFEASIBLE_COST, nit, nfev)
+
+
+# -- exact and near-exact seeds from the visibility graph -----------------------------
+
+
+@dataclass(frozen=True)
+class _Seeds:
+    paths: list  # feasible 3D paths (k, 3), cheapest first
+    lower_m: float  # a proven lower bound on the shortest path's length (-inf: none)
+    exact: bool  # paths[0] is the shortest path (up to the polygon tolerance)
+    info: dict
+
+
+def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _Seeds:
+    """Routes from the lazy visibility graph (:mod:`.visgraph`), each checked exactly.
+
+    Flat problems: the shortest path among the obstacles that block the flight
+    altitude (circumscribed polygons: feasible), and a lower bound (inscribed ones).
+    3D: for the highest altitude ``z_hi`` and then for each lower top among the
+    obstacles the route flies over, the 2D route among the obstacles taller than that
+    threshold, lifted by the taut profile over the rest (the climb limit permitting).
+    """
+    problem = setup.problem
+    n_circle = int(opt["n_circle"])
+    polys = visgraph.obstacle_polygons(problem.world, outer=True, n_circle=n_circle)
+    blockers = visgraph.Blockers(polys)
+    z_end = setup.end_alt_m[0]
+    radius = float(setup.radius_m(np.array(z_end)))
+    start = setup.start
+    info: dict[str, Any] = {}
+    if setup.flat:
+        allowed = polys.top_m > z_end
+        route = visgraph.shortest_route(blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
+        info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds)
+        if route.path_xy is None:
+            return _Seeds([], -math.inf, False, info)
+        path = np.column_stack([route.path_xy, np.full(len(route.path_xy), start[2])])
+        if not _feasible(setup, path):
+            return _Seeds([], -math.inf, False, info)
+        inner = visgraph.obstacle_polygons(problem.world, outer=False, n_circle=n_circle)
+        inner_blockers = visgraph.Blockers(inner)
+        low = visgraph.shortest_route(
+            inner_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=inner.top_m > z_end,
+            initial_active=route.active,
+        )
+        return _Seeds([path], low.length_m, True, info)
+    z_hi = setup.z_range_m[1]
+    threshold = z_hi
+    paths, tried = [], 0
+    # The first route is computed whatever the deadline: an anytime plan needs one.
+    while (tried == 0 or time.perf_counter() < deadline) and tried < int(opt["max_thresholds"]):
+        tried += 1
+        avoid = polys.top_m > threshold
+        route = visgraph.shortest_route(blockers, start[:2], setup.b_xy, radius, setup.area, allowed=avoid)
+        if route.path_xy is None:
+            break
+        s_prof, z_prof, crossed = visgraph.skyline_profile(blockers, ~avoid, route.path_xy, start[2], z_end)
+        slopes = np.abs(np.diff(z_prof)) / np.maximum(np.diff(s_prof), 1e-12)
+        if not np.any(slopes > setup.tan_climb):
+            path = visgraph.lift(route.path_xy, s_prof, z_prof)
+            if _feasible(setup, path):
+                paths.append(path)
+        if len(crossed) == 0:
+            break
+        # Every lower threshold avoids more obstacles, so its horizontal length is at
+        # least this route's: once a path is as short as that bound, stop.
+        bound = math.hypot(route.length_m, abs(z_end - start[2]))
+        if paths and min(_length_m(p) for p in paths) <= bound * (1 + 1e-9):
+            break
+        # Next: also go round the tallest obstacle this route flew over.
+        threshold = float(np.max(polys.top_m[crossed])) - 1e-9
+    info.update(graph_thresholds=tried)
+    paths.sort(key=lambda p: float(setup.energy_j(p)))
+    return _Seeds(paths, -math.inf, False, info)
 
 
 # -- a coarse grid route, one more candidate for the refinement -----------------------
@@ -551,9 +618,12 @@ def _feasible(setup: _Setup, path: np.ndarray) -> bool:
     return bool(np.all(setup.segments_ok(path[:-1], path[1:])) and np.all(setup.problem.world.points_in_area(path)))
 
 
-@register("swarm")
+def _length_m(path: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+
+
 def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
-    """Whole-path swarm plus deterministic taut-path refinement (see module docstring)."""
+    """Visibility-graph seed, whole-path swarm, taut-path refinement (see module docstring)."""
     opt = _options(options)
     t0 = time.perf_counter()
     budget = opt["time_budget_s"] if opt["time_budget_s"] is not None else problem.time_limit_s
@@ -561,51 +631,74 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     setup = _Setup.of(problem)
     if problem.region.satisfied(problem.start[None])[0]:
         return PlanResult(problem.start[None].copy(), "swarm", True, "the start already meets the requirement")
-    swarm_deadline = t0 + 0.6 * (deadline - t0) if math.isfinite(deadline) else math.inf
-    outcome = _run_swarm(setup, rng, opt, swarm_deadline)
-    nfev = outcome.nfev
-    order = np.argsort(setup.energy_j(outcome.paths) + np.where(outcome.feasible, 0.0, _INFEASIBLE_COST))
-    candidates = [outcome.paths[i] for i in order if outcome.feasible[i]]
-    grid = _grid_route(setup) if opt["grid_seed"] else None
+    seeds = _graph_seeds(setup, opt, deadline) if opt["graph_seed"] else _Seeds([], -math.inf, False, {})
+    info: dict[str, Any] = {"graph_routes": len(seeds.paths), **seeds.info}
+    energy = problem.energy
+    length_only = energy.e1_j == 0 and energy.e2_j_per_m == 0
+    if seeds.exact and length_only and setup.end_alt_m[0] == setup.end_alt_m[1]:
+        # Energy is proportional to length: the shortest path is the optimum.
+        best = seeds.paths[0]
+        length = _length_m(best)
+        gap = (length - seeds.lower_m) / seeds.lower_m if seeds.lower_m > 0 else 0.0
+        info.update(lower_bound_m=seeds.lower_m, gap=gap)
+        return PlanResult(
+            best, "swarm", True,
+            f"shortest path (visibility graph), {100 * gap:.4f} % above the lower bound {seeds.lower_m:.2f} m",
+            info=info,
+        )
+    nit = nfev = 0
+    candidates = list(seeds.paths)
+    run_swarm = not candidates or opt["swarm_with_seed"]
+    if run_swarm and time.perf_counter() < deadline:
+        swarm_deadline = t0 + 0.6 * (deadline - t0) if math.isfinite(deadline) else math.inf
+        outcome = _run_swarm(setup, rng, opt, swarm_deadline)
+        nit, nfev = outcome.nit, outcome.nfev
+        order = np.argsort(setup.energy_j(outcome.paths) + np.where(outcome.feasible, 0.0, _INFEASIBLE_COST))
+        candidates += [outcome.paths[i] for i in order if outcome.feasible[i]]
+    grid = _grid_route(setup) if opt["grid_seed"] and not seeds.paths and time.perf_counter() < deadline else None
     if grid is not None:
         candidates.append(grid)
+    info.update(grid_route=grid is not None)
     if not candidates:
-        message = "no feasible path found by the swarm or the grid"
         if time.perf_counter() > deadline:
-            raise PlanningTimeout(
-                f"no feasible path within the {budget:g} s budget: raise time_limit_s or n_iterations"
-            )
+            raise PlanningTimeout(f"no feasible path within the {budget:g} s budget: raise the time limit")
         raise InfeasibleError(
-            f"{message} ({outcome.nit} iterations): the serving region may be unreachable; "
-            "raise n_iterations, lower the clearance or check the obstacles"
+            f"no feasible path found by the visibility graph, the swarm or the grid ({nit} iterations): "
+            "the serving region may be unreachable; lower the clearance or check the obstacles"
         )
-    # Coarse refinement of the promising routes, fine refinement of the best one.
+    if length_only and seeds.paths and len(seeds.paths[0]) == 2 and setup.end_alt_m[0] == setup.end_alt_m[1]:
+        # A straight leg from the start to the nearest free point of the disc: nothing to refine.
+        return PlanResult(seeds.paths[0], "swarm", True, "straight leg into the serving region", info=info)
+    # Anytime: from here on the best checked path so far is always at hand.
     shortened = [_end_early(setup, _shortcut(setup, path)) for path in candidates]
     energies = np.array([float(setup.energy_j(p)) for p in shortened])
-    keep = np.argsort(energies)[: int(opt["max_routes"])]
+    best = shortened[int(np.argmin(energies))]
+    keep = np.argsort(energies)[: 1 if seeds.paths and not run_swarm else int(opt["max_routes"])]
     keep = [i for i in keep if energies[i] <= ROUTE_KEEP_RATIO * energies.min()]
     coarse = []
     for i in keep:
+        if time.perf_counter() > deadline:
+            break
         refined, used = _refine(setup, shortened[i], {**opt, "refine_tol_m": 0.5}, deadline, 1)
         nfev += used
         if _feasible(setup, refined):
             coarse.append(refined)
-    if not coarse:
-        raise InfeasibleError("the swarm planner lost feasibility while refining: report this as a bug")
     coarse.sort(key=lambda p: float(setup.energy_j(p)))
-    best, used = _refine(setup, coarse[0], opt, deadline, int(opt["refine_rounds"]))
-    nfev += used
-    if not _feasible(setup, best) or float(setup.energy_j(best)) > float(setup.energy_j(coarse[0])):
+    if coarse and float(setup.energy_j(coarse[0])) < float(setup.energy_j(best)):
         best = coarse[0]
+    if time.perf_counter() < deadline and (run_swarm or not length_only):
+        # A graph seed is taut already: only turning or climbing energy calls for the fine pull.
+        fine, used = _refine(setup, best, opt, deadline, int(opt["refine_rounds"]))
+        nfev += used
+        if _feasible(setup, fine) and float(setup.energy_j(fine)) <= float(setup.energy_j(best)):
+            best = fine
     # The disc radius is shrunk by 1e-9 relative, so rounding cannot put the endpoint outside.
     if not problem.region.satisfied(best[-1:])[0]:
         raise InfeasibleError("the swarm's endpoint misses the serving region: report this as a bug")
-    return PlanResult(
-        best,
-        "swarm",
-        True,
-        f"whole-path swarm ({outcome.nit} iterations, {len(keep)} of {len(candidates)} feasible routes refined)",
-        nit=outcome.nit,
-        nfev=nfev,
-        info={"routes_feasible": len(candidates), "routes_refined": len(keep), "grid_route": grid is not None},
-    )
+    stopped = time.perf_counter() > deadline
+    info.update(routes_feasible=len(candidates), routes_refined=len(keep), stopped_by_time_limit=stopped)
+    how = f"{len(candidates)} routes ({len(seeds.paths)} from the visibility graph), {nit} swarm iterations"
+    if stopped:
+        return PlanResult(best, "swarm", False, f"time limit reached: the best checked plan so far ({how})",
+                          nit=nit, nfev=nfev, info=info)
+    return PlanResult(best, "swarm", True, f"refined the best of {how}", nit=nit, nfev=nfev, info=info)
