@@ -15,7 +15,10 @@ import pymap3d
 from .errors import InputError
 from .mission import GeoPoint
 
-__all__ = ["enu_to_geodetic", "geodetic_to_enu", "check_lat_lon", "parse_lat_lon"]
+__all__ = ["enu_to_geodetic", "geodetic_to_enu", "great_circle_m", "check_lat_lon", "parse_lat_lon", "EARTH_RADIUS_M"]
+
+#: The mean Earth radius (IUGG), metres: for great-circle distances far beyond a local frame.
+EARTH_RADIUS_M = 6_371_008.8
 
 
 def enu_to_geodetic(enu_m: np.ndarray, origin: GeoPoint) -> np.ndarray:
@@ -32,6 +35,20 @@ def geodetic_to_enu(geo: np.ndarray, origin: GeoPoint) -> np.ndarray:
     g = np.asarray(geo, dtype=float).reshape(-1, 3)
     e, n, u = pymap3d.geodetic2enu(g[:, 0], g[:, 1], g[:, 2], origin.lat_deg, origin.lon_deg, origin.alt_m)
     return np.column_stack([e, n, u])
+
+
+def great_circle_m(lat1_deg, lon1_deg, lat2_deg, lon2_deg) -> np.ndarray:
+    """Great-circle distance on the mean sphere, metres (haversine; scalars or arrays that broadcast).
+
+    Within 0.5 % of the ellipsoidal distance anywhere; for messages about far-away data,
+    where a local ENU frame means nothing.
+
+    >>> round(float(great_circle_m(0.0, 179.5, 0.0, -179.5)))
+    111195
+    """
+    lat1, lon1, lat2, lon2 = (np.radians(np.asarray(v, dtype=float)) for v in (lat1_deg, lon1_deg, lat2_deg, lon2_deg))
+    h = np.sin((lat2 - lat1) / 2) ** 2 + np.cos(lat1) * np.cos(lat2) * np.sin((lon2 - lon1) / 2) ** 2
+    return 2 * EARTH_RADIUS_M * np.arcsin(np.sqrt(np.clip(h, 0.0, 1.0)))
 
 
 def check_lat_lon(lat_deg: float, lon_deg: float, what: str = "position") -> None:

@@ -69,6 +69,19 @@ class Prism:
         if abs(_signed_area(vertices)) <= 1e-9:
             raise InputError("a prism footprint has zero area: check its vertices")
 
+    @classmethod
+    def prechecked(cls, vertices_m: tuple[tuple[float, float], ...], height_m: float, name: str = "") -> "Prism":
+        """A prism whose footprint the caller has already checked as ``__post_init__`` would.
+
+        For bulk readers (:mod:`pso_mission.geojson` checks 10,000 footprints at once with
+        shapely); the per-prism check costs about half a millisecond each.
+        """
+        prism = object.__new__(cls)
+        object.__setattr__(prism, "vertices_m", vertices_m)
+        object.__setattr__(prism, "height_m", float(height_m))
+        object.__setattr__(prism, "name", name)
+        return prism
+
 
 def square(center_m: tuple[float, float], half_side_m: float, height_m: float, name: str = "") -> Prism:
     """The paper's "square" of radius R: an axis-aligned square of side 2R."""
