@@ -321,7 +321,10 @@ def _parse(data: Any) -> _Geometry:
         if same.any():
             k = int(order[1:][np.argmax(same)])
             raise FileFormatError(f"{locate(k)} repeats a position: remove the duplicate vertex")
-        extent = np.maximum.reduceat(rings, offsets[:-1], axis=0) - np.minimum.reduceat(rings, offsets[:-1], axis=0)
+        # Longitudes relative to each ring's first vertex, so a footprint across 180 degrees is small.
+        first = np.repeat(rings[offsets[:-1]], np.diff(offsets), axis=0)
+        relative = np.column_stack([(rings[:, 0] - first[:, 0] + 180.0) % 360.0 - 180.0, rings[:, 1] - first[:, 1]])
+        extent = np.maximum.reduceat(relative, offsets[:-1], axis=0) - np.minimum.reduceat(relative, offsets[:-1], axis=0)
         wide = extent.max(axis=1) > MAX_FOOTPRINT_DEG
         if wide.any():
             k = int(np.argmax(wide))
