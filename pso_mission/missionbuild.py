@@ -139,12 +139,17 @@ def build_mission(
     *,
     world: World | None = None,
     metadata: Mapping[str, Any] | None = None,
+    holds_s: Mapping[int, float] | None = None,
 ) -> Mission:
     """The mission that flies ``path_enu`` (k, 3) of a :class:`~pso_mission.trajectory.Trajectory`.
 
     ``path_enu[0]`` is home (on the ground), ``path_enu[1]`` the top of the vertical
     take-off, the last point the hold position. ``world`` gives the fence zones (with
     ``options.fence``) and refuses a landing on an obstacle.
+
+    ``holds_s`` (a tour of several users, :mod:`pso_mission.multi`): path index ->
+    seconds; those points become NAV_LOITER_TIME items, and the last point is a plain
+    waypoint unless it is one of them (``options.hold_s`` is then not used).
     """
     path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
     if len(path) < 2 or not np.all(np.isfinite(path)):
@@ -171,10 +176,19 @@ def build_mission(
     add(MavCmd.DO_CHANGE_SPEED, _frame_for_do(autopilot), 1.0, options.speed_m_s, -1.0, 0.0)
     waypoint = MavCmd.NAV_SPLINE_WAYPOINT if options.spline else MavCmd.NAV_WAYPOINT
     radius = options.acceptance_radius_m if waypoint is MavCmd.NAV_WAYPOINT else 0.0
-    for position in positions[2:-1]:
-        add(waypoint, rel, 0.0, radius, 0.0, yaw, at=position)
+    for index, position in enumerate(positions[2:-1], start=2):
+        if holds_s and index in holds_s:
+            add(MavCmd.NAV_LOITER_TIME, rel, float(holds_s[index]), 0.0, 0.0, 0.0, at=position)
+        else:
+            add(waypoint, rel, 0.0, radius, 0.0, yaw, at=position)
     hold = positions[-1]
-    if options.hold_s is None:
+    last = len(positions) - 1
+    if holds_s is not None:
+        if last in holds_s:
+            add(MavCmd.NAV_LOITER_TIME, rel, float(holds_s[last]), 0.0, 0.0, 0.0, at=hold)
+        else:
+            add(waypoint, rel, 0.0, radius, 0.0, yaw, at=hold)
+    elif options.hold_s is None:
         add(MavCmd.NAV_LOITER_UNLIM, rel, 0.0, 0.0, 0.0, yaw, at=hold)
     else:
         # param3 0 = loiter radius default; param4 (exit xtrack) 0 for multirotors.
