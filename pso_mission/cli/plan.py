@@ -30,6 +30,7 @@ from ..scenario import Scenario, load_scenario
 from ..trajectory import Trajectory, TrajectoryOptions, build_trajectory
 from ..world import Clearance, World
 from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
+from . import multi as multi_cli
 from .common import CONNECT_FORMS_HELP, announce, connection_from_args, link_options, non_negative_float, positive_float, positive_int
 
 # Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
@@ -79,8 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--baud", type=positive_int, metavar="N", help=f"baud rate of a serial --connect (default {DEFAULT_BAUD})")
     p.add_argument("--connect-timeout", type=positive_float, default=DEFAULT_PLAN_CONNECT_TIMEOUT_S, metavar="S",
                    help=f"give up when no heartbeat came within S seconds (default {DEFAULT_PLAN_CONNECT_TIMEOUT_S:g})")
-    p.add_argument("--user", metavar="LAT,LON",
-                   help="ground user to serve, decimal degrees (on home's ground level); alone: start at the vehicle's home")
+    p.add_argument("--user", metavar="LAT,LON", action="append",
+                   help="ground user to serve, decimal degrees (on home's ground level); alone: start at the vehicle's home; "
+                        "repeat for several users")
     p.add_argument("--obstacles", metavar="FILE.geojson", help="buildings (Polygon/MultiPolygon with height) and Point cylinders")
     p.add_argument("--altitude", type=positive_float, metavar="M", help=f"serving altitude above the user (default {DEFAULT_ALTITUDE_M:g} m)")
     req = p.add_mutually_exclusive_group()
@@ -110,6 +112,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "(default 60 on ArduPilot, 64 on PX4)")
     m.add_argument("--tolerance", type=positive_float, metavar="M", help=f"largest waypoint deviation from the spline (default {DEFAULT_TOLERANCE_M:g} m)")
     m.add_argument("--takeoff-alt", type=positive_float, metavar="M", help=f"vertical take-off height (default {DEFAULT_TAKEOFF_ALT_M:g} m)")
+    multi_cli.add_arguments(p)
     p.set_defaults(func=run)
 
 
@@ -264,6 +267,9 @@ def _autopilot(args: argparse.Namespace) -> Autopilot:
 
 
 def run(args: argparse.Namespace) -> int:
+    if multi_cli.wanted(args):  # several users, a tour or a fleet: pso_mission.cli.multi
+        return multi_cli.run(args)
+    args.user = args.user[0] if args.user else None
     _check_combination(args)
     for path in (args.report, args.out):
         if path:

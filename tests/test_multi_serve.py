@@ -1,0 +1,119 @@
+"""Tours and fleets in seeded random cities: every path checked by tests/independent.py
+(shapely), every user served at its requirement, vehicles kept apart (checked by dense
+sampling in time, not by the exact method of the code)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from pso_mission import channel as ch
+from pso_mission.citygen import random_city
+from pso_mission.endpoint import Requirement
+from pso_mission.multi.fleet import plan_fleet, timeline
+from pso_mission.multi.serve import ServeProblem, plan_tour
+from pso_mission.multi.users import GroundUser
+from pso_mission.world import Clearance
+
+from independent import collisions
+
+CLIMB_DEG = 30.0
+
+
+def _city_problem(seed, k, then="rtl", hold_s=10.0, requirement=None):
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(150, 850, (k, 2))
+    world = random_city(np.random.default_rng(seed), 25, 1000.0, keep_clear_m=[(50, 50, 40)] + [(x, y, 15) for x, y in xy],
+                        clearance=Clearance(5, 5), height_range_m=(20, 120))
+    users = tuple(GroundUser((float(x), float(y), 0.0), f"u{i + 1}", requirement if i == 0 else None)
+                  for i, (x, y) in enumerate(xy))
+    return ServeProblem(world, (50.0, 50.0, 10.0), users, ch.preset("default"), Requirement("min_plos", 0.75), 80.0,
+                        altitude_limits_m=(10.0, 150.0), climb_limit_deg=CLIMB_DEG, serving_margin_m=3.0, hold_s=hold_s,
+                        then=then)
+
+
+def _check_path(world, path):
+    path = np.asarray(path)
+    assert collisions(world, path) == []
+    assert np.all(world.points_in_area(path))
+    seg = np.diff(path, axis=0)
+    horizontal = np.hypot(seg[:, 0], seg[:, 1])
+    vertical_only = horizontal < 1e-6  # the vertical take-off
+    assert np.all(vertical_only | (np.abs(seg[:, 2]) <= horizontal * math.tan(math.radians(CLIMB_DEG)) + 1e-6))
+
+
+@pytest.mark.parametrize("seed,then", [(1, "rtl"), (2, "land"), (3, None)])
+def test_tour_is_safe_and_serves_everyone(seed, then):
+    problem = _city_problem(seed, 4, then=then, requirement=Requirement("min_rate_mbps", 14.0))
+    plan = plan_tour(problem, rng=np.random.default_rng(0))
+    _check_path(problem.world, plan.path_enu)
+    assert sorted(plan.order.tolist()) == [0, 1, 2, 3]
+    assert np.allclose(plan.path_enu[0], [50, 50, 0])
+    if then == "rtl":
+        assert np.allclose(plan.path_enu[-1], [50, 50, 80])
+    arrivals = [s.arrival_s for s in plan.services]
+    assert arrivals == sorted(arrivals)
+    for service, user, index in zip(plan.services, plan.order, plan.hold_index):
+        assert np.allclose(plan.path_enu[index], service.point_enu)
+        req = problem.users[user].requirement or problem.requirement
+        # The requirement met 3 m further out (the margin), recomputed from the channel formulas.
+        region = problem.region(int(user))
+        assert region.satisfied(service.point_enu[None])[0]
+        if req.kind.value == "min_rate_mbps":
+            assert service.rate_mbps >= req.value - 1e-9
+        else:
+            assert service.plos >= req.value - 1e-9
+        assert service.hold_s == 10.0
+    # Arrival of each stop = flown length so far / speed + the holds before it.
+    lengths = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(plan.path_enu, axis=0), axis=1))])
+    waited = 0.0
+    for service, index in zip(plan.services, plan.hold_index):
+        assert service.arrival_s == pytest.approx(lengths[index] / problem.speed_m_s + waited)
+        waited += service.hold_s
+
+
+def _sampled_min_distance(lines, dt=0.05):
+    best = math.inf
+    for i in range(len(lines)):
+        for j in range(i + 1, len(lines)):
+            (ti, pi), (tj, pj) = lines[i], lines[j]
+            lo, hi = max(ti[0], tj[0]), min(ti[-1], tj[-1])
+            if hi <= lo:
+                continue
+            t = np.arange(lo, hi, dt)
+            a = np.column_stack([np.interp(t, ti, pi[:, k]) for k in range(3)])
+            b = np.column_stack([np.interp(t, tj, pj[:, k]) for k in range(3)])
+            best = min(best, float(np.min(np.linalg.norm(a - b, axis=1))))
+    return best
+
+
+@pytest.mark.parametrize("separation", ["layers", "time"])
+def test_fleet_is_safe_apart_and_above_its_lower_bound(separation):
+    problem = _city_problem(7, 6, then="land")
+    fleet = plan_fleet(problem, 2, rng=np.random.default_rng(0), separation=separation, separation_m=15.0)
+    served = sorted(i for group in fleet.assignment for i in group)
+    assert served == list(range(6))
+    lines = []
+    for u, plan in enumerate(fleet.plans):
+        assert plan is not None
+        _check_path(problem.world, plan.path_enu)
+        for service in plan.services:
+            assert service.point_enu[2] == pytest.approx(fleet.altitudes_m[u])
+        lines.append(timeline(plan, problem.speed_m_s, float(fleet.launch_delay_s[u]), problem.then))
+    assert _sampled_min_distance(lines) >= 15.0 - 1e-6
+    assert fleet.min_separation_m >= 15.0 - 1e-6
+    if separation == "layers":
+        assert fleet.altitudes_m.tolist() == [80.0, 95.0]
+    else:
+        assert fleet.altitudes_m.tolist() == [80.0, 80.0]
+    assert fleet.lower_bound_s <= fleet.makespan_s + 1e-9
+    ends = [max(s.arrival_s + s.hold_s for s in p.services) + d for p, d in zip(fleet.plans, fleet.launch_delay_s)]
+    assert fleet.makespan_s == pytest.approx(max(ends))
+
+
+def test_fleet_beats_one_uav_on_makespan():
+    problem = _city_problem(8, 6, then=None)
+    one = plan_fleet(problem, 1, rng=np.random.default_rng(0))
+    three = plan_fleet(problem, 3, rng=np.random.default_rng(0))
+    assert three.makespan_s < one.makespan_s
+    assert one.lower_bound_s <= one.makespan_s + 1e-9
