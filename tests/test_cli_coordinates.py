@@ -60,8 +60,10 @@ def test_every_coordinate_option_takes_a_negative_value_after_a_space(command, o
             argv += [action.option_strings[0], "paper-1"]
     value = _value(metavar)
     args = build_parser().parse_args(argv + [option, value])
-    dest = next(a.dest for a in parser._actions if option in a.option_strings)
-    assert getattr(args, dest) == value
+    action = next(a for a in parser._actions if option in a.option_strings)
+    # A repeatable option (plan --user, --uav-home) collects its values in a list.
+    expected = [value] if isinstance(action, argparse._AppendAction) else value
+    assert getattr(args, action.dest) == expected
 
 
 def test_dashes_that_are_options_stay_options(capsys):
