@@ -22,12 +22,13 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..errors import InputError
-from .base import PlanProblem, PlanResult, check_path
+from .base import PlanProblem, PlanResult, check_path, problem_from_scenario
 from .paper import direct_planner, paper_planner
 from .swarm import swarm_planner
 
 __all__ = [
-    "DEFAULT_PLANNER", "PLANNERS", "PlanProblem", "PlanResult", "plan", "planner_names", "register",
+    "DEFAULT_PLANNER", "PLANNERS", "PlanProblem", "PlanResult", "plan", "planner_names", "problem_from_scenario",
+    "register",
 ]
 
 PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], PlanResult]
