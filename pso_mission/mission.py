@@ -14,6 +14,10 @@ __all__ = [
     "MavCmd",
     "MavFrame",
     "MissionType",
+    "MissionResult",
+    "Px4MainMode",
+    "Px4AutoMode",
+    "CopterMode",
     "Autopilot",
     "VehicleType",
     "MissionItem",
@@ -35,8 +39,22 @@ class MavCmd(enum.IntEnum):
     NAV_RETURN_TO_LAUNCH = 20
     NAV_LAND = 21
     NAV_TAKEOFF = 22
+    NAV_CONTINUE_AND_CHANGE_ALT = 30
+    NAV_LOITER_TO_ALT = 31
     NAV_SPLINE_WAYPOINT = 82
+    NAV_VTOL_TAKEOFF = 84
+    NAV_VTOL_LAND = 85
+    NAV_GUIDED_ENABLE = 92
+    NAV_PAYLOAD_PLACE = 94
+    DO_SET_MODE = 176
     DO_CHANGE_SPEED = 178
+    DO_SET_HOME = 179
+    DO_RETURN_PATH_START = 188
+    DO_LAND_START = 189
+    DO_GO_AROUND = 191
+    DO_SET_ROI_LOCATION = 195
+    DO_SET_ROI = 201
+    MISSION_START = 300
     NAV_FENCE_POLYGON_VERTEX_INCLUSION = 5001
     NAV_FENCE_POLYGON_VERTEX_EXCLUSION = 5002
     NAV_FENCE_CIRCLE_INCLUSION = 5003
@@ -64,6 +82,56 @@ class MissionType(enum.IntEnum):
     MISSION = 0
     FENCE = 1
     RALLY = 2
+
+
+class MissionResult(enum.IntEnum):
+    """MAV_MISSION_RESULT: the type of a MISSION_ACK."""
+
+    ACCEPTED = 0
+    ERROR = 1
+    UNSUPPORTED_FRAME = 2
+    UNSUPPORTED = 3
+    NO_SPACE = 4
+    INVALID = 5
+    INVALID_PARAM1 = 6
+    INVALID_PARAM2 = 7
+    INVALID_PARAM3 = 8
+    INVALID_PARAM4 = 9
+    INVALID_PARAM5_X = 10
+    INVALID_PARAM6_Y = 11
+    INVALID_PARAM7 = 12
+    INVALID_SEQUENCE = 13
+    DENIED = 14
+    OPERATION_CANCELLED = 15
+
+
+class Px4MainMode(enum.IntEnum):
+    """PX4's main flight mode (HEARTBEAT ``custom_mode`` bits 16-23)."""
+
+    POSCTL = 3
+    AUTO = 4
+
+
+class Px4AutoMode(enum.IntEnum):
+    """PX4's AUTO sub mode (HEARTBEAT ``custom_mode`` bits 24-31)."""
+
+    READY = 1
+    TAKEOFF = 2
+    LOITER = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+
+
+class CopterMode(enum.IntEnum):
+    """ArduCopter's flight modes (HEARTBEAT ``custom_mode``)."""
+
+    STABILIZE = 0
+    AUTO = 3
+    GUIDED = 4
+    LOITER = 5
+    RTL = 6
+    LAND = 9
 
 
 class Autopilot(str, enum.Enum):

@@ -33,6 +33,7 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
+from .autopilot import model_for
 from .errors import InputError
 from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
@@ -44,11 +45,9 @@ __all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "miss
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
 #: waypoint inside an exclusion zone invalid).
 FENCE_GROWTH_FRACTION = 0.9
-#: Fence items an autopilot can store. ArduCopter on 16 KB boards and SITL keeps 70
-#: fence points in 560 bytes, each zone costing a few bytes more (a 39-zone city fence
-#: of 475 items was refused with TOO_MANY_MISSION_ITEMS on ArduCopter SITL); PX4's
-#: dataman holds 64 fence points.
-FENCE_MAX_ITEMS = {Autopilot.ARDUPILOT: 60, Autopilot.PX4: 64, Autopilot.GENERIC: 64}
+#: Fence items an autopilot can store, from its model (:mod:`pso_mission.autopilot`; a
+#: 39-zone city fence of 475 items was refused with TOO_MANY_MISSION_ITEMS on ArduCopter SITL).
+FENCE_MAX_ITEMS = {a: model_for(a).fence_max_items for a in Autopilot}
 #: PX4's geofence predicts where the vehicle would stop and fails safe (HOLD) when that
 #: point is in a zone: seen on PX4 SITL with zones 0.5 m off a 10 m/s track. Zones keep
 #: the braking distance v^2 / (2 a) plus a margin away from the track there.
@@ -117,12 +116,8 @@ class MissionOptions:
                 raise InputError(f"--then {self.then!r} is unknown: use one of {valid}") from None
         if self.then is not None and self.hold_s is None:
             raise InputError(f"--then {self.then.value} never runs after an unlimited hold: give --hold-s SECONDS too")
-        if self.spline and self.autopilot is not Autopilot.ARDUPILOT:
+        if self.spline and not model_for(self.autopilot).supports_splines:
             raise InputError("--spline (NAV_SPLINE_WAYPOINT) is supported by ArduPilot only: add --autopilot ardupilot or drop --spline")
-
-
-def _frame_for_do(autopilot: Autopilot) -> MavFrame:
-    return MavFrame.GLOBAL_RELATIVE_ALT if autopilot is Autopilot.ARDUPILOT else MavFrame.MISSION
 
 
 def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint) -> list[tuple[int, int, float]]:
@@ -173,7 +168,7 @@ def build_mission(
     takeoff = positions[1]
     add(MavCmd.NAV_TAKEOFF, rel, 0.0, 0.0, 0.0, yaw, at=(positions[0][0], positions[0][1], takeoff[2]))
     # param1 1 = ground speed; param3 -1 = throttle unchanged; param4 0 = absolute speed.
-    add(MavCmd.DO_CHANGE_SPEED, _frame_for_do(autopilot), 1.0, options.speed_m_s, -1.0, 0.0)
+    add(MavCmd.DO_CHANGE_SPEED, model_for(autopilot).do_frame, 1.0, options.speed_m_s, -1.0, 0.0)
     waypoint = MavCmd.NAV_SPLINE_WAYPOINT if options.spline else MavCmd.NAV_WAYPOINT
     radius = options.acceptance_radius_m if waypoint is MavCmd.NAV_WAYPOINT else 0.0
     for index, position in enumerate(positions[2:-1], start=2):
@@ -194,7 +189,7 @@ def build_mission(
         # param3 0 = loiter radius default; param4 (exit xtrack) 0 for multirotors.
         add(MavCmd.NAV_LOITER_TIME, rel, float(options.hold_s), 0.0, 0.0, 0.0, at=hold)
     if options.then == ThenAction.RTL:
-        add(MavCmd.NAV_RETURN_TO_LAUNCH, _frame_for_do(autopilot))
+        add(MavCmd.NAV_RETURN_TO_LAUNCH, model_for(autopilot).do_frame)
     elif options.then == ThenAction.LAND:
         if world is not None:
             below = np.array([[path[-1, 0], path[-1, 1], 0.0]])

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 
@@ -45,7 +44,7 @@ def test_climb_is_limited_and_horizontal_speed_follows_do_change_speed():
         item(2, MavCmd.NAV_WAYPOINT, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
         item(3, MavCmd.NAV_LOITER_UNLIM, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
     ]
-    sim = flying_sim(mission, climb_speed_m_s=3.0, accel_m_s2=math.inf, jerk_m_s3=math.inf)
+    sim = flying_sim(mission, climb_speed_m_s=3.0)
     climb_s = run_until(sim, lambda s: s.current_seq >= 2)
     assert climb_s == pytest.approx(30.0 / 3.0, abs=0.3)
     leg_s = run_until(sim, lambda s: s.current_seq >= 3)
@@ -60,7 +59,7 @@ def test_climb_is_limited_and_horizontal_speed_follows_do_change_speed():
 
 def test_descent_limit_applies_on_a_descending_leg():
     mission = [item(0, MavCmd.NAV_WAYPOINT, x=deg_to_e7(HOME.lat_deg), y=deg_to_e7(HOME.lon_deg), z=5.0)]
-    sim = flying_sim(mission, descent_speed_m_s=1.5, acceptance_radius_m=0.01, accel_m_s2=math.inf, jerk_m_s3=math.inf)
+    sim = flying_sim(mission, descent_speed_m_s=1.5, acceptance_radius_m=0.01)
     sim._state.alt_rel_m = 20.0
     t = run_until(sim, lambda s: s.current_seq >= 1)
     assert t == pytest.approx(15.0 / 1.5, abs=0.1)
@@ -87,7 +86,7 @@ def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot
     codes = []
     thread = threading.Thread(
         target=lambda: codes.append(
-            main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "2.5",
+            main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "6",
                   "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}"])
         ),
         daemon=True,
@@ -95,7 +94,7 @@ def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot
     thread.start()
     try:
         seen = {}
-        deadline = time.monotonic() + 2.5
+        deadline = time.monotonic() + 6.0
         while time.monotonic() < deadline and not {"HEARTBEAT", "GLOBAL_POSITION_INT"} <= set(seen):
             msg = listener.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.5)
             if msg is not None and msg.get_srcComponent() == 1:
@@ -135,3 +134,76 @@ def test_sim_process_stops_cleanly_on_sigterm():
         listener.close()
         proc.stdout.close()
         proc.stderr.close()
+
+
+def _recv(link, timeout_s=1.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        data = link.recv()
+        if data is not None:
+            return data
+    return None
+
+
+def test_udpout_sim_talks_only_to_its_ground_station(caplog):
+    import socket
+
+    ground = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    ground.bind(("127.0.0.1", 0))
+    stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    stray.bind(("127.0.0.1", 0))
+    link = _Link(f"udpout://127.0.0.1:{ground.getsockname()[1]}")
+    try:
+        for _ in range(3):
+            stray.sendto(b"hijack", link.local_address)
+        assert _recv(link, 0.3) is None  # dropped, and it did not take over the link
+        assert link.peer == ground.getsockname()
+        ground.sendto(b"hello", link.local_address)
+        assert _recv(link) == b"hello"
+        link.send(b"to ground")
+        ground.settimeout(1.0)
+        assert ground.recvfrom(100)[0] == b"to ground"
+        assert sum("ignoring datagrams" in r.message for r in caplog.records) == 1  # logged once
+    finally:
+        link.close()
+        ground.close()
+        stray.close()
+
+
+def test_udpin_sim_locks_to_its_first_peer():
+    import socket
+
+    port = free_udp_port()
+    link = _Link(f"udpin://127.0.0.1:{port}")
+    first = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    second = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        first.sendto(b"a", ("127.0.0.1", port))
+        assert _recv(link) == b"a"
+        second.sendto(b"b", ("127.0.0.1", port))
+        assert _recv(link, 0.3) is None
+        assert link.peer == ("127.0.0.1", first.getsockname()[1])
+    finally:
+        link.close()
+        first.close()
+        second.close()
+
+
+def test_a_stray_datagram_does_not_cut_the_ground_station_off():
+    import socket
+
+    from vehicle_support import line_mission, sim_running
+
+    from pso_mission.vehicle import LinkOptions, upload_mission
+
+    with sim_running() as (url, sim):
+        stray = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        stray.sendto(b"\xfd\x00", sim.sim._link.local_address)
+        stray.close()
+        report = upload_mission(url, line_mission(2), options=LinkOptions(connect_timeout_s=10, retries=1))
+    assert len(report.items) == 5
+
+
+def test_sim_refuses_a_system_id_outside_mavlinks_range():
+    with pytest.raises(InputError, match="system id"):
+        SimVehicle(SimConfig(system_id=0))

@@ -108,8 +108,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="heartbeat and mission rules of this autopilot: px4 (PX4 SITL's) or ardupilot "
                         "(ArduCopter's: seq 0 is home) (default px4)")
     p.add_argument("--speed", type=positive_float, default=5.0, metavar="M/S", help="cruise speed until DO_CHANGE_SPEED, m/s (default 5)")
-    p.add_argument("--climb", type=positive_float, default=None, metavar="M/S",
-                   help="climb rate limit, m/s (default: the autopilot's, ArduCopter 2.5, PX4 3)")
+    p.add_argument("--climb", type=positive_float, default=3.0, metavar="M/S", help="climb rate limit, m/s (default 3)")
+    p.add_argument("--system-id", type=int, default=1, metavar="N",
+                   help="MAVLink system id, 1-255 (default 1); give each of several simulators its own")
     p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
     p.set_defaults(func=run_sim)
@@ -132,15 +133,18 @@ def run_upload(args: argparse.Namespace) -> int:
     announce(connection)
     report = upload_mission(connection, mission, fence=args.fence, options=options)
     fence = f" and {_count(len(report.fence), 'fence item')}" if args.fence else ""
+    n = report.download_retries
+    retries = f", {n} read-back retr{'y' if n == 1 else 'ies'}" if n else ""
     output.say(
         f"uploaded {_count(len(report.items), 'mission item')}{fence} to the {report.autopilot.value} vehicle at "
-        f"{connection.url}; read back and verified ({_count(report.attempts, 'attempt')}, {report.duration_s:.2f} s)"
+        f"{connection.url}; read back and verified ({_count(report.attempts, 'attempt')}{retries}, {report.duration_s:.2f} s)"
     )
     output.emit({
         "command": "upload", "file": str(args.file), "connect": connection.url, "connect_given": connection.given,
         "autopilot": report.autopilot.value, "mission_items": len(report.items),
         "fence_items": len(report.fence) if args.fence else None, "verified": True,
-        "attempts": report.attempts, "duration_s": round(report.duration_s, 3),
+        "attempts": report.attempts, "download_retries": report.download_retries,
+        "duration_s": round(report.duration_s, 3),
     })
     return 0
 
@@ -302,12 +306,14 @@ def run_sim(args: argparse.Namespace) -> int:
     config = SimConfig(
         connect_url=connection.url, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
         cruise_speed_m_s=args.speed, climb_speed_m_s=args.climb, reject_seq=args.reject_seq,
+        system_id=args.system_id,
     )
 
     def ready(sim) -> None:
         print(
             f"simulated {config.autopilot.value} multicopter at {home.lat_deg:.7f},{home.lon_deg:.7f} "
-            f"({home.alt_m:g} m AMSL), MAVLink via {config.connect_url}, speedup {config.speedup:g}; Ctrl-C stops it",
+            f"({home.alt_m:g} m AMSL), system id {config.system_id}, MAVLink via {config.connect_url}, "
+            f"speedup {config.speedup:g}; Ctrl-C stops it",
             flush=True,
         )
 

@@ -22,13 +22,15 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from pso_mission.autopilot import model_for
 from pso_mission.errors import InputError
-from pso_mission.mission import Autopilot, MavCmd, MissionType
+from pso_mission.mission import Autopilot, MavCmd, MissionItem, MissionType
 
 from . import commands, physics
 from .config import SimConfig
+from .mission_protocol import MissionServer
 from .physics import SimState, StoredItem
-from .rewrite import rewrite_heartbeat, rewrite_home, rewrite_px4_frame, rewrite_stored_item
+from .rewrite import rewrite_heartbeat, rewrite_home
 from .telemetry import publish_loop
 from .udp import UdpLink
 
@@ -45,6 +47,8 @@ class SimVehicle:
     def __init__(self, config: SimConfig = SimConfig()) -> None:
         if config.speedup <= 0:
             raise InputError(f"speedup must be positive, got {config.speedup}")
+        if not 1 <= config.system_id <= 255:
+            raise InputError(f"system id must be 1 to 255, got {config.system_id}")
         if config.autopilot not in (Autopilot.PX4, Autopilot.ARDUPILOT):
             raise InputError(
                 f"simulated autopilot must be px4 or ardupilot, got {config.autopilot.value}"
@@ -53,6 +57,7 @@ class SimVehicle:
         home = config.home
         self._state = SimState(home.lat_deg, home.lon_deg, 0.0, speed_m_s=config.cruise_speed_m_s)
         self._lock = threading.Lock()
+        self._send_lock = threading.Lock()
         self._tasks: list[asyncio.Task] = []
         self._stop = threading.Event()
         self._mav_out = mavlink2.MAVLink(None, srcSystem=config.system_id, srcComponent=1)
@@ -62,7 +67,12 @@ class SimVehicle:
         self._mavsdk = None
         self._link: UdpLink | None = None
         self._reader: threading.Thread | None = None
-        self._rejected_upload = False
+        self.model = model_for(config.autopilot)
+        self.missions = MissionServer(
+            self.model, system_id=config.system_id, home=config.home, encoder=self._mav_out,
+            send=self._send_own, on_stored=self._on_stored, reject_seq=config.reject_seq,
+            receive_timeout_s=config.mission_timeout_s, request_retry_s=config.mission_retry_s,
+        )
 
     # ------------------------------------------------------------------ lifecycle
     async def start(self) -> None:
@@ -70,8 +80,6 @@ class SimVehicle:
         from mavsdk.asyncio import Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action_server import ActionServerAsync
         from mavsdk.asyncio.plugins.mavlink_direct_server import MavlinkDirectServerAsync
-        from mavsdk.asyncio.plugins.mission_raw_server import MissionRawServerAsync
-        from mavsdk.asyncio.plugins.param_server import ParamServerAsync
         from mavsdk.asyncio.plugins.telemetry_server import TelemetryServerAsync
 
         cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
@@ -86,14 +94,9 @@ class SimVehicle:
         self._raw_sub = self._mavsdk._mavsdk.subscribe_raw_bytes_to_be_sent(self._on_outgoing)
         await self._mavsdk.add_any_connection("raw://")
         server = await self._mavsdk.server_component()
-        self._mission_server = MissionRawServerAsync(server)
         self._telemetry = TelemetryServerAsync(server)
         self._action = ActionServerAsync(server)
         self._direct = MavlinkDirectServerAsync(server)
-        # The navigation parameters of the autopilot it imitates, as that autopilot names them (issue #17).
-        self._params = ParamServerAsync(server)
-        for name, value in self.config.flight_limits().params:
-            await self._params.provide_param_float(name, float(value))
         await self._action.set_armable(True, True)
         await self._action.set_disarmable(True, True)
         await self._action.set_allow_takeoff(True)
@@ -104,12 +107,10 @@ class SimVehicle:
         self._reader.start()
         loop = asyncio.get_running_loop()
         for coro in (
-            self._watch_incoming_missions(),
-            self._watch_current_item(),
             self._watch_arm(),
             self._watch_command(int(MavCmd.NAV_TAKEOFF), self._locked(commands.takeoff, self.config), ack=False),
-            self._watch_command(176, self._on_set_mode_px4, ack=False),  # MAV_CMD_DO_SET_MODE
-            self._watch_command(300, self._locked(commands.mission_start)),  # MAV_CMD_MISSION_START
+            self._watch_command(int(MavCmd.DO_SET_MODE), self._on_set_mode_px4, ack=False),
+            self._watch_command(int(MavCmd.MISSION_START), self._on_mission_start),
             self._watch_command(int(MavCmd.NAV_LAND), self._locked(commands.land)),
             self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl)),
             self._physics_loop(),
@@ -147,6 +148,7 @@ class SimVehicle:
     def _read_loop(self) -> None:
         while not self._stop.is_set():
             data = self._link.recv() if self._link else None
+            self.missions.tick()
             if not data or self._mavsdk is None:
                 continue
             data = self._filter_incoming(data)
@@ -157,22 +159,23 @@ class SimVehicle:
                     return
 
     def _filter_incoming(self, data: bytes) -> bytes:
-        """Pass bytes to MAVSDK, except those this vehicle answers itself.
+        """The bytes to pass to MAVSDK: all but the messages this vehicle answers itself.
 
-        That is the item we were told to reject, and on ArduPilot the mode changes
-        (``action_server`` knows only PX4's modes).
+        Those are the mission protocol (:class:`MissionServer`, from the autopilot model)
+        and, on ArduPilot, the mode changes (``action_server`` knows only PX4's modes).
         """
-        if self.config.reject_seq is None and self.config.autopilot is not Autopilot.ARDUPILOT:
-            return data
         try:
             msgs = self._mav_in.parse_buffer(data) or []
         except Exception:
             return data
+        passed = []
         for msg in msgs:
+            if self.missions.handle(msg):
+                continue
             if (
                 self.config.autopilot is Autopilot.ARDUPILOT
                 and msg.get_type() == "COMMAND_LONG"
-                and msg.command == mavlink2.MAV_CMD_DO_SET_MODE
+                and msg.command == MavCmd.DO_SET_MODE
                 and msg.target_system == self.config.system_id
             ):
                 result = self._on_set_mode({"param2": msg.param2, "param3": msg.param3})
@@ -180,25 +183,12 @@ class SimVehicle:
                     msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
                 )
                 self._send_own(ack)
-                return b""
-            if (
-                msg.get_type() in ("MISSION_ITEM_INT", "MISSION_ITEM")
-                and msg.mission_type == MissionType.MISSION
-                and msg.seq == self.config.reject_seq
-            ):
-                ack = self._mav_out.mission_ack_encode(
-                    msg.get_srcSystem(),
-                    msg.get_srcComponent(),
-                    mavlink2.MAV_MISSION_INVALID,
-                    MissionType.MISSION,
-                )
-                self._send_own(ack)
-                self._rejected_upload = True
-                return b""
-        return data
+                continue
+            passed.append(msg.get_msgbuf())
+        return b"".join(passed)
 
     def _send_own(self, msg) -> None:
-        with self._lock:
+        with self._send_lock:
             buf = msg.pack(self._mav_out)
             self._mav_out.seq = (self._mav_out.seq + 1) % 256
         if self._link:
@@ -214,7 +204,7 @@ class SimVehicle:
             msgs = parser.parse_buffer(data) or []
         except Exception:
             msgs = []
-        if len(msgs) != 1 or msgs[0].get_type() not in ("HEARTBEAT", "MISSION_ITEM_INT", "HOME_POSITION"):
+        if len(msgs) != 1 or msgs[0].get_type() not in ("HEARTBEAT", "HOME_POSITION", "AUTOPILOT_VERSION"):
             self._link.send(data)
             return
         msg = msgs[0]
@@ -223,12 +213,11 @@ class SimVehicle:
                 s = self._state
                 armed, mode, in_air = s.armed, s.mode, s.in_air
             rewrite_heartbeat(msg, self.config.autopilot, armed=armed, mode=mode, in_air=in_air)
-        elif msg.get_type() == "HOME_POSITION":
+        elif msg.get_type() == "AUTOPILOT_VERSION":
+            # Our mission server speaks MISSION_ITEM_INT (MAVSDK's client insists on the flag).
+            msg.capabilities |= mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+        else:
             rewrite_home(msg, self.config)
-        elif msg.mission_type == MissionType.MISSION:
-            rewrite_stored_item(msg, self.config)
-        elif self.config.autopilot is Autopilot.PX4:
-            rewrite_px4_frame(msg)
         header = msg.get_header()
         packer = mavlink2.MAVLink(None, srcSystem=header.srcSystem, srcComponent=header.srcComponent)
         packer.seq = header.seq
@@ -272,6 +261,8 @@ class SimVehicle:
         return run
 
     def _on_set_mode(self, fields: dict) -> int:
+        if self.missions.receiving:
+            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED  # fly only a complete mission
         with self._lock:
             return commands.set_mode(self._state, self.config, fields)
 
@@ -291,45 +282,47 @@ class SimVehicle:
                     s.in_air = False
                     s.mode = physics.MODE_READY
 
-    async def _watch_incoming_missions(self) -> None:
-        async for _result, plan in self._mission_server.subscribe_incoming_mission():
-            items = [
-                StoredItem(
-                    i.seq, i.frame, i.command, i.current, i.autocontinue, i.param1, i.param2,
-                    i.param3, i.param4, i.x, i.y, i.z, i.mission_type,
-                )
-                for i in plan.mission_items
-            ]
-            if not items or items[0].mission_type != MissionType.MISSION:
-                continue  # fence and rally are stored by the server; not flown here
-            with self._lock:
-                self._state.mission = items
-                self._state.current_seq = 0
-                self._state.reached_seq = -1
+    def _on_stored(self, mission_type: int, items: list[MissionItem]) -> None:
+        """A store changed (called by the mission server under its lock): fly the new mission from its start."""
+        if mission_type != MissionType.MISSION:
+            return  # fence and rally are stored, not flown here
+        stored = [
+            StoredItem(
+                i.seq, int(i.frame), int(i.command), i.current, i.autocontinue, i.param1, i.param2,
+                i.param3, i.param4, i.x, i.y, i.z, int(i.mission_type),
+            )
+            for i in items
+        ]
+        with self._lock:
+            self._state.mission = stored
+            self._state.current_seq = 0
+            self._state.loiter_since_s = None
+            self._state.reached_seq = -1
 
-    async def _watch_current_item(self) -> None:
-        async for item in self._mission_server.subscribe_current_item_changed():
-            with self._lock:
-                self._state.current_seq = int(item.seq)
+    def _on_mission_start(self, fields: dict) -> int:
+        if self.missions.receiving:
+            return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED  # an upload is still arriving
+        with self._lock:
+            return commands.mission_start(self._state, fields)
 
     # ------------------------------------------------------------------ flight
     async def _physics_loop(self) -> None:
-        import time
-
         dt_wall_s = 1.0 / self.config.step_hz
-        last = time.monotonic()
+        progress_every = max(1, round(self.config.step_hz / 2))  # MISSION_CURRENT at 2 Hz, and on change
+        tick = 0
         while True:
             await asyncio.sleep(dt_wall_s)
-            # Simulated time follows the wall clock times the speed-up even when the loop
-            # runs late (a busy machine), so flight times measured on the ground are true.
-            now = time.monotonic()
-            elapsed_s, last = min(now - last, 1.0), now
-            completed = self._step(elapsed_s * self.config.speedup)
-            for _ in range(completed):
-                try:
-                    await self._mission_server.set_current_item_complete()
-                except Exception:
-                    pass
+            with self._lock:
+                before = self._state.current_seq
+            completed = self._step(dt_wall_s * self.config.speedup)
+            with self._lock:
+                after = self._state.current_seq
+            self.missions.set_current(after)
+            for seq in range(before, before + completed):
+                self._send_own(self.missions.item_reached(seq))
+            if completed or after != before or tick % progress_every == 0:
+                self._send_own(self.missions.mission_current())
+            tick += 1
 
     def _step(self, dt_s: float) -> int:
         """Advance the simulation by ``dt_s``; return how many mission items completed."""

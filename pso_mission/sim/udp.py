@@ -1,12 +1,15 @@
-"""The simulator's UDP socket on loopback, between MAVSDK's raw:// connection and the peer."""
+"""The simulator's UDP socket on loopback, between MAVSDK's raw:// connection and its one peer."""
 
 from __future__ import annotations
 
+import logging
 import socket
 
 from pso_mission.errors import InputError
 
 __all__ = ["parse_udp_url", "UdpLink"]
+
+_log = logging.getLogger("pso_mission.sim")
 
 
 def parse_udp_url(url: str) -> tuple[str, str, int]:
@@ -25,7 +28,12 @@ def parse_udp_url(url: str) -> tuple[str, str, int]:
 
 
 class UdpLink:
-    """A UDP socket on loopback, between MAVSDK's raw:// connection and the peer."""
+    """A UDP socket on loopback that talks to one peer only.
+
+    ``udpout://HOST:PORT``: the peer is that address, from the start. ``udpin://HOST:PORT``:
+    the peer is the first address heard from. Datagrams from any other address are
+    dropped (and logged once per address), so a stray local socket cannot take over the link.
+    """
 
     def __init__(self, url: str) -> None:
         mode, host, port = parse_udp_url(url)
@@ -37,9 +45,14 @@ class UdpLink:
             self._peer: tuple[str, int] | None = None
         else:
             self._sock.bind(("127.0.0.1", 0))
-            self._peer = (host, port)
-        self._sock.settimeout(0.1)
+            self._peer = (socket.gethostbyname(host), port)
+        self._sock.settimeout(0.05)
         self.local_address = self._sock.getsockname()
+        self.ignored: set[tuple[str, int]] = set()
+
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        return self._peer
 
     def send(self, data: bytes) -> None:
         peer = self._peer
@@ -56,7 +69,15 @@ class UdpLink:
             return None
         except OSError:
             return None
-        self._peer = addr
+        if self._peer is None:
+            self._peer = addr
+        elif addr != self._peer:
+            if addr not in self.ignored:
+                self.ignored.add(addr)
+                _log.warning(
+                    "simulator: ignoring datagrams from %s:%d (it talks only to its peer %s:%d)", *addr, *self._peer
+                )
+            return None
         return data
 
     def close(self) -> None:

@@ -1,7 +1,7 @@
 """The ground side of the vehicle link, one job per module.
 
 - :mod:`.items`: a mission adapted to one autopilot's item list (and its fence).
-- :mod:`.storage`: how each autopilot stores and echoes items; the read-back comparison.
+- :func:`compare_items` (from :mod:`pso_mission.autopilot`, the one model of each autopilot): the read-back comparison.
 - :mod:`.convert`: our items to and from MAVSDK's ``mission_raw`` items.
 - :mod:`.mavsdk_setup`: process-wide MAVSDK settings (message timeout, console log).
 - :mod:`.link`: the async link (connect, upload and verify, arm, start, telemetry).
@@ -14,7 +14,7 @@ from .flight import FlightOutcome, distance_to_go_m, fly
 from .items import adapt_items, fence_items, serving_index
 from .link import DEFAULT_CONNECT_URL, LinkOptions, TelemetrySample, UploadReport, VehicleLink
 from .mavsdk_setup import quiet_mavsdk, set_message_timeout
-from .storage import compare_items
+from pso_mission.autopilot import compare_items
 
 __all__ = [
     "DEFAULT_CONNECT_URL",

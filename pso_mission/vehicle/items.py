@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence
 
+from pso_mission.autopilot import model_for
 from pso_mission.errors import InputError
 from pso_mission.mission import (
     Autopilot,
@@ -60,27 +61,18 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
                 f"mission item {item.seq} uses a terrain frame ({int(item.frame)}), which pso-mission "
                 "does not upload: use frame 3 (relative to home)"
             )
-    if autopilot is Autopilot.ARDUPILOT:
-        if items and items[0].command != MavCmd.NAV_TAKEOFF:
-            first = next((i for i in items if is_positional(i)), None)
-            alt_m = first.z if first is not None else 10.0
-            items.insert(0, MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=alt_m))
-        if items:
-            home = mission.home
-            items.insert(
-                0,
-                MissionItem(
-                    0, MavFrame.GLOBAL, MavCmd.NAV_WAYPOINT,
-                    x=deg_to_e7(home.lat_deg), y=deg_to_e7(home.lon_deg), z=float(home.alt_m),
-                ),
-            )
-    else:
+    model = model_for(autopilot)
+    if model.takeoff_first and items and items[0].command != MavCmd.NAV_TAKEOFF:
+        first = next((i for i in items if is_positional(i)), None)
+        alt_m = first.z if first is not None else 10.0
+        items.insert(0, MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=alt_m))
+    if not model.home_at_seq0:
         last_position: tuple[int, int] | None = None
         adapted = []
         for item in items:
             if item.command in (MavCmd.DO_CHANGE_SPEED, MavCmd.NAV_RETURN_TO_LAUNCH):
-                item = replace(item, frame=MavFrame.MISSION)
-            elif item.command == MavCmd.NAV_SPLINE_WAYPOINT:
+                item = replace(item, frame=model.do_frame)
+            elif item.command == MavCmd.NAV_SPLINE_WAYPOINT and not model.supports_splines:
                 item = replace(item, command=MavCmd.NAV_WAYPOINT)
             elif item.command == MavCmd.NAV_LOITER_UNLIM and item.frame == MavFrame.MISSION:
                 x, y = (item.x, item.y) if (item.x or item.y) else (last_position or (0, 0))
@@ -93,6 +85,8 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
                 last_position = (item.x, item.y)
             adapted.append(item)
         items = adapted
+    elif items:
+        items.insert(0, model.home_item(mission.home))
     return tuple(
         replace(item, seq=seq, current=1 if seq == 0 else 0) for seq, item in enumerate(items)
     )

@@ -27,15 +27,23 @@ from .convert import from_mavsdk as _from_mavsdk
 from .convert import to_mavsdk as _to_mavsdk
 from .items import adapt_items, fence_items
 from .mavsdk_setup import set_message_timeout
-from .storage import compare_items
+from pso_mission.autopilot import model_for
 
-__all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TelemetrySample", "VehicleLink"]
+__all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "VehicleLink"]
 
 
 
 @dataclass(frozen=True)
 class LinkOptions:
-    """Timeouts (seconds, wall clock) and retry counts of the vehicle link."""
+    """Timeouts (seconds, wall clock) and retry counts of the vehicle link.
+
+    ``vehicle_timeout_s``: how long the vehicle waits for a stalled upload before it gives
+    it up (default: the autopilot model's, PX4 5 s, ArduPilot 8 s); the link waits that
+    long (plus a margin) before reading back an upload that was not acknowledged.
+    ``message_timeout_s``: MAVSDK's time-out per message (default: MAVSDK's 0.5 s, or twice
+    the vehicle's item re-request period if that is longer: ArduPilot re-requests a lost
+    item only after 1 s, and MAVSDK gives an upload up after five silent time-outs).
+    """
 
     connect_timeout_s: float = 20.0
     transfer_timeout_s: float = 60.0
@@ -48,6 +56,7 @@ class LinkOptions:
     #: Called once with a "waiting for a vehicle on URL ..." line when no heartbeat came
     #: within :data:`pso_mission.connection.WAITING_AFTER_S` (the CLI prints it on stderr).
     on_waiting: Callable[[str], None] | None = field(default=None, compare=False)
+    vehicle_timeout_s: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("connect_timeout_s", "transfer_timeout_s", "arm_timeout_s", "takeoff_timeout_s", "mode_timeout_s"):
@@ -59,7 +68,11 @@ class LinkOptions:
 
 @dataclass(frozen=True)
 class UploadReport:
-    """What was uploaded and read back; only built once the read-back matched."""
+    """What was uploaded and read back; only built once the read-back matched.
+
+    ``attempts``: mission uploads sent; ``read_backs``: downloads tried (mission and fence);
+    ``download_retries``: downloads tried again after a refusal (DENIED, BUSY) or a loss.
+    """
 
     autopilot: Autopilot
     items: tuple[MissionItem, ...]
@@ -68,6 +81,8 @@ class UploadReport:
     fence_read_back: tuple[MissionItem, ...]
     attempts: int
     duration_s: float
+    download_retries: int = 0
+    read_backs: int = 1
 
 
 @dataclass(frozen=True)
@@ -90,6 +105,26 @@ class TelemetrySample:
 _TRANSIENT = {
     "TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN", "TRANSFER_CANCELLED",
 }
+# A download may also be refused while the vehicle is still receiving an upload: ArduPilot
+# answers DENIED, MAVSDK reports BUSY for its own transfer still running.
+_TRANSIENT_DOWNLOAD = _TRANSIENT | {"DENIED"}
+# Upload results that are the vehicle's own answer ending its receive (NO_SPACE, CANCELLED):
+# no receive of that attempt can still be open, so no quiet wait is needed.
+_RECEIVE_ENDED = {"TOO_MANY_MISSION_ITEMS", "TRANSFER_CANCELLED"}
+#: MAVSDK's own time-out per message.
+MAVSDK_MESSAGE_TIMEOUT_S = 0.5
+#: Added to the vehicle's receive time-out before a read-back after an unacknowledged upload.
+QUIET_MARGIN_S = 1.0
+
+
+@dataclass
+class TransferCounts:
+    """What a verified upload took: upload attempts, read-backs, and download tries refused or lost."""
+
+    uploads: int = 0
+    read_backs: int = 0
+    download_retries: int = 0
+    waits_s: float = 0.0
 
 
 class VehicleLink:
@@ -141,6 +176,10 @@ class VehicleLink:
                 MavsdkAutopilot.PX4: Autopilot.PX4,
                 MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
             }.get(kind, Autopilot.GENERIC)
+            if options.message_timeout_s is None:
+                retry_s = model_for(autopilot).request_retry_s
+                if 2.0 * retry_s > MAVSDK_MESSAGE_TIMEOUT_S:
+                    set_message_timeout(mavsdk, 2.0 * retry_s)
             link = cls(mavsdk, system, autopilot, url, options)
             link._start_watchers()
             await link._request_rates()
@@ -177,7 +216,7 @@ class VehicleLink:
         await self.close()
 
     # -------------------------------------------------------------- transfers
-    async def _attempt(self, what: str, make_call, cancel=None) -> tuple[bool, object]:
+    async def _attempt(self, what: str, make_call, cancel=None, transient=_TRANSIENT) -> tuple[bool, object]:
         """One MAVSDK transfer: (True, result), or (False, reason) for a transient failure.
 
         A refusal that another try cannot fix raises :class:`VehicleError` at once.
@@ -196,55 +235,88 @@ class VehicleLink:
             return False, f"no answer within {timeout_s:g} s"
         except MissionRawError as exc:
             name = getattr(exc.result, "name", str(exc.result))
-            if name not in _TRANSIENT:
+            if name not in transient:
                 raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
             return False, f"vehicle answered {name}"
+
+    async def _download(self, what: str, download, counts: TransferCounts) -> tuple[tuple[MissionItem, ...] | None, str]:
+        """Read the vehicle's list back, retrying refusals (DENIED, BUSY) and losses; (items or None, last reason)."""
+        opts = self.options
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            counts.read_backs += 1
+            got, value = await self._attempt(
+                f"{what} download", download, self._mission.cancel_mission_download, _TRANSIENT_DOWNLOAD
+            )
+            if got:
+                return tuple(_from_mavsdk(r) for r in value), ""
+            last = f"download: {value}"
+            if attempt < opts.retries:
+                counts.download_retries += 1
+                await asyncio.sleep(opts.retry_delay_s)
+        return None, last
+
+    @property
+    def quiet_s(self) -> float:
+        """How long after an unacknowledged upload any receive of it on the vehicle has surely ended."""
+        if self.options.vehicle_timeout_s is not None:
+            return self.options.vehicle_timeout_s + QUIET_MARGIN_S
+        return model_for(self.autopilot).receive_timeout_s + QUIET_MARGIN_S
+
+    async def _upload_verified(
+        self, what: str, items: tuple[MissionItem, ...], upload, download, counts: TransferCounts
+    ) -> tuple[MissionItem, ...]:
+        """Upload ``items`` and read them back until they match; the read-back.
+
+        No false success, by construction (docs/bridge.md, "Why verified means verified"):
+        a read-back is trusted only if no receive of ours can still change the vehicle's
+        store after it was answered. After an acknowledged upload that holds at once (the
+        vehicle stored the list before it acknowledged, and our download starts after the
+        acknowledgement). After an unacknowledged one we first wait out the vehicle's
+        receive time-out (:attr:`quiet_s`), so whatever it does with a partial upload
+        (discard it, keep it, or store it late) has been done. An acknowledged upload that
+        reads back differently is an error at once: sending it again cannot change that.
+        """
+        opts = self.options
+        raw = [_to_mavsdk(i) for i in items]
+        last = "no attempt"
+        for attempt in range(1, opts.retries + 1):
+            counts.uploads += 1
+            acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
+            if not acked:
+                last = value
+                if not any(value.endswith(name) for name in _RECEIVE_ENDED):
+                    await asyncio.sleep(self.quiet_s)
+                    counts.waits_s += self.quiet_s
+            read_back, why = await self._download(what, download, counts)
+            if read_back is None:
+                last = f"{last}; {why}" if not acked else why
+            else:
+                problems = model_for(self.autopilot).compare(items, read_back)
+                if not problems:
+                    return read_back
+                if acked:
+                    raise VehicleError(
+                        f"{what} read back from the vehicle differs from the upload ({len(problems)} "
+                        f"difference(s)): {problems[0]}"
+                    )
+                last = f"{last}; read-back differs ({problems[0]})"
+            if attempt < opts.retries:
+                await asyncio.sleep(opts.retry_delay_s)
+        raise VehicleError(f"{what} upload not verified after {opts.retries} attempt(s): {last}")
 
     async def _transfer(self, what: str, make_call, cancel=None):
         """Run a transfer with the retries; return (result, attempts) or raise VehicleError."""
         opts = self.options
         last = "no attempt"
         for attempt in range(1, opts.retries + 1):
-            ok, value = await self._attempt(what, make_call, cancel)
+            ok, value = await self._attempt(what, make_call, cancel, _TRANSIENT_DOWNLOAD)
             if ok:
                 return value, attempt
             last = value
             if attempt < opts.retries:
                 await asyncio.sleep(opts.retry_delay_s)
         raise VehicleError(f"{what} failed after {opts.retries} attempt(s): {last}")
-
-    async def _upload_verified(self, what: str, items: tuple[MissionItem, ...], upload, download) -> tuple[tuple[MissionItem, ...], int]:
-        """Upload ``items`` and read them back until they match; (read-back, attempts).
-
-        An upload that timed out may still have completed (only the final ack was
-        lost), so the read-back decides; an upload the vehicle acknowledged but stores
-        differently is an error at once, since sending it again cannot change that.
-        """
-        opts = self.options
-        raw = [_to_mavsdk(i) for i in items]
-        last = "no attempt"
-        for attempt in range(1, opts.retries + 1):
-            acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
-            if not acked:
-                last = value
-            # One download per attempt: nested retries would multiply the worst case.
-            got, value = await self._attempt(f"{what} download", download, self._mission.cancel_mission_download)
-            read_back = tuple(_from_mavsdk(r) for r in value) if got else None
-            if not got:
-                last = f"{last}; download: {value}" if not acked else f"download: {value}"
-            if read_back is not None:
-                problems = compare_items(items, read_back, self.autopilot)
-                if not problems:
-                    return read_back, attempt
-                if acked:
-                    raise VehicleError(
-                        f"{what} read back from the vehicle differs from the upload ({len(problems)} "
-                        f"difference(s)): {problems[0]}"
-                    )
-                last = f"{last}; read-back incomplete ({problems[0]})"
-            if attempt < opts.retries:
-                await asyncio.sleep(opts.retry_delay_s)
-        raise VehicleError(f"{what} upload not verified after {opts.retries} attempt(s): {last}")
 
     async def download_mission(self) -> tuple[MissionItem, ...]:
         raw, _ = await self._transfer(
@@ -264,59 +336,51 @@ class VehicleLink:
         items = adapt_items(mission, self.autopilot)
         if not items:
             raise InputError("the mission has no items to upload")
-        read_back, attempts = await self._upload_verified(
-            "mission", items, self._mission.upload_mission, self._mission.download_mission
-        )
         fence_sent: tuple[MissionItem, ...] = ()
-        fence_back: tuple[MissionItem, ...] = ()
         if fence:
             fence_sent = fence_items(mission.fence)
             if not fence_sent:
                 raise InputError("--fence given but the mission has no fence zones")
-            fence_back, _ = await self._upload_verified(
-                "fence", fence_sent, self._mission.upload_geofence, self._mission.download_geofence
+        counts = TransferCounts()
+        read_back = await self._upload_verified(
+            "mission", items, self._mission.upload_mission, self._mission.download_mission, counts
+        )
+        mission_uploads = counts.uploads
+        fence_back: tuple[MissionItem, ...] = ()
+        if fence:
+            fence_back = await self._upload_verified(
+                "fence", fence_sent, self._mission.upload_geofence, self._mission.download_geofence, counts
             )
-        return UploadReport(self.autopilot, items, read_back, fence_sent, fence_back, attempts, time.monotonic() - start)
+        return UploadReport(
+            self.autopilot, items, read_back, fence_sent, fence_back, mission_uploads, time.monotonic() - start,
+            download_retries=counts.download_retries, read_backs=counts.read_backs,
+        )
 
-    # -------------------------------------------------------------- parameters
-    async def read_params(self, names, timeout_s: float = 3.0) -> dict[str, float]:
-        """The vehicle's values of the parameters ``names`` (floats, or integers as floats).
+    async def verify_unchanged(self, report: UploadReport) -> tuple[MissionItem, ...]:
+        """Read the mission (and the fence, if it was uploaded) back now and compare with ``report``.
 
-        A parameter the vehicle does not have, or does not answer within ``timeout_s``,
-        is left out: the caller falls back on its defaults (issue #17: the flight-time
-        model reads the navigation limits this way, :data:`pso_mission.flighttime.PARAM_NAMES`).
+        For ``fly``, right before it starts the mission: raises :class:`VehicleError` if the
+        vehicle no longer holds what was verified (another ground station uploaded, the
+        vehicle rebooted, or the read-back fails). Returns the mission read back.
         """
-        from mavsdk.asyncio.plugins.param import ParamAsync
-
-        param = ParamAsync(self._system)
-        values: dict[str, float] = {}
-        try:
-            for name in names:
-                for getter in (param.get_param_float, param.get_param_int):
-                    try:
-                        value = await asyncio.wait_for(getter(name), timeout_s)
-                    except asyncio.TimeoutError:
-                        break
-                    except Exception as exc:  # WRONG_TYPE: try the other getter; else give up on it
-                        if "WRONG_TYPE" in str(getattr(exc, "_result", exc)) or "TYPE" in str(exc):
-                            continue
-                        break
-                    values[name] = float(value)
-                    break
-        finally:
-            try:
-                param.destroy()
-            except Exception:
-                pass
-        return values
-
-    async def flight_limits(self):
-        """The flight-time model's limits from this vehicle's own parameters (defaults where missing)."""
-        from pso_mission.flighttime import PARAM_NAMES, limits_from_params
-
-        params = await self.read_params(PARAM_NAMES[self.autopilot])
-        source = "vehicle" if params else "defaults: the vehicle answered no parameter"
-        return limits_from_params(self.autopilot, params, source=source)
+        counts = TransferCounts()
+        checks = [("mission", report.items, self._mission.download_mission)]
+        if report.fence:
+            checks.append(("fence", report.fence, self._mission.download_geofence))
+        mission_back: tuple[MissionItem, ...] = ()
+        for what, sent, download in checks:
+            read_back, why = await self._download(what, download, counts)
+            if read_back is None:
+                raise VehicleError(f"could not read the {what} back before the start ({why}): not starting")
+            problems = model_for(self.autopilot).compare(sent, read_back)
+            if problems:
+                raise VehicleError(
+                    f"the vehicle's {what} changed since it was uploaded and verified ({len(problems)} "
+                    f"difference(s), first: {problems[0]}): not starting"
+                )
+            if what == "mission":
+                mission_back = read_back
+        return mission_back
 
     # -------------------------------------------------------------- state
     async def home(self, timeout_s: float | None = None) -> GeoPoint:

@@ -1,0 +1,112 @@
+#!/usr/bin/env python3
+"""Upload over a lossy link: how many verify, fail cleanly, or falsely succeed (issue #12).
+
+Each upload goes to a fresh vehicle behind a loopback relay that drops a seeded share of
+the datagrams each way; afterwards the vehicle itself is asked what it holds (the
+built-in vehicle's store, or a lossless download from a real SITL). Prints one row per
+loss rate: uploads, verified, clean failures, false successes, mean time per verified
+upload. The peer in the same run is the same link without the quiet wait after an
+unacknowledged upload (``--peer``), which shows what that wait costs and guards.
+
+    python tools/bench_lossy_upload.py [--uploads 200] [--rates 0.1,0.2,0.3] [--autopilot px4|ardupilot]
+                                       [--mission-timeout 1.0] [--peer] [--seed 0]
+
+``--mission-timeout`` shortens the built-in vehicle's stalled-upload time-out (default
+the autopilot's own, 5 s PX4 / 8 s ArduPilot) and tells the link the same, as the tests do.
+"""
+
+from __future__ import annotations
+
+import argparse
+import socket
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pso_mission.mission import Autopilot  # noqa: E402
+from pso_mission.sim import SimConfig  # noqa: E402
+from pso_mission.sim.trials import line_mission, sim_upload_trial, summarize_trials  # noqa: E402
+from pso_mission.vehicle import LinkOptions, quiet_mavsdk  # noqa: E402
+from pso_mission.vehicle.link import QUIET_MARGIN_S  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def sweep(label: str, autopilot: Autopilot, rates, uploads: int, seed0: int, options: LinkOptions, sim: SimConfig):
+    mission = line_mission(20)  # 23 items, as in the issue
+    rows = []
+    for rate in rates:
+        trials = []
+        start = time.monotonic()
+        for k in range(uploads):
+            trials.append(
+                sim_upload_trial(
+                    mission, autopilot=autopilot, drop_fraction=rate, seed=seed0 + 1000 * round(rate * 100) + k,
+                    options=options, ground_port=free_port(), sim_config=sim,
+                )
+            )
+        summary = summarize_trials(trials)
+        summary.update(rate=rate, label=label, wall_s=time.monotonic() - start)
+        rows.append(summary)
+        print_row(summary, flush=True)
+    return rows
+
+
+def print_header() -> None:
+    print(f"{'link':<22} {'loss/way':>8} {'uploads':>8} {'verified':>9} {'clean fail':>10} {'false succ':>10} {'mean s/verified':>16}")
+
+
+def print_row(r, flush=False) -> None:
+    share = 100.0 * r["verified"] / r["uploads"] if r["uploads"] else float("nan")
+    print(
+        f"{r['label']:<22} {100 * r['rate']:>7.0f}% {r['uploads']:>8d} {r['verified']:>5d} ({share:4.1f}%)"
+        f" {r['clean_failures']:>6d} {r['false_successes']:>10d} {r['mean_verified_s']:>16.2f}",
+        flush=flush,
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--uploads", type=int, default=200)
+    ap.add_argument("--rates", default="0.1,0.2,0.3")
+    ap.add_argument("--autopilot", choices=["px4", "ardupilot"], default="px4")
+    ap.add_argument("--mission-timeout", type=float, default=1.0, metavar="S",
+                    help="the built-in vehicle's stalled-upload time-out, told to the link too (default 1)")
+    ap.add_argument("--message-timeout", type=float, default=0.1, metavar="S",
+                    help="MAVSDK's resend time-out on both sides (default 0.1; MAVSDK's own is 0.5)")
+    ap.add_argument("--retries", type=int, default=LinkOptions().retries)
+    ap.add_argument("--peer", action="store_true", help="also run the link without the quiet wait")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    quiet_mavsdk("ERROR")
+    rates = [float(r) for r in args.rates.split(",")]
+    autopilot = Autopilot(args.autopilot)
+    sim = SimConfig(message_timeout_s=args.message_timeout, mission_timeout_s=args.mission_timeout,
+                    mission_retry_s=args.message_timeout / 2)
+    ours = LinkOptions(retries=args.retries, retry_delay_s=0.2, message_timeout_s=args.message_timeout,
+                       transfer_timeout_s=30.0, vehicle_timeout_s=args.mission_timeout)
+    print(f"{args.uploads} uploads of a 23-item mission per rate, built-in {autopilot.value} vehicle, "
+          f"vehicle time-out {args.mission_timeout:g} s, MAVSDK message time-out {args.message_timeout:g} s, "
+          f"{args.retries} attempts")
+    print_header()
+    rows = sweep("pso-mission", autopilot, rates, args.uploads, args.seed, ours, sim)
+    if args.peer:
+        from dataclasses import replace
+
+        peer = replace(ours, vehicle_timeout_s=-QUIET_MARGIN_S)  # quiet wait of 0 s
+        rows += sweep("no quiet wait (peer)", autopilot, rates, args.uploads, args.seed, peer, sim)
+    print()
+    print_header()
+    for r in rows:
+        print_row(r)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
