@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 
@@ -44,7 +45,7 @@ def test_climb_is_limited_and_horizontal_speed_follows_do_change_speed():
         item(2, MavCmd.NAV_WAYPOINT, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
         item(3, MavCmd.NAV_LOITER_UNLIM, x=deg_to_e7(target_lat), y=deg_to_e7(HOME.lon_deg), z=30.0),
     ]
-    sim = flying_sim(mission, climb_speed_m_s=3.0)
+    sim = flying_sim(mission, climb_speed_m_s=3.0, accel_m_s2=math.inf, jerk_m_s3=math.inf)
     climb_s = run_until(sim, lambda s: s.current_seq >= 2)
     assert climb_s == pytest.approx(30.0 / 3.0, abs=0.3)
     leg_s = run_until(sim, lambda s: s.current_seq >= 3)
@@ -59,7 +60,7 @@ def test_climb_is_limited_and_horizontal_speed_follows_do_change_speed():
 
 def test_descent_limit_applies_on_a_descending_leg():
     mission = [item(0, MavCmd.NAV_WAYPOINT, x=deg_to_e7(HOME.lat_deg), y=deg_to_e7(HOME.lon_deg), z=5.0)]
-    sim = flying_sim(mission, descent_speed_m_s=1.5, acceptance_radius_m=0.01)
+    sim = flying_sim(mission, descent_speed_m_s=1.5, acceptance_radius_m=0.01, accel_m_s2=math.inf, jerk_m_s3=math.inf)
     sim._state.alt_rel_m = 20.0
     t = run_until(sim, lambda s: s.current_seq >= 1)
     assert t == pytest.approx(15.0 / 1.5, abs=0.1)

@@ -94,7 +94,7 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_scenario(tmp_path, monkeyp
     }
     lat, lon, alt = pymap3d.enu2geodetic(0.0, 100.0, 0.0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
     user = {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
-    mission = line_mission(3, spacing_deg=1.5e-4, metadata={"user": user, "scenario": scenario,
+    mission = line_mission(3, spacing_deg=1.5e-4, alt_m=12.0, metadata={"user": user, "scenario": scenario,
                                                             "channel": {"preset": "default"}})
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     log = tmp_path / "f.csv"

@@ -108,7 +108,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="heartbeat and mission rules of this autopilot: px4 (PX4 SITL's) or ardupilot "
                         "(ArduCopter's: seq 0 is home) (default px4)")
     p.add_argument("--speed", type=positive_float, default=5.0, metavar="M/S", help="cruise speed until DO_CHANGE_SPEED, m/s (default 5)")
-    p.add_argument("--climb", type=positive_float, default=3.0, metavar="M/S", help="climb rate limit, m/s (default 3)")
+    p.add_argument("--climb", type=positive_float, default=None, metavar="M/S",
+                   help="climb rate limit, m/s (default: the autopilot's, ArduCopter 2.5, PX4 3)")
     p.add_argument("--system-id", type=int, default=1, metavar="N",
                    help="MAVLink system id, 1-255 (default 1); give each of several simulators its own")
     p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
+from pso_mission.flighttime import FlightLimits, autopilot_defaults, limits_from_params
 from pso_mission.mission import Autopilot, GeoPoint
 
 __all__ = ["SimConfig", "DEFAULT_SIM_URL", "DEFAULT_HOME"]
@@ -22,6 +24,12 @@ class SimConfig:
     PX4 SITL does) or ``udpin://HOST:PORT`` (listen; reply to whoever spoke last).
     Speeds in m/s of simulated time; ``speedup`` scales simulated time to wall time.
     ``reject_seq``: answer the upload of that item with MISSION_ACK ``MAV_MISSION_INVALID``.
+
+    The vehicle flies within the navigation limits of the autopilot it imitates
+    (:func:`pso_mission.flighttime.autopilot_defaults`, or ``limits``): climb and descent
+    speeds, acceleration, jerk while speeding up, braking, slowing at waypoints to turn
+    within the acceptance radius. A field left None takes the autopilot's value;
+    ``accel_m_s2 = jerk_m_s3 = inf`` gives the old instantaneous speed changes.
     ``system_id``: the MAVLink system id (several simulators on one ground link need different ones).
     ``mission_timeout_s``/``mission_retry_s``: how long an upload may stall before the
     vehicle gives it up, and how soon it re-requests an item (default: the autopilot
@@ -33,10 +41,13 @@ class SimConfig:
     autopilot: Autopilot = Autopilot.PX4
     speedup: float = 1.0
     cruise_speed_m_s: float = 5.0
-    climb_speed_m_s: float = 3.0
-    descent_speed_m_s: float = 1.5
+    climb_speed_m_s: float | None = None
+    descent_speed_m_s: float | None = None
     takeoff_alt_m: float = 2.5
-    acceptance_radius_m: float = 1.0
+    acceptance_radius_m: float | None = None
+    accel_m_s2: float | None = None
+    jerk_m_s3: float | None = None
+    limits: FlightLimits | None = None
     step_hz: float = 25.0
     position_hz: float = 10.0
     system_id: int = 1
@@ -46,3 +57,46 @@ class SimConfig:
     mission_timeout_s: float | None = None
     mission_retry_s: float | None = None
 
+
+    def flight_limits(self) -> FlightLimits:
+        """The navigation limits the simulated vehicle flies with (see the class docstring).
+
+        The overrides are written into the autopilot's own parameters (which the vehicle
+        serves over MAVLink), so that a ground station reading them predicts this vehicle.
+        """
+        base = self.limits or autopilot_defaults(self.autopilot)
+        params = dict(base.params)
+        ardupilot = self.autopilot is Autopilot.ARDUPILOT
+        names = _ARDUPILOT_NAMES if ardupilot else _PX4_NAMES
+        scale = 100.0 if ardupilot else 1.0  # ArduPilot stores centimetres
+        infinite: dict[str, float] = {}
+        for field_name, value in (
+            ("climb", self.climb_speed_m_s), ("descent", self.descent_speed_m_s),
+            ("radius", self.acceptance_radius_m), ("accel", self.accel_m_s2), ("jerk", self.jerk_m_s3),
+        ):
+            if value is None:
+                continue
+            if math.isinf(value):
+                infinite[field_name] = value
+                continue
+            for name in names[field_name]:
+                params[name] = value * (1.0 if name in _UNSCALED else scale)
+        limits = limits_from_params(self.autopilot, params, source="simulated vehicle")
+        if "accel" in infinite:
+            a = math.inf
+            limits = replace(limits, accel_m_s2=a, accel_up_m_s2=a, accel_down_m_s2=a, takeoff_accel_m_s2=a,
+                             corner_accel_m_s2=a, takeoff_speed_m_s=limits.climb_speed_m_s)
+        if "jerk" in infinite:
+            limits = replace(limits, jerk_m_s3=math.inf, vertical_jerk_m_s3=math.inf)
+        return limits
+
+
+_ARDUPILOT_NAMES = {
+    "climb": ("WPNAV_SPEED_UP",), "descent": ("WPNAV_SPEED_DN",), "radius": ("WPNAV_RADIUS",),
+    "accel": ("WPNAV_ACCEL", "WPNAV_ACCEL_Z"), "jerk": ("WPNAV_JERK", "PSC_JERK_Z"),
+}
+_PX4_NAMES = {
+    "climb": ("MPC_Z_V_AUTO_UP",), "descent": ("MPC_Z_V_AUTO_DN",), "radius": ("NAV_ACC_RAD",),
+    "accel": ("MPC_ACC_HOR", "MPC_ACC_UP_MAX", "MPC_ACC_DOWN_MAX"), "jerk": ("MPC_JERK_AUTO",),
+}
+_UNSCALED = {"WPNAV_JERK", "PSC_JERK_Z"}

@@ -1,8 +1,18 @@
-"""The simulated vehicle's state and kinematics: straight lines at the commanded speed.
+"""The simulated vehicle's state and kinematics: a point mass within an autopilot's limits.
 
-It flies the stored mission item by item: horizontal speed from ``DO_CHANGE_SPEED``
-within the climb and descent limits, a hold at ``NAV_LOITER_UNLIM``, RTL and land.
-Nothing here knows about MAVLink or MAVSDK; the caller holds the state's lock.
+It flies the stored mission item by item toward each position, within the navigation
+limits of the autopilot it imitates (:meth:`SimConfig.flight_limits`, the same values and
+rules :mod:`pso_mission.flighttime` predicts with): horizontal speed from
+``DO_CHANGE_SPEED``, climb and descent limits, acceleration (jerk-limited while speeding
+up), braking so as to arrive at the next waypoint no faster than the speed at which the
+autopilot turns there (:func:`~pso_mission.flighttime.corner_speed_m_s`), and the switch
+to the next item within the acceptance radius, turning within the acceleration limit. It
+holds at ``NAV_LOITER_UNLIM``, returns and lands.
+
+The dynamics are integrated in small time steps in a local frame (x east, y north, z up,
+metres from home on the ground); they are not the predictor's closed forms, so a flight
+on this vehicle checks the prediction. Nothing here knows about MAVLink or MAVSDK; the
+caller holds the state's lock.
 """
 
 from __future__ import annotations
@@ -10,8 +20,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
 import pymap3d
 
+from pso_mission.flighttime import FlightLimits, braking_speed_m_s, corner_speed_m_s, kinematic_limit, overlap_corner
 from pso_mission.mission import Autopilot, MavCmd
 
 from .config import SimConfig
@@ -72,6 +84,55 @@ class SimState:
     sim_time_s: float = 0.0
     takeoff_target_m: float = 0.0
     hold: tuple[float, float, float] | None = None
+    #: the hold position in the local frame (``hold``, once converted, or where the vehicle stopped)
+    hold_enu: tuple[float, float, float] | None = None
+    #: local position and velocity (m, m/s; x east, y north, z up from home on the ground)
+    pos_enu: tuple[float, float, float] | None = None
+    vel_enu: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    accel_m_s2: float = 0.0
+    #: where the current leg began, and corners computed for it (keyed by item)
+    leg_start_enu: tuple[float, float, float] | None = None
+    corners: dict = field(default_factory=dict)
+    #: the geodetic position last written from ``pos_enu`` (a change means someone moved the vehicle)
+    written: tuple[float, float, float] | None = None
+
+
+#: The dynamics' time step (s): a step of the simulation is split into steps no longer.
+MAX_DT_S = 0.02
+_POSITIONAL = (MavCmd.NAV_WAYPOINT, MavCmd.NAV_SPLINE_WAYPOINT, MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME)
+_LIMITS_CACHE: dict[int, tuple[SimConfig, FlightLimits]] = {}
+
+
+def _limits(cfg: SimConfig) -> FlightLimits:
+    cached = _LIMITS_CACHE.get(id(cfg))
+    if cached is None or cached[0] is not cfg:
+        cached = (cfg, cfg.flight_limits())
+        _LIMITS_CACHE[id(cfg)] = cached
+    return cached[1]
+
+
+def _to_enu(cfg: SimConfig, lat: float, lon: float, alt_rel_m: float) -> np.ndarray:
+    home = cfg.home
+    e, n, u = pymap3d.geodetic2enu(lat, lon, alt_rel_m, home.lat_deg, home.lon_deg, 0.0)
+    return np.array([float(e), float(n), float(u)])
+
+
+def _sync_in(s: SimState, cfg: SimConfig) -> np.ndarray:
+    """The local position; re-read from lat/lon/alt if they were changed from outside."""
+    here = (s.lat_deg, s.lon_deg, s.alt_rel_m)
+    if s.pos_enu is None or s.written != here:
+        s.pos_enu = tuple(_to_enu(cfg, *here))
+        if s.written is not None:
+            s.vel_enu, s.accel_m_s2 = (0.0, 0.0, 0.0), 0.0
+    return np.array(s.pos_enu)
+
+
+def _sync_out(s: SimState, cfg: SimConfig, pos: np.ndarray) -> None:
+    home = cfg.home
+    lat, lon, alt = pymap3d.enu2geodetic(pos[0], pos[1], pos[2], home.lat_deg, home.lon_deg, 0.0)
+    s.pos_enu = (float(pos[0]), float(pos[1]), float(pos[2]))
+    s.lat_deg, s.lon_deg, s.alt_rel_m = float(lat), float(lon), float(alt)
+    s.written = (s.lat_deg, s.lon_deg, s.alt_rel_m)
     loiter_since_s: float | None = None
 
 
@@ -80,120 +141,200 @@ def step(s: SimState, cfg: SimConfig, dt_s: float) -> int:
     s.sim_time_s += dt_s
     if not s.armed:
         return 0
-    if s.mode == MODE_TAKEOFF:
-        _move_to(s, cfg, s.lat_deg, s.lon_deg, s.takeoff_target_m, dt_s)
-        if abs(s.alt_rel_m - s.takeoff_target_m) < 0.05:
-            s.mode = MODE_HOLD
-            s.hold = (s.lat_deg, s.lon_deg, s.alt_rel_m)
-        return 0
-    if s.mode == MODE_HOLD and s.hold is not None:
-        _move_to(s, cfg, *s.hold, dt_s)
-        return 0
-    if s.mode == MODE_RTL:
-        home = cfg.home
-        if _horizontal_m(s, home.lat_deg, home.lon_deg) > 0.5:
-            _move_to(s, cfg, home.lat_deg, home.lon_deg, max(s.alt_rel_m, 10.0), dt_s)
-        else:
-            s.mode = MODE_LAND
-        return 0
-    if s.mode == MODE_LAND:
-        _move_to(s, cfg, s.lat_deg, s.lon_deg, 0.0, dt_s)
-        if s.alt_rel_m <= 0.01:
-            s.alt_rel_m, s.in_air, s.armed, s.mode = 0.0, False, False, MODE_READY
-        return 0
-    if s.mode == MODE_MISSION:
-        return _step_mission(s, cfg, dt_s)
-    return 0
-
-
-def _step_mission(s: SimState, cfg: SimConfig, dt_s: float) -> int:
+    limits = _limits(cfg)
+    pos = _sync_in(s, cfg)
+    n = max(1, int(math.ceil(dt_s / MAX_DT_S - 1e-9)))
+    h = dt_s / n
     completed = 0
-    budget_s = dt_s
-    for _ in range(len(s.mission) + 1):
-        if s.current_seq >= len(s.mission):
-            s.mode = MODE_HOLD
-            s.hold = (s.lat_deg, s.lon_deg, s.alt_rel_m)
-            return completed
-        item = s.mission[s.current_seq]
-        done, budget_s = _fly_item(s, cfg, item, budget_s)
-        if not done:
-            return completed
-        s.reached_seq = item.seq
-        completed += 1
-        s.current_seq += 1
-        if budget_s <= 0:
-            return completed
+    targets: dict[int, np.ndarray] = {}
+    for _ in range(n):
+        pos, done = _substep(s, cfg, limits, pos, h, targets)
+        completed += done
+        if not s.armed:
+            break
+    _sync_out(s, cfg, pos)
+    if s.mode == MODE_READY and not s.armed:
+        s.vel_enu, s.accel_m_s2 = (0.0, 0.0, 0.0), 0.0
     return completed
 
 
-def _fly_item(s: SimState, cfg: SimConfig, item: StoredItem, dt_s: float) -> tuple[bool, float]:
-    """Work on one item for up to ``dt_s``; return (done, time left)."""
+def _substep(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.ndarray, h: float, targets: dict) -> tuple[np.ndarray, int]:
+    if s.mode == MODE_TAKEOFF:
+        target = np.array([pos[0], pos[1], s.takeoff_target_m])
+        pos = _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s, takeoff=True)
+        if abs(pos[2] - s.takeoff_target_m) < 0.05:
+            s.mode, s.hold, s.hold_enu = MODE_HOLD, None, tuple(pos)
+        return pos, 0
+    if s.mode == MODE_HOLD:
+        if s.hold is not None:  # set by a command, in geodetic terms
+            s.hold_enu, s.hold = tuple(_to_enu(cfg, *s.hold)), None
+        if s.hold_enu is None:
+            s.hold_enu = tuple(pos)
+        return _fly(s, limits, pos, np.array(s.hold_enu), None, h, cfg.cruise_speed_m_s), 0
+    if s.mode == MODE_RTL:
+        if math.hypot(pos[0], pos[1]) > 0.5:
+            target = np.array([0.0, 0.0, max(pos[2], 10.0)])
+            return _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s), 0
+        s.mode = MODE_LAND
+        return pos, 0
+    if s.mode == MODE_LAND:
+        target = np.array([pos[0], pos[1], 0.0])
+        pos = _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s)
+        if pos[2] <= 0.01:
+            pos = np.array([pos[0], pos[1], 0.0])
+            s.in_air, s.armed, s.mode = False, False, MODE_READY
+            s.vel_enu, s.accel_m_s2 = (0.0, 0.0, 0.0), 0.0
+        return pos, 0
+    if s.mode == MODE_MISSION:
+        return _step_mission(s, cfg, limits, pos, h, targets)
+    return pos, 0
+
+
+def _item_enu(cfg: SimConfig, s: SimState, item: StoredItem, pos: np.ndarray, targets: dict) -> np.ndarray:
+    cached = targets.get(item.seq)
+    if cached is None:
+        if item.x == 0 and item.y == 0:
+            cached = np.array([pos[0], pos[1], item.z])
+        else:
+            cached = _to_enu(cfg, item.x / 1e7, item.y / 1e7, item.z)
+        targets[item.seq] = cached
+    return cached
+
+
+def _next_position(cfg: SimConfig, s: SimState, after: int, pos: np.ndarray, targets: dict) -> np.ndarray | None:
+    """Where the mission goes after item index ``after`` (for the corner speed); None = it stops."""
+    for item in s.mission[after + 1 :]:
+        if item.command == MavCmd.DO_CHANGE_SPEED:
+            continue
+        if item.command in _POSITIONAL:
+            return _item_enu(cfg, s, item, pos, targets)
+        return None
+    return None
+
+
+def _step_mission(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.ndarray, h: float, targets: dict):
+    completed = 0
+    for _ in range(len(s.mission) + 1):
+        if s.current_seq >= len(s.mission):
+            s.mode, s.hold, s.hold_enu = MODE_HOLD, None, tuple(pos)
+            return pos, completed
+        item = s.mission[s.current_seq]
+        done, pos, moved = _fly_item(s, cfg, limits, item, pos, h, targets)
+        if done:
+            s.reached_seq = item.seq
+            completed += 1
+            s.current_seq += 1
+            s.leg_start_enu = tuple(pos) if item.command != MavCmd.NAV_WAYPOINT else tuple(_item_enu(cfg, s, item, pos, targets))
+        if moved or not done:
+            return pos, completed
+    return pos, completed
+
+
+def _fly_item(s: SimState, cfg: SimConfig, limits: FlightLimits, item: StoredItem, pos: np.ndarray, h: float, targets: dict):
+    """Work on one item for ``h``; return (done, position, whether the vehicle moved)."""
     cmd = item.command
     if cmd == MavCmd.DO_CHANGE_SPEED:
         if item.param2 > 0:
             s.speed_m_s = float(item.param2)
-        return True, dt_s
+        return True, pos, False
     if cfg.autopilot is Autopilot.ARDUPILOT and item.seq == 0:
-        return True, dt_s  # home
+        return True, pos, False  # home
     if cmd == MavCmd.NAV_TAKEOFF:
-        _move_to(s, cfg, s.lat_deg, s.lon_deg, item.z, dt_s)
-        return abs(s.alt_rel_m - item.z) < 0.3, 0.0
+        target = np.array([pos[0], pos[1], item.z])
+        pos = _fly(s, limits, pos, target, None, h, s.speed_m_s, takeoff=True)
+        return abs(pos[2] - item.z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3), pos, True
     if cmd in (MavCmd.NAV_RETURN_TO_LAUNCH, MavCmd.NAV_LAND):
         s.mode = MODE_RTL if cmd == MavCmd.NAV_RETURN_TO_LAUNCH else MODE_LAND
-        return True, 0.0
-    if cmd in (
-        MavCmd.NAV_WAYPOINT,
-        MavCmd.NAV_SPLINE_WAYPOINT,
-        MavCmd.NAV_LOITER_UNLIM,
-        MavCmd.NAV_LOITER_TIME,
-    ):
-        lat, lon = item.x / 1e7, item.y / 1e7
-        if item.x == 0 and item.y == 0:
-            lat, lon = s.lat_deg, s.lon_deg
-        alt = item.z
-        used_s = _move_to(s, cfg, lat, lon, alt, dt_s)
-        radius = cfg.acceptance_radius_m
-        if cmd == MavCmd.NAV_WAYPOINT and item.param2 > 0:
-            radius = float(item.param2)
-        arrived = _distance_m(s, lat, lon, alt) <= radius
+        return True, pos, False
+    if cmd in _POSITIONAL:
+        target = _item_enu(cfg, s, item, pos, targets)
+        index = s.mission.index(item)
+        after = _next_position(cfg, s, index, pos, targets) if cmd in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_SPLINE_WAYPOINT) else None
+        corner = None
+        if after is not None and limits.corner_rule == "overlap":
+            # ArduCopter starts the next leg while braking on this one: switch that far out,
+            # at the blended speed (cached per item: the leg's start does not change).
+            key = ("overlap", item.seq)
+            if key not in s.corners:
+                start = np.array(s.leg_start_enu) if s.leg_start_enu is not None else pos
+                s.corners[key] = overlap_corner(start, target, after, limits, s.speed_m_s)
+            corner = s.corners[key]
+        pos = _fly(s, limits, pos, target, after, h, s.speed_m_s, corner=corner)
         if cmd == MavCmd.NAV_LOITER_UNLIM:
-            return False, 0.0
+            return False, pos, True
+        radius = limits.acceptance_radius_m
+        if corner is not None and corner[1] > radius:
+            radius = corner[1]
+        if cfg.autopilot is not Autopilot.ARDUPILOT and cmd == MavCmd.NAV_WAYPOINT and item.param2 > 0:
+            radius = float(item.param2)  # PX4 honours the item's acceptance radius; ArduCopter uses WPNAV_RADIUS
+        if cmd != MavCmd.NAV_WAYPOINT or after is None:
+            radius = min(radius, 0.3)  # a stop: arrive
+        arrived = float(np.linalg.norm(target - pos)) <= max(radius, 1e-3)
         if cmd == MavCmd.NAV_LOITER_TIME and arrived:
             # Hold param1 seconds (simulated time) once there.
             if s.loiter_since_s is None:
-                s.loiter_since_s = s.sim_time_s - (dt_s - used_s)
+                s.loiter_since_s = s.sim_time_s
             if s.sim_time_s - s.loiter_since_s < float(item.param1):
-                return False, 0.0
+                return False, pos, True
             s.loiter_since_s = None
-        return arrived, dt_s - used_s if arrived else 0.0
-    return True, dt_s  # commands the simulation does not model complete at once
+        return arrived, pos, True
+    return True, pos, False  # commands the simulation does not model complete at once
 
 
-def _move_to(s: SimState, cfg: SimConfig, lat: float, lon: float, alt_rel_m: float, dt_s: float) -> float:
-    """Move toward the target at the speed and climb limits; return time used."""
-    e, n, u = pymap3d.geodetic2enu(lat, lon, alt_rel_m, s.lat_deg, s.lon_deg, s.alt_rel_m)
-    dist = math.sqrt(e * e + n * n + u * u)
-    if dist < 1e-6:
-        return 0.0
-    speed = s.speed_m_s if s.mode == MODE_MISSION else cfg.cruise_speed_m_s
-    limit = cfg.climb_speed_m_s if u > 0 else cfg.descent_speed_m_s
-    if abs(u) > 1e-9:
-        speed = min(speed, limit * dist / abs(u))
-    step_m = speed * dt_s
-    if step_m >= dist:
-        s.lat_deg, s.lon_deg, s.alt_rel_m = lat, lon, alt_rel_m
-        return dist / speed
-    k = step_m / dist
-    s.lat_deg, s.lon_deg, s.alt_rel_m = pymap3d.enu2geodetic(
-        e * k, n * k, u * k, s.lat_deg, s.lon_deg, s.alt_rel_m
-    )
-    s.lat_deg, s.lon_deg, s.alt_rel_m = float(s.lat_deg), float(s.lon_deg), float(s.alt_rel_m)
-    return dt_s
+def _fly(s: SimState, limits: FlightLimits, pos: np.ndarray, target: np.ndarray, after: np.ndarray | None, h: float, speed_m_s: float, *, takeoff: bool = False, corner: tuple[float, float] | None = None) -> np.ndarray:
+    """One time step toward ``target`` (then ``after``, or a stop); return the new position.
 
-
-def _distance_m(s: SimState, lat: float, lon: float, alt_rel_m: float) -> float:
-    e, n, u = pymap3d.geodetic2enu(lat, lon, alt_rel_m, s.lat_deg, s.lon_deg, s.alt_rel_m)
-    return math.sqrt(e * e + n * n + u * u)
+    The speed wanted is the leg's limit, or less so as to brake to the corner speed at
+    the target; the velocity moves toward it within the acceleration limits, and the
+    acceleration grows no faster than the jerk limit while speeding up.
+    """
+    vel = np.array(s.vel_enu)
+    d_vec = target - pos
+    dist = float(np.linalg.norm(d_vec))
+    if dist < 1e-9:
+        want = np.zeros(3)
+        accel = limits.accel_m_s2
+    else:
+        u = d_vec / dist
+        vertical = math.hypot(u[0], u[1]) < 1e-6
+        if takeoff and vertical and u[2] > 0:
+            slow = limits.takeoff_slow_alt_m == 0 or pos[2] < limits.takeoff_slow_alt_m
+            v_max = limits.takeoff_speed_m_s if slow else limits.climb_speed_m_s
+            accel = limits.takeoff_accel_m_s2 if slow else limits.accel_up_m_s2
+        else:
+            v_max = kinematic_limit(u, speed_m_s, limits.climb_speed_m_s, limits.descent_speed_m_s)
+            accel = kinematic_limit(u, limits.accel_m_s2, limits.accel_up_m_s2, limits.accel_down_m_s2)
+        jerk = limits.vertical_jerk_m_s3 if vertical else limits.jerk_m_s3
+        end_speed, before_m = 0.0, 0.0
+        if corner is not None:
+            end_speed, before_m = min(corner[0], v_max), corner[1]
+        elif after is not None:
+            end_speed = min(corner_speed_m_s(pos, target, after, limits), v_max)
+        brake = braking_speed_m_s(max(dist - before_m, 0.0), end_speed, accel, jerk, limits.braking)
+        want = u * min(v_max, brake)
+    dv = want - vel
+    dv_norm = float(np.linalg.norm(dv))
+    if dv_norm > 0:
+        a_needed = dv_norm / h
+        a_cap = accel
+        speed_now, speed_want = float(np.linalg.norm(vel)), float(np.linalg.norm(want))
+        along = speed_now < 1e-6 or float(vel @ want) > 0.95 * speed_now * speed_want
+        if math.isfinite(limits.jerk_m_s3) and speed_want > speed_now + 1e-9 and along:
+            # speeding up along the track: the acceleration ramps up at the jerk limit
+            a_cap = min(a_cap, s.accel_m_s2 + limits.jerk_m_s3 * h)
+        a = min(a_needed, a_cap)
+        vel = vel + dv * (a / a_needed)
+        s.accel_m_s2 = a
+    else:
+        s.accel_m_s2 = 0.0
+    step_vec = vel * h
+    if dist > 0 and float(np.linalg.norm(step_vec)) >= dist and after is None and float(step_vec @ d_vec) > 0:
+        new = target.copy()  # never overshoot a stop
+        vel = np.zeros(3) if not math.isinf(limits.accel_m_s2) else vel
+    else:
+        new = pos + step_vec
+    s.vel_enu = (float(vel[0]), float(vel[1]), float(vel[2]))
+    return new
 
 
 def _horizontal_m(s: SimState, lat: float, lon: float) -> float:

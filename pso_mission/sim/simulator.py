@@ -80,6 +80,7 @@ class SimVehicle:
         from mavsdk.asyncio import Configuration, Mavsdk
         from mavsdk.asyncio.plugins.action_server import ActionServerAsync
         from mavsdk.asyncio.plugins.mavlink_direct_server import MavlinkDirectServerAsync
+        from mavsdk.asyncio.plugins.param_server import ParamServerAsync
         from mavsdk.asyncio.plugins.telemetry_server import TelemetryServerAsync
 
         cfg = Configuration.create_with_component_type(ComponentType.AUTOPILOT)
@@ -97,6 +98,10 @@ class SimVehicle:
         self._telemetry = TelemetryServerAsync(server)
         self._action = ActionServerAsync(server)
         self._direct = MavlinkDirectServerAsync(server)
+        # The navigation parameters of the autopilot it imitates, as that autopilot names them (issue #17).
+        self._params = ParamServerAsync(server)
+        for name, value in self.config.flight_limits().params:
+            await self._params.provide_param_float(name, float(value))
         await self._action.set_armable(True, True)
         await self._action.set_disarmable(True, True)
         await self._action.set_allow_takeoff(True)
@@ -307,14 +312,21 @@ class SimVehicle:
 
     # ------------------------------------------------------------------ flight
     async def _physics_loop(self) -> None:
+        import time
+
         dt_wall_s = 1.0 / self.config.step_hz
         progress_every = max(1, round(self.config.step_hz / 2))  # MISSION_CURRENT at 2 Hz, and on change
         tick = 0
+        last = time.monotonic()
         while True:
             await asyncio.sleep(dt_wall_s)
+            # Simulated time follows the wall clock times the speed-up even when the loop
+            # runs late (a busy machine), so flight times measured on the ground are true.
+            now = time.monotonic()
+            elapsed_s, last = min(now - last, 1.0), now
             with self._lock:
                 before = self._state.current_seq
-            completed = self._step(dt_wall_s * self.config.speedup)
+            completed = self._step(elapsed_s * self.config.speedup)
             with self._lock:
                 after = self._state.current_seq
             self.missions.set_current(after)

@@ -33,7 +33,8 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
         s = snapshot()
         position = Position(s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, s.alt_rel_m)
         try:
-            await telemetry.publish_position(position, VelocityNed(0.0, 0.0, 0.0), Heading(0.0))
+            east, north, up = s.vel_enu
+            await telemetry.publish_position(position, VelocityNed(north, east, -up), Heading(0.0))
             if tick % max(1, round(cfg.position_hz / 2)) == 0:
                 landed = LandedState.IN_AIR if s.in_air else LandedState.ON_GROUND
                 await telemetry.publish_extended_sys_state(VtolState.UNDEFINED, landed)

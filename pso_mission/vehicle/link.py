@@ -382,6 +382,46 @@ class VehicleLink:
                 mission_back = read_back
         return mission_back
 
+    # -------------------------------------------------------------- parameters
+    async def read_params(self, names, timeout_s: float = 3.0) -> dict[str, float]:
+        """The vehicle's values of the parameters ``names`` (floats, or integers as floats).
+
+        A parameter the vehicle does not have, or does not answer within ``timeout_s``,
+        is left out: the caller falls back on its defaults (issue #17: the flight-time
+        model reads the navigation limits this way, :data:`pso_mission.flighttime.PARAM_NAMES`).
+        """
+        from mavsdk.asyncio.plugins.param import ParamAsync
+
+        param = ParamAsync(self._system)
+        values: dict[str, float] = {}
+        try:
+            for name in names:
+                for getter in (param.get_param_float, param.get_param_int):
+                    try:
+                        value = await asyncio.wait_for(getter(name), timeout_s)
+                    except asyncio.TimeoutError:
+                        break
+                    except Exception as exc:  # WRONG_TYPE: try the other getter; else give up on it
+                        if "WRONG_TYPE" in str(getattr(exc, "_result", exc)) or "TYPE" in str(exc):
+                            continue
+                        break
+                    values[name] = float(value)
+                    break
+        finally:
+            try:
+                param.destroy()
+            except Exception:
+                pass
+        return values
+
+    async def flight_limits(self):
+        """The flight-time model's limits from this vehicle's own parameters (defaults where missing)."""
+        from pso_mission.flighttime import PARAM_NAMES, limits_from_params
+
+        params = await self.read_params(PARAM_NAMES[self.autopilot])
+        source = "vehicle" if params else "defaults: the vehicle answered no parameter"
+        return limits_from_params(self.autopilot, params, source=source)
+
     # -------------------------------------------------------------- state
     async def home(self, timeout_s: float | None = None) -> GeoPoint:
         """The vehicle's home position (AMSL altitude)."""

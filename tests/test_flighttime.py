@@ -1,0 +1,218 @@
+"""The flight-time model (issue #17): closed forms, properties, and the built-in vehicle against it."""
+
+from __future__ import annotations
+
+import doctest
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pso_mission import flighttime as ft
+from pso_mission.errors import InputError
+from pso_mission.mission import Autopilot, GeoPoint
+from pso_mission.missionbuild import MissionOptions, build_mission
+from pso_mission.sim import SimConfig, physics
+from pso_mission.vehicle.items import adapt_items, serving_index
+
+HOME = GeoPoint(47.397742, 8.545594, 488.0)
+
+
+def test_doctests():
+    assert doctest.testmod(ft).failed == 0
+
+
+@given(st.floats(0, 20), st.floats(0, 20), st.floats(0.2, 10), st.floats(0.2, 20))
+def test_speed_change_is_the_s_curve_closed_form(v0, v1, accel, jerk):
+    t, d = ft.speed_change(v0, v1, accel, jerk)
+    dv = abs(v1 - v0)
+    expected = dv / accel + accel / jerk if dv >= accel**2 / jerk else 2 * math.sqrt(dv / jerk)
+    assert t == pytest.approx(expected, abs=1e-12)
+    assert d == pytest.approx(0.5 * (v0 + v1) * t, abs=1e-9)
+    # without a jerk limit: the trapezoid's ramp
+    t_inf, d_inf = ft.speed_change(v0, v1, accel)
+    assert t_inf == pytest.approx(dv / accel) and d_inf == pytest.approx(abs(v1**2 - v0**2) / (2 * accel))
+
+
+@given(st.floats(1, 500), st.floats(1, 15), st.floats(0.5, 5))
+def test_rest_to_rest_trapezoid_and_triangle(length, v_max, accel):
+    p = ft.leg_profile(length, 0.0, 0.0, v_max, accel)
+    if length >= v_max**2 / accel:
+        assert p.duration_s == pytest.approx(length / v_max + v_max / accel, rel=1e-9)
+        assert p.v_peak_m_s == pytest.approx(v_max)
+    else:
+        assert p.duration_s == pytest.approx(2 * math.sqrt(length / accel), rel=1e-6)
+        assert p.v_peak_m_s == pytest.approx(math.sqrt(accel * length), rel=1e-6)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.floats(0.5, 400), st.floats(0, 12), st.floats(0, 12), st.floats(1, 12), st.floats(0.5, 5), st.floats(0.5, 10),
+    st.sampled_from(["s-curve", "distance-law"]),
+)
+def test_leg_profile_respects_its_limits(length, v0, v1, v_max, accel, jerk, braking):
+    p = ft.leg_profile(length, v0, v1, v_max, accel, jerk, braking=braking, stop_m=1.0, dt_s=0.01)
+    assert p.duration_s >= length / max(v_max, v0, v1) * (1 - 1e-9) - 1.0 / max(v_max, 1e-9)
+    assert np.all(p.v_m_s <= max(v_max, 0) + 1e-9)
+    assert np.all(p.v_m_s >= -1e-9)
+    assert np.all(np.abs(p.a_m_s2) <= accel * (1 + 1e-9))
+    assert np.all(np.diff(p.s_m) >= -1e-9)
+    # the distance is the integral of the speed (an independent check of the closed forms)
+    assert np.trapezoid(p.v_m_s, p.t_s) == pytest.approx(p.s_m[-1], abs=0.02 * max(p.v_peak_m_s, 1) + 1e-6)
+    # while speeding up, acceleration grows no faster than the jerk limit
+    up = p.t_s <= p.accel_end_s
+    if up.sum() > 2:
+        assert np.all(np.diff(p.a_m_s2[up]) / np.diff(p.t_s[up]) <= jerk * (1 + 1e-6) + 1e-6)
+
+
+paths = st.lists(
+    st.tuples(st.floats(-300, 300), st.floats(-300, 300), st.floats(5, 120)), min_size=1, max_size=6
+).map(lambda pts: np.vstack([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], np.array(pts)]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(paths, st.sampled_from(["ardupilot", "px4"]), st.floats(2, 15))
+def test_prediction_never_beats_the_limits(path, autopilot, speed):
+    limits = ft.autopilot_defaults(autopilot)
+    p = ft.predict_flight(path, limits, speed_m_s=speed)
+    seg = np.diff(path, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    keep = lengths > 1e-6
+    v_legs = [ft.kinematic_limit(d, min(speed, limits.max_speed_m_s), limits.climb_speed_m_s, limits.descent_speed_m_s) for d in seg[keep]]
+    lower = float(np.sum(lengths[keep] / np.array(v_legs)))
+    assert p.time_s >= lower * (1 - 1e-6) - 2.0 / min(v_legs)  # the last tolerance metres may remain
+    assert p.time_s >= p.distance_m / min(speed, limits.max_speed_m_s) * 0 + p.time_to_serving_s - 1e-9
+    # the predicted track keeps the speed limits
+    vel = np.diff(p.position_enu, axis=0) / np.diff(p.t_s)[:, None]
+    slack = 1.02
+    assert np.all(np.hypot(vel[:, 0], vel[:, 1]) <= min(speed, limits.max_speed_m_s) * slack + 1e-6)
+    assert np.all(vel[:, 2] <= limits.climb_speed_m_s * slack + 1e-6)
+    assert np.all(-vel[:, 2] <= limits.descent_speed_m_s * slack + 1e-6)
+
+
+@settings(max_examples=30, deadline=None)
+@given(paths, st.sampled_from(["ardupilot", "px4"]), st.floats(1.1, 3.0))
+def test_prediction_is_monotone_in_distance(path, autopilot, stretch):
+    limits = ft.autopilot_defaults(autopilot)
+    longer = path.copy()
+    longer[-1] = path[-2] + stretch * (path[-1] - path[-2])
+    a = ft.predict_flight(path, limits, speed_m_s=10.0)
+    b = ft.predict_flight(longer, limits, speed_m_s=10.0)
+    assert b.time_to_serving_s >= a.time_to_serving_s - 0.05
+    assert b.distance_m >= a.distance_m
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_point_on_a_straight_leg_costs_almost_nothing(autopilot):
+    limits = ft.autopilot_defaults(autopilot)
+    straight = np.array([[0, 0, 0], [0, 0, 10], [400, 0, 10.0]])
+    split = np.array([[0, 0, 0], [0, 0, 10], [200, 0, 10], [400, 0, 10.0]])
+    a = ft.predict_flight(straight, limits, speed_m_s=10.0).time_to_serving_s
+    b = ft.predict_flight(split, limits, speed_m_s=10.0).time_to_serving_s
+    assert b == pytest.approx(a, rel=0.01)
+    # a right angle there costs seconds: the vehicle slows to turn inside the radius
+    corner = np.array([[0, 0, 0], [0, 0, 10], [200, 0, 10], [200, 200, 10.0]])
+    assert ft.predict_flight(corner, limits, speed_m_s=10.0).time_to_serving_s > a + 1.5
+
+
+def test_climb_is_limited_as_the_issue_observed_on_arducopter():
+    # A 30 deg ramp at 10 m/s asks for 5 m/s up; ArduCopter climbs at WPNAV_SPEED_UP 2.5 m/s.
+    limits = ft.autopilot_defaults("ardupilot")
+    ramp = np.array([[0, 0, 0], [0, 0, 10], [86.6, 0, 60.0]])
+    p = ft.predict_flight(ramp, limits, speed_m_s=10.0)
+    climb = np.diff(p.position_enu[:, 2]) / np.diff(p.t_s)
+    assert climb.max() == pytest.approx(2.5, abs=0.01)
+    assert p.time_s > 60.0 / 2.5
+
+
+def test_params_in_the_autopilots_units():
+    ap = ft.limits_from_params("ardupilot", {"WPNAV_SPEED": 800, "WPNAV_SPEED_UP": 300, "WPNAV_RADIUS": 150, "WPNAV_ACCEL": 200})
+    assert (ap.speed_m_s, ap.climb_speed_m_s, ap.acceptance_radius_m, ap.accel_m_s2) == (8.0, 3.0, 1.5, 2.0)
+    assert ap.corner_accel_m_s2 == 4.0  # WPNAV_ACCEL_C 0: twice WPNAV_ACCEL
+    px4 = ft.limits_from_params("px4", {"MPC_XY_CRUISE": 7, "NAV_ACC_RAD": 3, "MPC_Z_V_AUTO_UP": float("nan")})
+    assert (px4.speed_m_s, px4.acceptance_radius_m, px4.climb_speed_m_s) == (7.0, 3.0, 3.0)
+    line = ft.format_limits(ap)
+    assert "WPNAV_SPEED=800 cm/s" in line and "(vehicle)" in line
+    assert "NAV_ACC_RAD=2 m" in ft.format_limits(ft.autopilot_defaults("px4"))
+    with pytest.raises(InputError, match="climb_speed_m_s"):
+        ft.limits_from_params("ardupilot", {"WPNAV_SPEED_UP": 0})
+
+
+def test_energy_along_the_profile_counts_hover_and_climb():
+    limits = ft.autopilot_defaults("px4")
+    flat = ft.predict_flight(np.array([[0, 0, 0], [0, 0, 10], [300, 0, 10.0]]), limits, speed_m_s=10.0)
+    p_hover = float(ft.rotor_power_w(np.array([0.0]))[0])
+    # between hovering for the flight time and flying it all at the most power-hungry speed seen
+    speeds = np.linspace(0, 10, 101)
+    assert p_hover * flat.time_to_serving_s * 0.8 < flat.energy_j < float(ft.rotor_power_w(speeds).max()) * flat.time_to_serving_s + 20 * 10
+
+
+# ------------------------------------------------------------ the built-in vehicle
+def fly_sim_physics(path, autopilot, speed_m_s=10.0, dt_s=0.04, **config):
+    """Fly ``path`` as a planned mission on the simulated vehicle's physics; time to serving (s)."""
+    mission = build_mission(path, HOME, MissionOptions(autopilot=autopilot, speed_m_s=speed_m_s))
+    items = adapt_items(mission, Autopilot(autopilot))
+    stored = [
+        physics.StoredItem(i.seq, int(i.frame), int(i.command), int(i.current), int(i.autocontinue), i.param1,
+                           i.param2, i.param3, i.param4, i.x, i.y, i.z, 0)
+        for i in items
+    ]
+    cfg = SimConfig(home=HOME, autopilot=Autopilot(autopilot), **config)
+    s = physics.SimState(HOME.lat_deg, HOME.lon_deg, 0.0, speed_m_s=cfg.cruise_speed_m_s)
+    s.armed, s.in_air, s.mode, s.mission = True, True, "mission", stored
+    target = serving_index(items)
+    end = physics._to_enu(cfg, items[target].lat_deg, items[target].lon_deg, items[target].z)
+    t, top_speed, top_climb = 0.0, 0.0, 0.0
+    while t < 600:
+        physics.step(s, cfg, dt_s)
+        t += dt_s
+        vx, vy, vz = s.vel_enu
+        top_speed, top_climb = max(top_speed, math.hypot(vx, vy)), max(top_climb, vz)
+        if s.current_seq >= target and np.linalg.norm(np.array(s.pos_enu) - end) <= 2.0:
+            return t, top_speed, top_climb
+    raise AssertionError("the simulated vehicle did not reach the serving point")
+
+
+MISSIONS = {
+    "flat": np.array([[0, 0, 0], [0, 0, 20], [150, 60, 20.0]]),
+    "climbing": np.array([[0, 0, 0], [0, 0, 10], [60, 0, 44.6], [160, 0, 44.6]]),
+    "corners": np.array([[0, 0, 0], [0, 0, 15], [40, 0, 15], [40, 40, 15], [80, 40, 15], [80, 80, 15], [120, 80, 15.0]]),
+}
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+@pytest.mark.parametrize("name", sorted(MISSIONS))
+def test_the_built_in_vehicle_flies_as_predicted(name, autopilot):
+    path = MISSIONS[name]
+    limits = SimConfig(autopilot=Autopilot(autopilot)).flight_limits()
+    predicted = ft.predict_flight(path, limits, speed_m_s=10.0).time_to_serving_s
+    flown, top_speed, top_climb = fly_sim_physics(path, autopilot)
+    assert abs(predicted - flown) / flown <= 0.05
+    assert top_speed <= 10.0 + 1e-6 and top_climb <= limits.climb_speed_m_s + 1e-6
+    assert flown > ft.predict_flight(path, limits, speed_m_s=10.0).distance_m / 10.0
+
+
+def test_the_built_in_vehicle_alone_matches_the_trapezoid():
+    # Independent of the predictor: one level leg from rest to rest at 2 m/s^2, no jerk limit.
+    import pymap3d
+
+    from pso_mission.mission import MavCmd, deg_to_e7
+
+    lat, lon, _ = pymap3d.enu2geodetic(200.0, 0.0, 0.0, HOME.lat_deg, HOME.lon_deg, 0.0)
+    items = [
+        physics.StoredItem(0, 2, int(MavCmd.DO_CHANGE_SPEED), 1, 1, 1.0, 10.0, -1.0, 0.0, 0, 0, 0.0, 0),
+        physics.StoredItem(1, 3, int(MavCmd.NAV_LOITER_UNLIM), 0, 1, 0, 0, 0, 0, deg_to_e7(float(lat)), deg_to_e7(float(lon)), 20.0, 0),
+    ]
+    cfg = SimConfig(home=HOME, autopilot=Autopilot.ARDUPILOT, accel_m_s2=2.0, jerk_m_s3=math.inf)
+    s = physics.SimState(HOME.lat_deg, HOME.lon_deg, 20.0)
+    s.armed, s.in_air, s.mode, s.mission = True, True, "mission", items
+    t, dt, top = 0.0, 0.01, 0.0
+    while float(np.hypot(s.pos_enu[0] - 200.0, s.pos_enu[1]) if s.pos_enu else 200.0) > 2.0 and t < 100:
+        physics.step(s, cfg, dt)
+        t += dt
+        top = max(top, math.hypot(*s.vel_enu[:2]))
+    expected = 200 / 10.0 + 10.0 / 2.0 - math.sqrt(2 * 2.0 / 2.0)  # the last 2 m are the serving tolerance
+    assert t == pytest.approx(expected, abs=0.05)
+    assert top == pytest.approx(10.0, abs=1e-6)

@@ -1,0 +1,290 @@
+"""Predicted vs flown flight time to the serving point (issue #17).
+
+Flies a set of planned missions -- flat (one level leg), climbing (the climb ramp to
+80 m), corners (a spline through a zig-zag: many waypoints), and the shipped city
+mission -- on the built-in vehicle imitating ArduCopter and PX4, and on real ArduCopter
+and PX4 SITL where a binary is given. For each flight it prints the mission, the
+vehicle, the prediction of :mod:`pso_mission.flighttime` with the vehicle's own
+parameters (read over MAVLink), the time flown, and the error; and, as the named peer,
+the paper's time ``distance / speed``.
+
+Times run from lift-off (0.5 m above home) until the vehicle is on the serving item
+within 2 m of the serving point -- what ``pso-mission fly`` calls reached. Real SITL
+times are the vehicle's own clock (``GLOBAL_POSITION_INT.time_boot_ms``), so a busy
+machine slowing a lock-stepped simulator changes nothing; the built-in vehicle's are
+wall seconds times its speed-up.
+
+    python tools/bench_flight_time.py                       # built-in vehicle only
+    flock /work/wt/.sitl.lock python tools/bench_flight_time.py \\
+        --ardupilot-bin PATH/arducopter --px4-dir PATH/build/px4_sitl_default
+
+Real SITL runs must hold the SITL lock (PX4 binds fixed ports).
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from pso_mission import flighttime as ft  # noqa: E402
+from pso_mission.files import read_mission  # noqa: E402
+from pso_mission.mission import Autopilot, GeoPoint  # noqa: E402
+from pso_mission.missionbuild import MissionOptions, build_mission  # noqa: E402
+from pso_mission.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
+from pso_mission.vehicle import LinkOptions, VehicleLink, fly, quiet_mavsdk  # noqa: E402
+from pso_mission.vehicle.items import adapt_items, serving_index  # noqa: E402
+from pso_mission.world import World  # noqa: E402
+
+HOME = GeoPoint(47.397742, 8.545594, 488.0)
+SPEED_M_S = 10.0
+LIFTOFF_M = 0.5
+TOLERANCE_M = 2.0
+
+#: Planner polylines (local metres) the missions are planned from, as ``plan`` would.
+SHAPES = {
+    "flat": np.array([[0.0, 0.0, 30.0], [400.0, 0.0, 30.0]]),
+    "climbing": np.array([[0.0, 0.0, 0.0], [450.0, 120.0, 80.0]]),
+    "corners": np.array([[0.0, 0.0, 0.0], [90.0, 0.0, 40.0], [90.0, 90.0, 40.0], [180.0, 90.0, 40.0],
+                         [180.0, 180.0, 40.0], [270.0, 180.0, 40.0]]),
+}
+
+
+def _ardupilot_items(mission):
+    """Work around two echoes of the built-in vehicle that differ from ArduCopter's storage
+    (the read-back check models ArduCopter, the built-in vehicle does not yet): a waypoint's
+    param2 (ArduCopter ignores it, using WPNAV_RADIUS, and reads it back 0) is sent as 0,
+    and altitudes go to quarter metres, which survive ArduCopter's truncation to
+    centimetres exactly. The flight is the same within 12.5 cm."""
+    from dataclasses import replace
+
+    from pso_mission.mission import MavCmd
+
+    items = tuple(
+        replace(i, param2=0.0 if i.command == MavCmd.NAV_WAYPOINT else i.param2, z=round(i.z * 4.0) / 4.0)
+        for i in mission.items
+    )
+    return replace(mission, items=items)
+
+
+def planned(name: str, autopilot: Autopilot, home: GeoPoint):
+    """(mission, flown path (k, 3) in metres from home, speed) for one bench mission."""
+    mission, path, speed = _planned(name, autopilot, home)
+    if autopilot is Autopilot.ARDUPILOT:
+        mission = _ardupilot_items(mission)
+    return mission, path, speed
+
+
+def _planned(name: str, autopilot: Autopilot, home: GeoPoint):
+    if name == "city":
+        file = ROOT / "missions" / "city" / ("city-ardupilot.waypoints" if autopilot is Autopilot.ARDUPILOT else "city-px4.plan")
+        mission = read_mission(file)
+        path = np.asarray(mission.metadata["path_enu"], dtype=float)
+        return mission, path, float(mission.metadata.get("speed_m_s", SPEED_M_S))
+    trajectory = build_trajectory(SHAPES[name], World(), TrajectoryOptions())
+    path = trajectory.path_enu
+    mission = build_mission(path, home, MissionOptions(autopilot=autopilot, speed_m_s=SPEED_M_S))
+    return mission, path, SPEED_M_S
+
+
+# ------------------------------------------------------------------ vehicles
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Vehicle:
+    """A vehicle process: ``start()`` -> (url, home or None = read it), ``stop()``."""
+
+    def __init__(self, kind: str, autopilot: Autopilot, speedup: float, workdir: Path, args) -> None:
+        self.kind, self.autopilot, self.speedup, self.workdir, self.args = kind, autopilot, speedup, workdir, args
+        self.proc: subprocess.Popen | None = None
+        self.console = None
+
+    @property
+    def label(self) -> str:
+        return {"sim": f"built-in ({self.autopilot.value})", "ardupilot": "ArduCopter SITL", "px4": "PX4 SITL"}[self.kind]
+
+    @property
+    def vehicle_clock(self) -> bool:
+        return self.kind != "sim"
+
+    def start(self) -> tuple[str, GeoPoint | None]:
+        if self.kind == "sim":
+            port = _free_port()
+            cmd = [sys.executable, "-m", "pso_mission", "sim", "--autopilot", self.autopilot.value,
+                   "--speedup", str(self.speedup), "--connect", f"udpout://127.0.0.1:{port}"]
+            self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            return f"udpin://127.0.0.1:{port}", HOME
+        if self.kind == "ardupilot":
+            binary = Path(self.args.ardupilot_bin).resolve()
+            defaults = self.args.ardupilot_defaults or str(binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm")
+            port = _free_port()
+            cmd = [str(binary), "--model", "quad", "--speedup", str(self.speedup), "-w", "--defaults", defaults,
+                   "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
+                   "--serial1", "none", "--serial2", "none", "-I", "7"]
+            self.proc = subprocess.Popen(cmd, cwd=self.workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            return f"udpin://127.0.0.1:{port}", HOME
+        build = Path(self.args.px4_dir).resolve()
+        env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(int(self.speedup)))
+        self.console = open(self.workdir / "px4-console.log", "w")
+        work = self.workdir / f"px4-{time.monotonic_ns()}"
+        self.proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(work)],
+                                     cwd=build, env=env, stdout=self.console, stderr=subprocess.STDOUT)
+        return "udpin://127.0.0.1:14540", None
+
+    def stop(self) -> None:
+        if self.proc is not None:
+            _stop(self.proc)
+            self.proc = None
+        if self.console is not None:
+            self.console.close()
+            self.console = None
+
+
+# ------------------------------------------------------------------ one flight
+async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict:
+    url, home = vehicle.start()
+    try:
+        options = LinkOptions(connect_timeout_s=90.0, transfer_timeout_s=30.0, retries=15, arm_timeout_s=180.0)
+        async with await VehicleLink.connect(url, options) as link:
+            vehicle_home = await link.home(timeout_s=120.0)
+            home = vehicle_home if home is None else home
+            mission, path, speed = planned(name, vehicle.autopilot, vehicle_home)
+            limits = await link.flight_limits()
+            prediction = ft.predict_flight(path, limits, speed_m_s=speed, tolerance_m=TOLERANCE_M)
+            predicted_s = prediction.time_to_serving_s - prediction.time_at_altitude_s(LIFTOFF_M)
+            items = adapt_items(mission, link.autopilot)
+            target_index = serving_index(items)
+            target = items[target_index]
+            track: list[tuple[float, float, float, float, int]] = []  # (t_s, east, north, up, current)
+            state = {"current": 0}
+            import pymap3d
+            from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+
+            direct = MavlinkDirectAsync(link._system)  # the vehicle's own clock
+            t0 = time.monotonic()
+
+            async def watch(message: str) -> None:
+                async for msg in direct.subscribe_message(message):
+                    fields = json.loads(msg.fields_json)
+                    if message == "MISSION_CURRENT":
+                        state["current"] = int(fields.get("seq", 0))
+                        continue
+                    t_s = fields["time_boot_ms"] / 1000.0 if vehicle.vehicle_clock else (time.monotonic() - t0) * vehicle.speedup
+                    e, n, u = pymap3d.geodetic2enu(fields["lat"] / 1e7, fields["lon"] / 1e7,
+                                                   vehicle_home.alt_m + fields["relative_alt"] / 1000.0,
+                                                   vehicle_home.lat_deg, vehicle_home.lon_deg, vehicle_home.alt_m)
+                    track.append((t_s, float(e), float(n), float(u), state["current"]))
+
+            watchers = [asyncio.ensure_future(watch(m)) for m in ("GLOBAL_POSITION_INT", "MISSION_CURRENT")]
+            try:
+                outcome = await fly(link, mission, timeout_s=900.0, tolerance_m=TOLERANCE_M, stall_s=120.0)
+                await asyncio.sleep(0.5)
+            finally:
+                for w in watchers:
+                    w.cancel()
+                await asyncio.gather(*watchers, return_exceptions=True)
+            if not outcome.reached:
+                raise RuntimeError(f"{name} on {vehicle.label}: {outcome.reason}")
+            arr = np.array([row[:4] for row in track])
+            current = np.array([row[4] for row in track])
+            lift = np.flatnonzero(arr[:, 3] >= LIFTOFF_M)
+            t_lift = float(np.interp(LIFTOFF_M, arr[lift[0] - 1 : lift[0] + 1, 3], arr[lift[0] - 1 : lift[0] + 1, 0])) if lift[0] > 0 else float(arr[lift[0], 0])
+            e, n, u = pymap3d.geodetic2enu(target.lat_deg, target.lon_deg, vehicle_home.alt_m + target.z,
+                                           vehicle_home.lat_deg, vehicle_home.lon_deg, vehicle_home.alt_m)
+            near = np.linalg.norm(arr[:, 1:4] - np.array([e, n, u], dtype=float), axis=1) <= TOLERANCE_M
+            served = np.flatnonzero(near & (current >= target_index) & (np.arange(len(arr)) > lift[0]))
+            if not served.size:
+                served = np.flatnonzero(near & (np.arange(len(arr)) > lift[0]))
+            flown_s = float(arr[served[0], 0]) - t_lift
+            if log_dir is not None:
+                log_dir.mkdir(parents=True, exist_ok=True)
+                stem = f"{name}-{vehicle.kind}-{vehicle.autopilot.value}"
+                np.savetxt(log_dir / f"{stem}.csv", np.column_stack([arr, current]), delimiter=",",
+                           header="t_s,east_m,north_m,up_m,mission_current", comments="")
+            distance = prediction.distance_m
+            return {
+                "mission": name, "vehicle": vehicle.label, "autopilot": link.autopilot.value,
+                "distance_m": distance, "paper_s": distance / speed, "predicted_s": predicted_s, "flown_s": flown_s,
+                "error_pct": 100.0 * (predicted_s - flown_s) / flown_s,
+                "paper_error_pct": 100.0 * (distance / speed - flown_s) / flown_s,
+                "limits": ft.format_limits(limits),
+            }
+    finally:
+        vehicle.stop()
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--missions", default="flat,climbing,corners,city", help="comma-separated (default all)")
+    p.add_argument("--ardupilot-bin", help="arducopter SITL binary")
+    p.add_argument("--ardupilot-defaults", help="copter.parm (default: found in the binary's source tree)")
+    p.add_argument("--px4-dir", help="PX4 SITL build folder (bin/px4, etc), SIH quadrotor")
+    p.add_argument("--no-sim", action="store_true", help="skip the built-in vehicle")
+    p.add_argument("--speedup", type=float, default=5.0, help="simulators' speed-up (default 5)")
+    p.add_argument("--log-dir", help="write each flight's track here")
+    p.add_argument("--json", help="write the rows here")
+    args = p.parse_args(argv)
+    quiet_mavsdk("ERROR")
+    names = [n.strip() for n in args.missions.split(",") if n.strip()]
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        vehicles = []
+        if not args.no_sim:
+            vehicles += [Vehicle("sim", Autopilot.ARDUPILOT, args.speedup, work, args), Vehicle("sim", Autopilot.PX4, args.speedup, work, args)]
+        if args.ardupilot_bin:
+            vehicles.append(Vehicle("ardupilot", Autopilot.ARDUPILOT, args.speedup, work, args))
+        if args.px4_dir:
+            vehicles.append(Vehicle("px4", Autopilot.PX4, args.speedup, work, args))
+        rows = []
+        print(f"{'mission':9} {'vehicle':22} {'dist m':>7} {'paper s':>8} {'predicted s':>12} {'flown s':>8} {'error %':>8} {'paper err %':>11}", flush=True)
+        for vehicle in vehicles:
+            for name in names:
+                try:
+                    row = asyncio.run(fly_once(vehicle, name, log_dir=Path(args.log_dir) if args.log_dir else None))
+                except Exception as exc:  # report and go on with the others
+                    print(f"{name:9} {vehicle.label:22} failed: {exc}", flush=True)
+                    continue
+                rows.append(row)
+                print(f"{row['mission']:9} {row['vehicle']:22} {row['distance_m']:7.0f} {row['paper_s']:8.1f} {row['predicted_s']:12.1f} "
+                      f"{row['flown_s']:8.1f} {row['error_pct']:+8.1f} {row['paper_error_pct']:+11.1f}", flush=True)
+        for label in dict.fromkeys(r["vehicle"] for r in rows):
+            print(f"{label}: {next(r['limits'] for r in rows if r['vehicle'] == label)}")
+        if rows:
+            worst = max(abs(r["error_pct"]) for r in rows)
+            print(f"worst prediction error {worst:.1f} % over {len(rows)} flights (paper's d/v: "
+                  f"{max(abs(r['paper_error_pct']) for r in rows):.1f} %)")
+        if args.json:
+            Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
