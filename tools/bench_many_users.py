@@ -1,0 +1,271 @@
+"""Benchmark of serving many users (issue #15): tours, peers, baselines and fleets.
+
+Run (under nice on a shared machine): ``nice -n 10 python tools/bench_many_users.py``
+(``--quick`` for a smoke run). Needs the ``multi-bench`` extra (ortools, clarabel).
+
+Every case is a seeded random city (``citygen.random_city``, 2 x 2 km, obstacles
+20-150 m, clearance 5 m), users on free ground, start at (50, 50), serving altitude 80 m,
+P_LoS >= 0.75 with a 3 m margin, return to above home (``then=rtl``).
+
+1. **Exact, K <= 7**: the tour length of the TSP with neighbourhoods (obstacle-free
+   metric, what the solver minimises) against the exact optimum: every order, its
+   points by an interior-point SOCP solve (Clarabel). Ours = the default solver (exact
+   enumeration at K <= 7) and the heuristic alone (``exact_max_users=0``).
+2. **OR-Tools routing** (guided local search, 2 s): a TSP given our serving points, and
+   given the points above the users; tour length through those points, vs ours.
+3. **Naive baselines**, flown with obstacles (every leg collision-free): nearest-
+   neighbour order over the points above the users (legs by the same leg planner), and
+   one paper-planner run per user in nearest-neighbour order (from where the last run
+   ended into the next user's serving region); vs our whole planned tour.
+4. **K = 20 and 50**: planning time and energy of the whole flown tour.
+5. **Fleet N = 2..5** (K = 20, makespan objective, layers 10 m apart): makespan against
+   the lower bound of :mod:`pso_mission.multi.fleet`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from pso_mission import channel as ch  # noqa: E402
+from pso_mission.citygen import random_city  # noqa: E402
+from pso_mission.endpoint import Requirement  # noqa: E402
+from pso_mission.energy import path_metrics  # noqa: E402
+from pso_mission.multi.fleet import plan_fleet  # noqa: E402
+from pso_mission.multi.legs import plan_leg  # noqa: E402
+from pso_mission.multi.reference import exact_tour, socp_points  # noqa: E402
+from pso_mission.multi.serve import ServeProblem, plan_tour, route_path  # noqa: E402
+from pso_mission.multi.tour import TourProblem, solve_tour, tour_lengths_m  # noqa: E402
+from pso_mission.multi.users import GroundUser  # noqa: E402
+from pso_mission.planners import PlanProblem, plan  # noqa: E402
+from pso_mission.world import Clearance  # noqa: E402
+
+ALT_M = 80.0
+START = (50.0, 50.0, 10.0)
+
+
+def city(seed: int, k: int, n_obstacles: int = 40) -> ServeProblem:
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(100, 1900, (k, 2))
+    world = random_city(np.random.default_rng(10_000 + seed), n_obstacles, 2000.0,
+                        keep_clear_m=[(50, 50, 40)] + [(x, y, 12) for x, y in xy], clearance=Clearance(5, 5),
+                        height_range_m=(20, 150))
+    users = tuple(GroundUser((float(x), float(y), 0.0), f"u{i + 1}") for i, (x, y) in enumerate(xy))
+    return ServeProblem(world, START, users, ch.preset("default"), Requirement("min_plos", 0.75), ALT_M,
+                        climb_limit_deg=30.0, serving_margin_m=3.0, hold_s=10.0, then="rtl")
+
+
+def tour_problem(problem: ServeProblem) -> TourProblem:
+    centres, radii = problem.discs(ALT_M)
+    return TourProblem(START, centres, radii, ALT_M, return_enu=(START[0], START[1], ALT_M))
+
+
+def ortools_order(points_enu: np.ndarray, start: np.ndarray, ret: np.ndarray, seconds: float = 2.0) -> list[int]:
+    """OR-Tools routing: the order of ``points_enu`` (K, 3) from ``start`` back to ``ret``."""
+    from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+    nodes = np.vstack([start, points_enu, ret])
+    n = len(nodes)
+    dist = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=-1) * 1000).astype(np.int64)  # millimetres
+    manager = pywrapcp.RoutingIndexManager(n, 1, [0], [n - 1])
+    routing = pywrapcp.RoutingModel(manager)
+    callback = routing.RegisterTransitCallback(lambda i, j: int(dist[manager.IndexToNode(i), manager.IndexToNode(j)]))
+    routing.SetArcCostEvaluatorOfAllVehicles(callback)
+    params = pywrapcp.DefaultRoutingSearchParameters()
+    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
+    params.time_limit.FromMilliseconds(int(seconds * 1000))
+    solution = routing.SolveWithParameters(params)
+    order, index = [], routing.Start(0)
+    while not routing.IsEnd(index):
+        node = manager.IndexToNode(index)
+        if 0 < node < n - 1:
+            order.append(node - 1)
+        index = solution.Value(routing.NextVar(index))
+    return order
+
+
+def chain_length(points: np.ndarray, start, ret) -> float:
+    chain = np.vstack([start, points, ret])
+    return float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
+
+
+def nn_order(xy: np.ndarray, start_xy: np.ndarray) -> list[int]:
+    left, here, order = list(range(len(xy))), start_xy, []
+    while left:
+        j = left.pop(int(np.argmin(np.hypot(*(xy[left] - here).T))))
+        order.append(j)
+        here = xy[j]
+    return order
+
+
+def pct(a: float, b: float) -> float:
+    return 100.0 * (a / b - 1.0)
+
+
+def summary(values) -> str:
+    v = np.asarray(values, dtype=float)
+    return f"median {np.median(v):+.3f} %  worst {np.max(v):+.3f} %  best {np.min(v):+.3f} %"
+
+
+def part_exact(seeds, ks) -> list[str]:
+    rows = []
+    for k in ks:
+        gaps, heur, t_ours, t_ref = [], [], [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            tp = tour_problem(problem)
+            t0 = time.perf_counter()
+            ours = solve_tour(tp, rng=np.random.default_rng(seed))
+            t_ours.append(time.perf_counter() - t0)
+            h = solve_tour(tp, rng=np.random.default_rng(seed), options={"exact_max_users": 0})
+            t0 = time.perf_counter()
+            _, _, best = exact_tour(tp)
+            t_ref.append(time.perf_counter() - t0)
+            gaps.append(pct(ours.length_m, best))
+            heur.append(pct(h.length_m, best))
+        rows.append(f"| ours (default) vs exact | K={k} | {len(seeds)} | {np.median(gaps):+.4f} | {np.max(gaps):+.4f} | "
+                    f"{np.median(t_ours):.2f} (exact {np.median(t_ref):.2f}) |")
+        rows.append(f"| ours (heuristic only) vs exact | K={k} | {len(seeds)} | {np.median(heur):+.4f} | {np.max(heur):+.4f} | |")
+        print(rows[-2], "\n" + rows[-1], flush=True)
+    return rows
+
+
+def part_peers(seeds, ks, ortools_s: float) -> list[str]:
+    rows = []
+    for k in ks:
+        vs_ours_pts, vs_users, t_ours = [], [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            tp = tour_problem(problem)
+            t0 = time.perf_counter()
+            ours = solve_tour(tp, rng=np.random.default_rng(seed))
+            t_ours.append(time.perf_counter() - t0)
+            start, ret = np.array(START), np.array([START[0], START[1], ALT_M])
+            o1 = ortools_order(ours.points_enu, start, ret, ortools_s)
+            vs_ours_pts.append(pct(ours.length_m, chain_length(ours.points_enu[o1], start, ret)))
+            above = np.column_stack([tp.centres_xy, np.full(k, ALT_M)])
+            o2 = ortools_order(above, start, ret, ortools_s)
+            vs_users.append(pct(ours.length_m, chain_length(above[o2], start, ret)))
+        rows.append(f"| ours vs OR-Tools on our serving points | K={k} | {len(seeds)} | {np.median(vs_ours_pts):+.3f} | "
+                    f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools {ortools_s:g}) |")
+        rows.append(f"| ours vs OR-Tools on the users' positions | K={k} | {len(seeds)} | {np.median(vs_users):+.3f} | "
+                    f"{np.max(vs_users):+.3f} | |")
+        print(rows[-2], "\n" + rows[-1], flush=True)
+    return rows
+
+
+def flown_nn_above(problem: ServeProblem, rng) -> float:
+    tp = tour_problem(problem)
+    order = nn_order(tp.centres_xy, np.array(START[:2]))
+    stops = np.column_stack([tp.centres_xy[order], np.full(len(order), ALT_M)])
+    path, _ = route_path(problem, stops, rng=rng, end_enu=np.array([START[0], START[1], ALT_M]))
+    return path_metrics(path, problem.energy, problem.speed_m_s).energy_j
+
+
+def flown_paper_per_leg(problem: ServeProblem, rng) -> float:
+    tp = tour_problem(problem)
+    order = nn_order(tp.centres_xy, np.array(START[:2]))
+    here = np.array(START)
+    pieces = []
+    for j in order:
+        leg = PlanProblem(world=problem.world, start_enu=tuple(here), user_enu=problem.users[j].position_enu,
+                          channel=problem.channel, requirement=problem.requirement, altitude_m=ALT_M,
+                          speed_m_s=problem.speed_m_s, climb_limit_deg=problem.climb_limit_deg,
+                          serving_margin_m=problem.serving_margin_m)
+        result = plan(leg, "paper", rng=rng)
+        pieces.append(result.path_enu if not pieces else result.path_enu[1:])
+        here = result.path_enu[-1]
+    back = plan_leg(problem.world, here, np.array([START[0], START[1], ALT_M]), channel=problem.channel,
+                    energy=problem.energy, speed_m_s=problem.speed_m_s, climb_limit_deg=problem.climb_limit_deg, rng=rng)
+    pieces.append(back[1:])
+    path = np.vstack([[START[0], START[1], 0.0]] + pieces)
+    return path_metrics(path, problem.energy, problem.speed_m_s).energy_j
+
+
+def part_baselines(seeds, ks) -> list[str]:
+    rows = []
+    for k in ks:
+        vs_nn, vs_paper, t_ours, energy = [], [], [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            t0 = time.perf_counter()
+            ours = plan_tour(problem, rng=np.random.default_rng(seed))
+            t_ours.append(time.perf_counter() - t0)
+            energy.append(ours.metrics.energy_j)
+            vs_nn.append(pct(ours.metrics.energy_j, flown_nn_above(problem, np.random.default_rng(seed))))
+            vs_paper.append(pct(ours.metrics.energy_j, flown_paper_per_leg(problem, np.random.default_rng(seed))))
+        rows.append(f"| flown energy, ours vs nearest neighbour over the points above the users | K={k} | {len(seeds)} | "
+                    f"{np.median(vs_nn):+.2f} | {np.max(vs_nn):+.2f} | {np.median(t_ours):.2f} |")
+        rows.append(f"| flown energy, ours vs one paper-planner run per user (NN order) | K={k} | {len(seeds)} | "
+                    f"{np.median(vs_paper):+.2f} | {np.max(vs_paper):+.2f} | |")
+        print(rows[-2], "\n" + rows[-1], flush=True)
+        print(f"  K={k}: ours median energy {np.median(energy):.0f} J, median planning time {np.median(t_ours):.2f} s", flush=True)
+    return rows
+
+
+def part_scale(seeds, ks) -> list[str]:
+    rows = []
+    for k in ks:
+        times, energy, tsp_times = [], [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            t0 = time.perf_counter()
+            ours = plan_tour(problem, rng=np.random.default_rng(seed))
+            times.append(time.perf_counter() - t0)
+            tsp_times.append(ours.tour.solve_time_s)
+            energy.append(ours.metrics.energy_j)
+        rows.append(f"| K={k} | {len(seeds)} | {np.median(tsp_times):.2f} | {np.median(times):.2f} | {np.max(times):.2f} | "
+                    f"{np.median(energy):.0f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def part_fleet(seeds, k, ns) -> list[str]:
+    rows = []
+    for n in ns:
+        ratio, times = [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            t0 = time.perf_counter()
+            fleet = plan_fleet(problem, n, rng=np.random.default_rng(seed), separation_m=10.0)
+            times.append(time.perf_counter() - t0)
+            assert fleet.min_separation_m >= 10.0 - 1e-6
+            ratio.append(fleet.makespan_s / fleet.lower_bound_s)
+        rows.append(f"| N={n} | K={k} | {len(seeds)} | {np.median(ratio):.3f} | {np.max(ratio):.3f} | {np.median(times):.1f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a few cases of each part (smoke run)")
+    parser.add_argument("--cities", type=int, default=30, help="seeded cities for part 1 (default 30)")
+    parser.add_argument("--peer-cities", type=int, default=10, help="seeded cities for parts 2-5 (default 10)")
+    parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
+    args = parser.parse_args(argv)
+    n1 = 3 if args.quick else args.cities
+    n2 = 2 if args.quick else args.peer_cities
+    t0 = time.perf_counter()
+    print("| comparison | case | cities | median gap % | worst gap % | median time s |\n|---|---|---|---|---|---|")
+    part_exact(range(n1), (5, 6, 7) if not args.quick else (5,))
+    part_peers(range(n2), (7, 20, 50) if not args.quick else (7,), args.ortools_s)
+    part_baselines(range(n2), (7, 20) if not args.quick else (5,))
+    print("\n| users | cities | TSPN time s (median) | whole plan s (median) | whole plan s (worst) | energy J (median) |\n"
+          "|---|---|---|---|---|---|")
+    part_scale(range(n2), (20, 50) if not args.quick else (8,))
+    print("\n| fleet | users | cities | makespan / lower bound (median) | worst | plan time s (median) |\n|---|---|---|---|---|---|")
+    part_fleet(range(n2 if args.quick else 5), 20 if not args.quick else 8, (2, 3, 4, 5) if not args.quick else (2,))
+    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
