@@ -154,3 +154,15 @@ def test_users_csv_and_geojson_agree(tmp_path):
     from pso_mission.multi.users import GroundUser
 
     assert GroundUser.from_dict(users[0].to_dict()) == users[0]
+
+
+def test_plot_of_a_fleet_report(capsys, tmp_path):
+    pytest.importorskip("matplotlib")
+    report = tmp_path / "r.json"
+    code, _, err = run(capsys, "plan", "--home", HOME, *_users_args(), "--uavs", "2", "--hold-s", "5",
+                       "--report", str(report))
+    assert code == 0, err
+    figure = tmp_path / "r.png"
+    code, out, err = run(capsys, "plot", str(report), "--out", str(figure))
+    assert code == 0, err
+    assert figure.stat().st_size > 10_000 and "figure written" in out

@@ -58,6 +58,17 @@ def _kind(path: Path) -> str:
     raise InputError(f"cannot tell what {path} is: give a report .json, a flight log .csv or a sweep .csv")
 
 
+def _is_multi(path: Path) -> bool:
+    import json
+
+    from ..multi.report import is_multi_report
+
+    try:
+        return is_multi_report(json.loads(path.read_text(encoding="utf-8")))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return False  # the report reader gives the precise error
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import plot
     from ..atomic import check_writable
@@ -73,7 +84,12 @@ def run(args: argparse.Namespace) -> int:
     kind = _kind(source)
     if kind != "flight" and (args.report or args.requirement):
         raise InputError("--report and --requirement apply to a flight log .csv only")
-    if kind == "report":
+    if kind == "report" and _is_multi(source):  # several users: pso_mission.multi.figures
+        from ..multi.figures import tour_figure
+        from ..jsonfile import read_json_file
+
+        figure = tour_figure(read_json_file(source, "report"))
+    elif kind == "report":
         figure = plot.report_figure(plot.load_report(source))
     elif kind == "sweep":
         from ..sweep import read_rows_csv

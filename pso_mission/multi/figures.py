@@ -1,0 +1,125 @@
+"""Figures of a several-users plan (``pso-mission plot REPORT.json`` of a multi report).
+
+Left: the top view, obstacles grey by height, each user's serving disc at the altitude
+of the UAV that serves it, each UAV's path and stops in its own colour (numbered in
+visiting order), the home(s). Right: the planned link rate of each user against time
+(from the UAV that serves it; the holds shaded), with the requirement where it is a rate.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+
+from .. import channel as ch
+from ..endpoint import Requirement, ServingRegion
+from ..world import Cylinder
+
+__all__ = ["tour_figure", "UAV_COLOURS"]
+
+UAV_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2")
+
+
+def _obstacles(report: Mapping[str, Any]):
+    from ..scenario import _obstacle
+
+    return [_obstacle(i, o) for i, o in enumerate(report.get("obstacles") or [])]
+
+
+def _region(report: Mapping[str, Any], user: Mapping[str, Any]) -> ServingRegion:
+    channel = ch.ChannelParams(**report["channel"])
+    requirement = Requirement.from_dict(user.get("requirement") or report["requirement"])
+    return ServingRegion(tuple(user["position_enu"]), channel, requirement, float(report["altitude_m"]),
+                         float(report.get("serving_margin_m", 0.0)))
+
+
+def _timeline(uav: Mapping[str, Any], speed_m_s: float, samples_per_s: float = 2.0):
+    """Planned positions (n, 3) against time (n,) s along one UAV's path, stops held."""
+    path = np.asarray(uav["path_enu"], dtype=float)
+    holds = {tuple(np.round(s["point_enu"], 6)): s["hold_s"] for s in uav["services"]}
+    times, points = [float(uav.get("launch_delay_s", 0.0))], [path[0]]
+    for a, b in zip(path[:-1], path[1:]):
+        times.append(times[-1] + float(np.linalg.norm(b - a)) / speed_m_s)
+        points.append(b)
+        hold = holds.pop(tuple(np.round(b, 6)), None)
+        if hold:
+            times.append(times[-1] + hold)
+            points.append(b)
+    t = np.arange(times[0], times[-1], 1.0 / samples_per_s)
+    p = np.column_stack([np.interp(t, times, np.asarray(points)[:, k]) for k in range(3)])
+    return t, p
+
+
+def tour_figure(report: Mapping[str, Any]):
+    """The figure of a multi report (see the module docstring); returns a matplotlib Figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Polygon
+
+    fig = Figure(figsize=(13, 6.2), layout="constrained")
+    top, rate_ax = fig.subplots(1, 2, width_ratios=(1.15, 1))
+    obstacles = _obstacles(report)
+    tallest = max((o.height_m for o in obstacles), default=1.0) or 1.0
+    for o in obstacles:
+        shade = str(0.85 - 0.55 * o.height_m / tallest)
+        patch = (Circle(o.center_m, o.radius_m, facecolor=shade, edgecolor="black", linewidth=0.4) if isinstance(o, Cylinder)
+                 else Polygon(np.asarray(o.vertices_m), closed=True, facecolor=shade, edgecolor="black", linewidth=0.4))
+        top.add_patch(patch)
+    users = {u["name"]: u for u in report["users"]}
+    speed = float(report["speed_m_s"])
+    fleet = len(report["uavs"]) > 1
+    for index, uav in enumerate(report["uavs"]):
+        colour = UAV_COLOURS[index % len(UAV_COLOURS)]
+        label = f"UAV {index + 1} ({uav['altitude_m']:g} m)" if fleet else f"path ({uav['altitude_m']:g} m)"
+        path = np.asarray(uav["path_enu"], dtype=float)
+        if len(path) == 0:
+            continue
+        for name in uav["order"]:
+            radius = _region(report, users[name]).radius_at(float(uav["altitude_m"]))
+            if radius > 0:
+                top.add_patch(Circle(users[name]["position_enu"][:2], radius, facecolor=colour, alpha=0.12,
+                                     edgecolor=colour, linewidth=1.0))
+        top.plot(path[:, 0], path[:, 1], color=colour, linewidth=1.8, label=label)
+        for stop, service in enumerate(uav["services"], start=1):
+            x, y, _ = service["point_enu"]
+            top.scatter([x], [y], s=40, color=colour, edgecolor="black", zorder=5)
+            top.annotate(str(stop), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=8, color=colour)
+        t, p = _timeline(uav, speed)
+        for service in uav["services"]:
+            user = users[service["name"]]
+            rate = ch.rate_mbps(p, np.asarray(user["position_enu"], dtype=float), ch.ChannelParams(**report["channel"]))
+            line, = rate_ax.plot(t, rate, linewidth=1.2, color=colour, alpha=0.9)
+            start = service["arrival_s"] + float(uav.get("launch_delay_s", 0.0))
+            rate_ax.axvspan(start, start + service["hold_s"], color=colour, alpha=0.12)
+            rate_ax.annotate(service["name"], (start, service["rate_mbps"]), fontsize=7, color=colour,
+                             xytext=(2, 3), textcoords="offset points")
+    xy = np.array([u["position_enu"][:2] for u in report["users"]])
+    top.scatter(xy[:, 0], xy[:, 1], marker="v", s=45, color="#ffdd57", edgecolor="black", zorder=6, label="users")
+    for name, u in users.items():
+        top.annotate(name, u["position_enu"][:2], xytext=(-4, -10), textcoords="offset points", fontsize=7)
+    homes = np.asarray(report.get("homes_enu") or [report["start_enu"]], dtype=float)
+    top.scatter(homes[:, 0], homes[:, 1], marker="^", s=90, color="white", edgecolor="black", zorder=6, label="home")
+    if report.get("hover"):
+        hx, hy, _ = report["hover"]["point_enu"]
+        top.scatter([hx], [hy], marker="*", s=180, color="#d62728", edgecolor="black", zorder=7, label="hover point")
+    top.set_aspect("equal")
+    top.autoscale_view()
+    top.set_xlabel("x east (m)")
+    top.set_ylabel("y north (m)")
+    top.grid(True, linewidth=0.3, alpha=0.6)
+    top.legend(loc="best", fontsize=8)
+    mode = report["mode"]
+    title = {"together": "one hover point for every user", "sequential": "users served in turn",
+             "fleet": f"fleet of {len(report['uavs'])}"}[mode]
+    top.set_title(f"{title}: serving regions of every user")
+    req = Requirement.from_dict(report["requirement"])
+    if req.kind.value == "min_rate_mbps":
+        rate_ax.axhline(req.value, color="black", linestyle="--", linewidth=1.0, label="requirement")
+    rate_ax.set_xlabel("time since the first launch (s)")
+    rate_ax.set_ylabel("planned rate of each user from its UAV (Mbit/s)")
+    rate_ax.set_title("planned rate per user (holds shaded)")
+    rate_ax.grid(True, linewidth=0.3, alpha=0.6)
+    return fig
