@@ -46,3 +46,51 @@ def test_three_users_in_turn_each_served_for_its_hold(tmp_path, capsys, then):
     for s in served:
         assert s.served, s
         assert s.held_s >= 4.0 - 1.5 and s.min_plos >= 0.75
+
+
+def test_two_uav_fleet_flies_at_once_on_sim_count_2(tmp_path, capsys):
+    """``sim --count 2`` (two vehicles, consecutive ports, system ids 1 and 2) and both missions
+    of a fleet plan flown at the same time by two ``fly`` processes; every user served."""
+    import socket
+    import subprocess
+    import sys
+
+    from vehicle_support import free_udp_port
+
+    users = USERS + [(HOME.lat_deg + 0.2e-3, HOME.lon_deg - 2.2e-3)]
+    user_args = [a for lat, lon in users for a in ("--user", f"{lat},{lon}")]
+    out, report = tmp_path / "f.plan", tmp_path / "r.json"
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}", *user_args, "--altitude", "40",
+                 "--uavs", "2", "--hold-s", "4", "--then", "rtl", "--out", str(out), "--report", str(report)])
+    assert code == 0, capsys.readouterr().err
+    data = json.loads(report.read_text())
+    port = free_udp_port()
+    while True:  # two consecutive free ports
+        try:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+                probe.bind(("127.0.0.1", port + 1))
+            break
+        except OSError:
+            port = free_udp_port()
+    env_cmd = [sys.executable, "-m", "pso_mission"]
+    sim = subprocess.Popen(env_cmd + ["sim", "--count", "2", "--speedup", "10", "--duration", "60",
+                                      "--connect", f"udpout://127.0.0.1:{port}"], stdout=subprocess.PIPE, text=True)
+    try:
+        lines = [sim.stdout.readline() for _ in range(2)]
+        assert "system id 1" in lines[0] + lines[1] and "system id 2" in lines[0] + lines[1]
+        flights = [subprocess.Popen(env_cmd + ["fly", str(tmp_path / f"f-uav{u + 1}.plan"), "--connect",
+                                               f"udpin://127.0.0.1:{port + u}", "--log", str(tmp_path / f"l{u}.csv"),
+                                               "--time-scale", "10", "--flight-timeout", "90"],
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True) for u in range(2)]
+        outputs = [f.communicate(timeout=120)[0] for f in flights]
+        assert [f.returncode for f in flights] == [0, 0], outputs
+    finally:
+        sim.terminate()
+        sim.wait(timeout=30)
+        sim.stdout.close()
+    names = []
+    for u in range(2):
+        for s in flown_service(_columns(tmp_path / f"l{u}.csv"), data, uav=u):
+            assert s.served, s
+            names.append(s.name)
+    assert sorted(names) == ["u1", "u2", "u3", "u4"]

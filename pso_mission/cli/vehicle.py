@@ -6,12 +6,13 @@ import argparse
 import asyncio
 import math
 import sys
+from dataclasses import replace
 
 from pso_mission.errors import InputError
 from pso_mission.geodesy import parse_lat_lon
 from pso_mission.mission import Autopilot, GeoPoint, Mission
 
-from .common import Output, add_connection_arguments, announce, add_json_argument, connection_from_args, link_options, positive_float
+from .common import Output, add_connection_arguments, announce, add_json_argument, connection_from_args, link_options, positive_float, positive_int
 
 #: MAVSDK's log levels, least to most severe (``--mavsdk-log``).
 MAVSDK_LOG_LEVELS = ("DEBUG", "INFO", "WARN", "ERROR")
@@ -114,6 +115,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="MAVLink system id, 1-255 (default 1); give each of several simulators its own")
     p.add_argument("--reject-seq", type=int, metavar="N", help="reject the upload of item N with MISSION_ACK INVALID (for tests)")
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
+    p.add_argument("--count", type=positive_int, default=1, metavar="N",
+                   help="N vehicles (a fleet) on consecutive ports from --connect's, system ids from --system-id on (default 1)")
     p.set_defaults(func=run_sim)
 
 
@@ -310,11 +313,23 @@ def run_sim(args: argparse.Namespace) -> int:
         system_id=args.system_id,
     )
 
+    # A fleet (--count N): vehicle k talks on port + k with system id --system-id + k.
+    configs = [config] if args.count == 1 else [
+        replace(config, connect_url=f"{connection.kind}://{connection.host}:{connection.port + k}",
+                system_id=args.system_id + k)
+        for k in range(args.count)
+    ]
+    if args.system_id + args.count - 1 > 255:
+        raise InputError(f"--count {args.count} from --system-id {args.system_id} runs past system id 255")
+    if configs[-1] is not config and connection.port + args.count - 1 > 65535:
+        raise InputError(f"--count {args.count} from port {connection.port} runs past port 65535: give a lower port")
+
     def ready(sim) -> None:
+        cfg = sim.config
         print(
-            f"simulated {config.autopilot.value} multicopter at {home.lat_deg:.7f},{home.lon_deg:.7f} "
-            f"({home.alt_m:g} m AMSL), system id {config.system_id}, MAVLink via {config.connect_url}, "
-            f"speedup {config.speedup:g}; Ctrl-C stops it",
+            f"simulated {cfg.autopilot.value} multicopter at {home.lat_deg:.7f},{home.lon_deg:.7f} "
+            f"({home.alt_m:g} m AMSL), system id {cfg.system_id}, MAVLink via {cfg.connect_url}, "
+            f"speedup {cfg.speedup:g}; Ctrl-C stops it",
             flush=True,
         )
 
@@ -328,7 +343,7 @@ def run_sim(args: argparse.Namespace) -> int:
                 loop.add_signal_handler(sig, stop.set)
             except (NotImplementedError, RuntimeError, ValueError):
                 pass  # not the main thread (tests), or no signals here
-        await run(config, duration_s=args.duration, on_ready=ready, stop=stop)
+        await asyncio.gather(*(run(cfg, duration_s=args.duration, on_ready=ready, stop=stop) for cfg in configs))
 
     try:
         asyncio.run(go())
