@@ -82,18 +82,11 @@ class Scenario:
         return replace(self, **changes)
 
 
-def _missions_root() -> Path:
-    try:
-        root = resources.files("pso_mission.missions")
-        return Path(str(root))
-    except ModuleNotFoundError:  # running from a source tree without install
-        return Path(__file__).resolve().parent.parent / "missions"
-
-
 def scenario_names() -> dict[str, Path]:
-    """Built-in scenario names (file stem) and their files."""
-    root = _missions_root()
-    return {p.stem: p for p in sorted(root.glob("*/*.json")) if _looks_like_scenario(p)}
+    """Built-in scenario names (file stem) and their files (package data of :mod:`pso_mission.scenarios`)."""
+    root = resources.files("pso_mission.scenarios")
+    files = sorted((p for p in root.iterdir() if p.name.endswith(".json")), key=lambda p: p.name)
+    return {Path(p.name).stem: p for p in files if _looks_like_scenario(p)}
 
 
 def _looks_like_scenario(path: Path) -> bool:

@@ -124,14 +124,12 @@ def targets(workdir: Path) -> dict[str, Callable[[np.random.Generator], None]]:
 
 
 def _optional_targets(workdir: Path) -> dict[str, Callable[[np.random.Generator], None]]:
-    """Readers that may not exist in every checkout (files, GeoJSON)."""
+    """Readers of the example files (missions, GeoJSON), when the checkout has examples."""
+    from pso_mission import files, geojson
+
     out: dict[str, Callable[[np.random.Generator], None]] = {}
-    try:
-        from pso_mission import files
-    except ImportError:
-        files = None
     examples = sorted((ROOT / "missions").glob("**/*.plan")) + sorted((ROOT / "missions").glob("**/*.waypoints"))
-    if files is not None and examples:
+    if examples:
         samples = [(p.suffix, p.read_text()) for p in examples]
 
         def mission_file(rng):
@@ -145,12 +143,8 @@ def _optional_targets(workdir: Path) -> dict[str, Callable[[np.random.Generator]
             files.read_mission(path)
 
         out["mission-file"] = mission_file
-    try:
-        from pso_mission import geojson
-    except ImportError:
-        geojson = None
     city = sorted((ROOT / "missions").glob("**/*.geojson"))
-    if geojson is not None and city and hasattr(geojson, "load_obstacles"):
+    if city:
         base = json.loads(city[0].read_text())
         from pso_mission.mission import GeoPoint
 

@@ -1,4 +1,4 @@
-"""Write missions/paper/paper-{1,2,3}.json from the paper's Table 4 (SPEC §6).
+"""Write pso_mission/scenarios/paper-{1,2,3}.json (the built-in scenarios) from the paper's Table 4 (SPEC §6).
 
 Run from the repository root: ``python tools/make_paper_scenarios.py``.
 """
@@ -78,7 +78,7 @@ def scenario(number: int) -> dict:
 
 
 def main() -> None:
-    out = Path(__file__).resolve().parent.parent / "missions" / "paper"
+    out = Path(__file__).resolve().parent.parent / "pso_mission" / "scenarios"
     out.mkdir(parents=True, exist_ok=True)
     for number in (1, 2, 3):
         path = out / f"paper-{number}.json"

@@ -1,1 +1,0 @@
-"""Scenario and example mission files; installed as package data ``pso_mission.missions``."""
