@@ -1,4 +1,4 @@
-"""Air-to-ground channel of SPEC §2: LoS probability, gain, SNR and Shannon rate.
+"""Air-to-ground channel of docs/model.md §2: LoS probability, gain, SNR and Shannon rate.
 
 Positions are local ENU metres. UAV positions are arrays ``(n, 3)`` (or ``(3,)``);
 the user position is ``(3,)``. Every result has one value per UAV position.
@@ -42,7 +42,7 @@ class ChannelParams:
 
     ``mu_los`` / ``mu_nlos`` are the *linear* excess-attenuation factors that
     multiply the path loss. Build them from dB with :func:`db_to_linear`; the
-    ``paper`` preset uses the paper's printed numbers as linear factors (SPEC §2).
+    ``paper`` preset uses the paper's printed numbers as linear factors (docs/model.md §2).
     """
 
     b1: float = 0.36
@@ -78,7 +78,7 @@ class ChannelParams:
 
 #: Named parameter sets. ``default`` converts the paper's dB figures properly and
 #: assumes a 1 W (30 dBm) transmitter; ``paper`` reproduces the paper's Table 2
-#: (linear 3 and 23, p = 60.4 W; see SPEC §2).
+#: (linear 3 and 23, p = 60.4 W; see docs/model.md §2).
 PRESETS: dict[str, ChannelParams] = {
     "default": ChannelParams(),
     "paper": ChannelParams(mu_los=3.0, mu_nlos=23.0, tx_power_w=60.4),
@@ -137,7 +137,7 @@ def gain(uav_enu: np.ndarray, user_enu: np.ndarray, params: ChannelParams) -> np
 
 
 def snr(uav_enu: np.ndarray, user_enu: np.ndarray, params: ChannelParams) -> np.ndarray:
-    """Signal-to-noise ratio (linear), ``(n,)``; no interference (SPEC §2)."""
+    """Signal-to-noise ratio (linear), ``(n,)``; no interference (docs/model.md §2)."""
     return params.tx_power_w * gain(uav_enu, user_enu, params) / params.noise_w
 
 
@@ -162,7 +162,7 @@ def link_quality(
 ) -> LinkQuality:
     """Distance, elevation, P_LoS, rate and rate as a fraction of the rate at B.
 
-    B is the point ``reference_alt_m`` straight above the user (SPEC §1).
+    B is the point ``reference_alt_m`` straight above the user (docs/model.md §1).
     """
     points = _as_points(uav_enu)
     user = np.asarray(user_enu, dtype=float).reshape(3)

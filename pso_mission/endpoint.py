@@ -1,4 +1,4 @@
-"""The serving region (SPEC §3): where the link meets the user's requirement.
+"""The serving region (docs/model.md §3): where the link meets the user's requirement.
 
 A requirement is one of: minimum P_LoS, minimum fraction of the rate at B (the point
 straight above the user at local altitude ``reference_alt_m``), or minimum rate in

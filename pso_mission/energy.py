@@ -1,4 +1,4 @@
-"""Energy and travel time of a path (SPEC §4, paper eqs. 7–9, 14, 15).
+"""Energy and travel time of a path (docs/model.md §4, paper eqs. 7–9, 14, 15).
 
 E = E_path + E_curve, E_path = E0 * sum |p_{i+1} - p_i|,
 E_curve = E1 * sum mu0 (1 + cos theta_i) + E2 * sum |dz_i|,

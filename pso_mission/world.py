@@ -1,6 +1,6 @@
 """The obstacle world: vertical cylinders and prisms standing on the ground (z = 0).
 
-Blocking rule (SPEC §6): a point at altitude z is blocked by an obstacle when
+Blocking rule (docs/model.md §6): a point at altitude z is blocked by an obstacle when
 ``z < height + vertical clearance`` and its horizontal position lies strictly within
 the footprint grown by the horizontal clearance (the Minkowski sum with a disc).
 With zero clearance, an obstacle exactly as tall as the flight altitude does not block.

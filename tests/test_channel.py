@@ -1,4 +1,4 @@
-"""Channel model against the paper's Table 2 (SPEC §2)."""
+"""Channel model against the paper's Table 2 (docs/model.md §2)."""
 
 import math
 
@@ -50,7 +50,7 @@ def test_table2_percent_rate(table2_link):
 
 
 def test_db_conversion_is_the_default_and_breaks_table2():
-    """With 3/23 dB converted properly the % rate column does not reproduce (SPEC §2)."""
+    """With 3/23 dB converted properly the % rate column does not reproduce (docs/model.md §2)."""
     default = ch.preset("default")
     assert default.mu_los == pytest.approx(10 ** 0.3)
     assert default.mu_nlos == pytest.approx(10 ** 2.3)

@@ -9,7 +9,7 @@ from pso_mission.world import Cylinder
 
 from strategies import json_values
 
-# SPEC §6 Table 4: (type, centre, radius, heights I, II, III)
+# docs/model.md §6 Table 4: (type, centre, radius, heights I, II, III)
 TABLE4 = [
     ("square", (275, 575), 150, (800, 100, 600)),
     ("square", (675, 575), 15, (900, 400, 600)),

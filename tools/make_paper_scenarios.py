@@ -1,4 +1,4 @@
-"""Write pso_mission/scenarios/paper-{1,2,3}.json (the built-in scenarios) from the paper's Table 4 (SPEC §6).
+"""Write pso_mission/scenarios/paper-{1,2,3}.json (the built-in scenarios) from the paper's Table 4 (docs/model.md §6).
 
 Run from the repository root: ``python tools/make_paper_scenarios.py``.
 """
@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-# (type, centre, radius, height I, height II, height III) -- SPEC §6, radii as printed.
+# (type, centre, radius, height I, height II, height III) -- docs/model.md §6, radii as printed.
 TABLE4 = [
     ("square", (275, 575), 150, 800, 100, 600),
     ("square", (675, 575), 15, 900, 400, 600),
@@ -24,7 +24,7 @@ TABLE4 = [
     ("circle", (1200, 1400), 10, 400, 400, 400),
 ]
 
-# Table 5 figures (SPEC §7), carried for side-by-side printing, never used to plan.
+# Table 5 figures (docs/model.md §7), carried for side-by-side printing, never used to plan.
 TABLE5 = {
     1: {"SPSA": [2065.91, 2758.22, 59.96, 25.63], "proposed": [1881.78, 2512.39, 54.61, 25.15]},
     2: {"SPSA": [2012, 2687, 58.41, 24.77], "proposed": [1419, 1895, 41.19, 23.57]},

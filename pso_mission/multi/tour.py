@@ -3,7 +3,7 @@
 Problem. From ``start_enu`` visit one point ``p_i`` of each user's serving disc
 ``D_i = {|p - c_i| <= r_i}`` at the serving altitude, in some order, optionally
 returning to ``return_enu``; minimise the total flown length (3D: a leg from the
-start climbs from its altitude). The flown energy of SPEC §4 is ``E0`` times that
+start climbs from its altitude). The flown energy of docs/model.md §4 is ``E0`` times that
 length plus the turn terms, which the legs' polylines add later.
 
 Method.

@@ -1,7 +1,7 @@
 """The paper's node-by-node modified PSO (Algorithms 1–3) and the "direct" baseline.
 
 Reference: "Autonomous UAV Path Planning using Modified PSO for UAV-Assisted Wireless
-Networks" (see SPEC §5). For each next path node a swarm searches (x, y) within
+Networks" (see docs/model.md §5). For each next path node a swarm searches (x, y) within
 ``step_m`` of the current node, minimising the distance to the goal B; a candidate
 inside an obstacle (or whose leg from the current node is blocked) is never accepted
 as the global best. The altitude rises by ``climb_step_m`` per node until the serving
@@ -153,7 +153,7 @@ def _run(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, A
 
 
 def paper_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
-    """Node-by-node PSO that stops at the first node meeting the requirement (SPEC §5)."""
+    """Node-by-node PSO that stops at the first node meeting the requirement (docs/model.md §5)."""
     return _run(problem, rng, options, early_stop=True, name="paper")
 
 

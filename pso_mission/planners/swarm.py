@@ -4,7 +4,7 @@ Method. Each particle encodes a whole path, ``n_waypoints`` interior waypoints
 (x, y, and z unless the problem is flat) plus the endpoint inside the serving region
 (angle and radius fraction around B, and its altitude when ``altitude_limits_m`` is a
 range). The cost of the whole swarm is evaluated at once with numpy: the energy of
-SPEC §4 (:func:`pso_mission.energy.batch_energy_j`) plus penalties for the length
+docs/model.md §4 (:func:`pso_mission.energy.batch_energy_j`) plus penalties for the length
 flown inside obstacles (``World.segments_penetration_m``, exact), for climbing steeper
 than ``climb_limit_deg`` and for leaving the area, plus a constant that makes every
 infeasible path lose against every feasible one. The swarm is split into
