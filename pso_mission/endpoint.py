@@ -39,27 +39,50 @@ class Requirement:
             object.__setattr__(self, "kind", RequirementKind(self.kind))
         except ValueError:
             valid = ", ".join(k.value for k in RequirementKind)
-            raise InputError(f"unknown requirement {self.kind!r}: use one of {valid}") from None
+            raise InputError(f"requirement {self.kind!r} is unknown: use one of {valid}", field="requirement") from None
         v = self.value
-        if not math.isfinite(v):
-            raise InputError(f"requirement {self.kind.value}={v!r} is not a number")
+        name = f"requirement.{self.kind.value}"
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"{name} {v!r} is not a number", field=name)
         if self.kind is RequirementKind.MIN_PLOS and not 0.0 < v <= 1.0:
-            raise InputError(f"--min-plos {v} must be in (0, 1]")
+            raise InputError(f"{name} {v:g} must be in (0, 1]", field=name)
         if self.kind is RequirementKind.MIN_RATE_FRACTION and not 0.0 < v <= 1.0:
-            raise InputError(f"--min-rate-fraction {v} must be in (0, 1]")
+            raise InputError(f"{name} {v:g} must be in (0, 1]", field=name)
         if self.kind is RequirementKind.MIN_RATE_MBPS and not v > 0.0:
-            raise InputError(f"--min-rate-mbps {v} must be positive")
+            raise InputError(f"{name} {v:g} must be positive", field=name)
 
     @staticmethod
     def from_dict(data: dict) -> "Requirement":
         """``{"min_plos": 0.83}`` (exactly one key) to a Requirement."""
         if not isinstance(data, dict) or len(data) != 1:
             valid = ", ".join(k.value for k in RequirementKind)
-            raise InputError(f"a requirement needs exactly one of {valid}; got {data!r}")
+            raise InputError(f"requirement needs exactly one of {valid}; got {data!r}", field="requirement")
         (kind, value), = data.items()
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise InputError(f"requirement {kind} must be a number, got {value!r}")
+            raise InputError(f"requirement.{kind} must be a number, got {value!r}", field=f"requirement.{kind}")
         return Requirement(kind, float(value))
+
+    @staticmethod
+    def parse(text: str) -> "Requirement":
+        """``"min_plos=0.83"`` (or ``min_rate_fraction=0.97``, ``min_rate_mbps=10``) to a Requirement.
+
+        >>> Requirement.parse("min_rate_mbps=10").describe()
+        'rate >= 10 Mbit/s'
+        """
+        kind, sep, value = str(text).partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not sep or not math.isfinite(number):
+            valid = ", ".join(k.value for k in RequirementKind)
+            raise InputError(f"requirement {text!r} is not KIND=VALUE: use one of {valid}, e.g. min_plos=0.83",
+                             field="requirement")
+        return Requirement(kind.strip(), number)
+
+    def __str__(self) -> str:
+        """The form :meth:`parse` reads: ``min_plos=0.83``."""
+        return f"{self.kind.value}={self.value!r}"
 
     def to_dict(self) -> dict:
         return {self.kind.value: self.value}
@@ -90,7 +113,9 @@ class ServingRegion:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0):
-            raise InputError(f"serving margin {self.margin_m!r} m must be zero or a positive number of metres")
+            raise InputError(
+                f"serving_margin_m {self.margin_m!r} must be zero or a positive number of metres", field="serving_margin_m"
+            )
 
     @property
     def user(self) -> np.ndarray:

@@ -22,9 +22,18 @@ class PsoMissionError(Exception):
 
 
 class InputError(PsoMissionError, ValueError):
-    """The caller gave a value that cannot be used (bad coordinate, unknown name...)."""
+    """The caller gave a value that cannot be used (bad coordinate, unknown name...).
+
+    ``field`` names the offending value the way the library's data name it
+    (``requirement.min_plos``, ``climb_limit_deg``); when set, the message starts with
+    it, so that the CLI can put the flag its user typed in its place.
+    """
 
     exit_code = 2
+
+    def __init__(self, message: str = "", *, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
 
 
 class FileFormatError(InputError):

@@ -1,13 +1,24 @@
 """Flight log and summary: the link quality the user saw along the flown track.
 
 Every telemetry sample becomes one :class:`LogRow`: position, distance and elevation to
-the user, P_LoS and expected rate (SPEC §2, through :mod:`pso_mission.channel`), and
-whether the straight UAV–user ray crosses a known obstacle. :func:`summarize` reduces the
-rows to time flown, distance, energy (E = λ·d, SPEC §4 eq. 14), mean and minimum rate, the
-fraction of time the requirement held and the time to serve.
+the user, P_LoS and expected rate (docs/model.md §2, through :mod:`pso_mission.channel`),
+whether the requirement held there and whether the straight UAV–user ray crosses a
+known obstacle. :func:`summarize` reduces the rows to time flown, distance, energy
+(E = λ·d, docs/model.md §4), mean and minimum rate, the fraction of time the
+requirement held and the time to serve.
 
-Positions are converted to a local ENU frame centred on the user's ground position
-(x east, y north, z up, metres), the frame the channel model and the world use.
+What the user needs comes from the plan contract (:class:`~pso_mission.contract.PlanProblem`):
+the requirement held at a sample when :meth:`ServingRegion.satisfied
+<pso_mission.endpoint.ServingRegion.satisfied>` of the problem's
+:attr:`~pso_mission.contract.PlanProblem.service_region` says so, the same test the
+planner uses, without the serving margin (the margin is the planner's buffer so that a
+vehicle holding near the endpoint still meets the requirement; docs/model.md §3).
+Positions are converted to the problem's local ENU frame (x east, y north, z up,
+metres around its ``origin``), the frame of its user, channel and obstacles.
+
+:func:`write_csv` and :func:`read_csv` are the log's writer and reader, side by side.
+The file starts with ``# key: value`` header lines (``requirement``, ``rate_b_mbps``,
+``serving_margin_m``; :meth:`FlightLogger.write_csv` fills them), then one row per sample with the :class:`LogRow` columns.
 """
 
 from __future__ import annotations
@@ -15,55 +26,43 @@ from __future__ import annotations
 import csv
 import io
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
+from pathlib import Path
 from typing import Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import pymap3d
 
-from pso_mission.atomic import atomic_write_text
-from pso_mission.errors import InputError
-from pso_mission.mission import GeoPoint
+from . import channel as ch
+from .atomic import atomic_write_text
+from .contract import PlanProblem
+from .endpoint import Requirement
+from .errors import FileFormatError, InputError
+from .geodesy import geodetic_to_enu
+from .mission import GeoPoint
+from .world import Clearance, World
 
 __all__ = [
-    "Requirement",
     "LogRow",
     "FlightSummary",
-    "LinkModel",
-    "link_model_from_metadata",
-    "requirement_from_metadata",
-    "user_from_metadata",
+    "FlightLog",
     "FlightLogger",
+    "FLIGHT_COLUMNS",
+    "problem_for_user",
     "summarize",
     "write_csv",
+    "read_csv",
     "world_ray_check",
     "DEFAULT_ENERGY_J_PER_M",
 ]
 
-#: λ = E0 of the paper (J per metre flown), SPEC §4.
+#: λ = E0 of the paper (J per metre flown), docs/model.md §4.
 DEFAULT_ENERGY_J_PER_M = 0.7
+#: Columns a flight CSV must have (others, e.g. ``ray_blocked``, are used when present).
+FLIGHT_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_rel_m", "plos", "rate_mbps")
 
-#: ``(uav_enu (n, 3), user_enu (3,)) -> (plos (n,), rate_mbps (n,))``, metres.
-LinkModel = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 #: ``(uav_enu (n, 3), user_enu (3,)) -> blocked (n,) bool``: the straight ray hits an obstacle.
 RayCheck = Callable[[np.ndarray, np.ndarray], np.ndarray]
-
-
-@dataclass(frozen=True)
-class Requirement:
-    """The link the user needs; any of the thresholds that is set must hold.
-
-    ``min_rate_fraction`` is relative to the rate straight above the user at
-    ``reference_alt_m`` (point B of SPEC §1).
-    """
-
-    min_plos: float | None = None
-    min_rate_mbps: float | None = None
-    min_rate_fraction: float | None = None
-    reference_alt_m: float | None = None
-
-    def is_set(self) -> bool:
-        return any(v is not None for v in (self.min_plos, self.min_rate_mbps, self.min_rate_fraction))
 
 
 @dataclass(frozen=True)
@@ -97,123 +96,83 @@ class FlightSummary:
     samples: int
 
 
-def user_from_metadata(metadata: Mapping[str, object]) -> GeoPoint | None:
-    """The user position from a mission's metadata (``user``: lat_deg, lon_deg, alt_m)."""
-    user = metadata.get("user") if metadata else None
-    if not user:
-        return None
-    try:
-        return GeoPoint(float(user["lat_deg"]), float(user["lon_deg"]), float(user.get("alt_m", 0.0)))
-    except (KeyError, TypeError, ValueError) as exc:
-        raise InputError(f"mission metadata 'user' is malformed ({user!r}): need lat_deg and lon_deg") from exc
-
-
-def requirement_from_metadata(metadata: Mapping[str, object]) -> Requirement:
-    """The requirement from a mission's metadata (``requirement``: min_plos / min_rate_mbps ...)."""
-    req = (metadata or {}).get("requirement") or {}
-    if not isinstance(req, Mapping):
-        raise InputError(f"mission metadata 'requirement' must be an object, got {req!r}")
-    known = {f.name for f in fields(Requirement)}
-    unknown = sorted(set(req) - known)
-    if unknown:
-        raise InputError(f"unknown requirement key(s) {', '.join(unknown)}: use {', '.join(sorted(known))}")
-    return Requirement(**{k: (None if v is None else float(v)) for k, v in req.items()})
-
-
-def link_model_from_metadata(metadata: Mapping[str, object]) -> LinkModel | None:
-    """A link model from the mission's ``channel`` metadata via :mod:`pso_mission.channel`.
-
-    ``channel`` may be ``{"preset": NAME, ...overrides}`` or plain ChannelParams fields.
-    Returns None when the channel module is not available.
-    """
-    try:
-        from pso_mission import channel
-    except ImportError:
-        return None
-    spec = dict((metadata or {}).get("channel") or {})
-    name = spec.pop("preset", "default")
-    params = channel.preset(str(name))
-    if spec:
-        try:
-            params = params.with_(**{k: float(v) for k, v in spec.items()})
-        except TypeError as exc:
-            raise InputError(f"unknown channel parameter in mission metadata: {exc}") from exc
-
-    def model(uav_enu: np.ndarray, user_enu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return channel.plos(uav_enu, user_enu, params), channel.rate_mbps(uav_enu, user_enu, params)
-
-    return model
-
-
-def _requirement_met(req: Requirement, plos: float, rate_mbps: float, rate_b_mbps: float | None) -> bool:
-    if not req.is_set():
-        return False
-    checks = []
-    if req.min_plos is not None:
-        checks.append(plos >= req.min_plos)
-    if req.min_rate_mbps is not None:
-        checks.append(rate_mbps >= req.min_rate_mbps)
-    if req.min_rate_fraction is not None and rate_b_mbps:
-        checks.append(rate_mbps >= req.min_rate_fraction * rate_b_mbps)
-    return any(checks)
+def problem_for_user(problem: PlanProblem, user: GeoPoint) -> PlanProblem:
+    """``problem`` with its user moved to ``user``'s latitude and longitude (same ground height)."""
+    if problem.origin is None:
+        raise InputError("the plan's problem has no origin: cannot place a user given in degrees", field="origin")
+    xy = geodetic_to_enu(np.array([[user.lat_deg, user.lon_deg, problem.origin.alt_m]]), problem.origin)[0, :2]
+    return replace(problem, user_enu=(float(xy[0]), float(xy[1]), float(problem.user_enu[2])))
 
 
 class FlightLogger:
     """Turns samples into rows as they come; the rows are kept for the summary.
 
-    ``home`` gives AMSL = home altitude + relative altitude; ``user`` is AMSL. The link
-    model and the ray check get ENU metres around ``origin`` (default: the user), e.g.
-    a scenario's origin so that its obstacles line up.
+    With ``problem`` (the plan's; it needs an ``origin``), the link is computed with its
+    channel, the requirement judged by its service region, and the ray checked against
+    its obstacles (unless ``ray_blocked`` is given). Without one (a mission planned
+    elsewhere), ``user`` (AMSL) is needed: distance and elevation are logged, P_LoS and
+    rate with the default channel, and the requirement is never met (unknown).
+    ``home`` gives AMSL = home altitude + relative altitude.
     """
 
     def __init__(
         self,
-        user: GeoPoint,
         home: GeoPoint,
         *,
-        link: LinkModel | None = None,
+        problem: PlanProblem | None = None,
+        user: GeoPoint | None = None,
         ray_blocked: RayCheck | None = None,
-        requirement: Requirement = Requirement(),
-        origin: GeoPoint | None = None,
     ) -> None:
-        self.user = user
         self.home = home
-        self.origin = origin or user
-        self.link = link
+        self.problem = problem
+        if problem is not None:
+            if problem.origin is None:
+                raise InputError("a flight log needs the plan's origin (problem.origin)", field="origin")
+            self.origin = problem.origin
+            self._user_enu = problem.user
+            self.channel = problem.channel
+            self.region = problem.service_region
+            if ray_blocked is None and problem.world.obstacles:
+                ray_blocked = world_ray_check(problem.world)
+        elif user is not None:
+            self.origin = user
+            self._user_enu = np.zeros(3)
+            self.channel = ch.preset("default")
+            self.region = None
+        else:
+            raise InputError("a flight log needs the plan's problem or the user's position")
         self.ray_blocked = ray_blocked
-        self.requirement = requirement
         self.rows: list[LogRow] = []
-        self._user_enu = self._enu(user.lat_deg, user.lon_deg, user.alt_m)
-        self._rate_b: float | None = None
-        if link is not None and requirement.min_rate_fraction is not None:
-            if requirement.reference_alt_m is None:
-                raise InputError("a rate-fraction requirement needs reference_alt_m (the altitude of B)")
-            b = (self._user_enu + np.array([0.0, 0.0, requirement.reference_alt_m])).reshape(1, 3)
-            self._rate_b = float(np.asarray(link(b, self._user_enu)[1]).reshape(-1)[0])
+        lat, lon, alt = pymap3d.enu2geodetic(*self._user_enu, self.origin.lat_deg, self.origin.lon_deg, self.origin.alt_m)
+        self.user = GeoPoint(float(lat), float(lon), float(alt))
 
-    def _enu(self, lat_deg: float, lon_deg: float, alt_m: float) -> np.ndarray:
-        o = self.origin
-        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, alt_m, o.lat_deg, o.lon_deg, o.alt_m)
-        return np.array([float(e), float(n), float(u)])
+    @property
+    def requirement(self) -> Requirement | None:
+        return None if self.region is None else self.region.requirement
+
+    @property
+    def rate_b_mbps(self) -> float | None:
+        """The rate at B, the point the rate-fraction requirement is relative to (None without a plan)."""
+        return None if self.region is None else self.region.rate_b_mbps
 
     def to_enu(self, lat_deg: float, lon_deg: float, alt_rel_m: float) -> np.ndarray:
         """A vehicle position as ENU metres around ``origin``, shape (3,)."""
-        return self._enu(lat_deg, lon_deg, self.home.alt_m + alt_rel_m)
+        o = self.origin
+        e, n, u = pymap3d.geodetic2enu(lat_deg, lon_deg, self.home.alt_m + alt_rel_m, o.lat_deg, o.lon_deg, o.alt_m)
+        return np.array([float(e), float(n), float(u)])
 
     def add(self, time_s: float, lat_deg: float, lon_deg: float, alt_rel_m: float, mission_item: int = -1) -> LogRow:
-        uav = self.to_enu(lat_deg, lon_deg, alt_rel_m)
+        uav = self.to_enu(lat_deg, lon_deg, alt_rel_m).reshape(1, 3)
         # Distance and elevation in the user's own local frame (its vertical), whatever the origin.
         u = self.user
         rel = np.array(pymap3d.geodetic2enu(lat_deg, lon_deg, self.home.alt_m + alt_rel_m, u.lat_deg, u.lon_deg, u.alt_m), dtype=float)
         distance_m = float(np.linalg.norm(rel))
         elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, rel[2] / distance_m)))) if distance_m > 0 else 90.0
-        plos = rate = float("nan")
-        if self.link is not None:
-            p, r = self.link(uav.reshape(1, 3), self._user_enu)
-            plos, rate = float(np.asarray(p).reshape(-1)[0]), float(np.asarray(r).reshape(-1)[0])
+        plos = float(ch.plos(uav, self._user_enu, self.channel)[0])
+        rate = float(ch.rate_mbps(uav, self._user_enu, self.channel)[0])
         blocked = None
         if self.ray_blocked is not None:
-            blocked = bool(np.asarray(self.ray_blocked(uav.reshape(1, 3), self._user_enu)).reshape(-1)[0])
+            blocked = bool(np.asarray(self.ray_blocked(uav, self._user_enu)).reshape(-1)[0])
         row = LogRow(
             time_s=float(time_s),
             lat_deg=float(lat_deg),
@@ -224,29 +183,29 @@ class FlightLogger:
             plos=plos,
             rate_mbps=rate,
             ray_blocked=blocked,
-            requirement_met=_requirement_met(self.requirement, plos, rate, self._rate_b),
+            requirement_met=bool(self.region is not None and self.region.satisfied(uav)[0]),
             mission_item=int(mission_item),
         )
         self.rows.append(row)
         return row
 
+    def write_csv(self, path) -> None:
+        """Write the rows with the headers of this logger's plan (see :func:`write_csv`)."""
+        write_csv(path, self.rows, requirement=self.requirement, rate_b_mbps=self.rate_b_mbps,
+                  serving_margin_m=None if self.problem is None else self.problem.serving_margin_m)
 
-def world_ray_check(world) -> RayCheck:
-    """A :data:`RayCheck` from a :class:`pso_mission.world.World` (its ``segments_blocked``).
+
+def world_ray_check(world: World) -> RayCheck:
+    """A :data:`RayCheck` from a :class:`~pso_mission.world.World` (its ``segments_blocked``).
 
     The obstacles as they are, without the planning clearance: this is about the radio
     path, not about flying safely.
     """
-    try:
-        from pso_mission.world import Clearance
-
-        world = world.with_clearance(Clearance())
-    except (ImportError, AttributeError, TypeError):
-        pass
+    bare = world.with_clearance(Clearance())
 
     def check(uav_enu: np.ndarray, user_enu: np.ndarray) -> np.ndarray:
         starts = np.broadcast_to(np.asarray(user_enu, dtype=float), np.shape(uav_enu))
-        return np.asarray(world.segments_blocked(starts, np.asarray(uav_enu, dtype=float)), dtype=bool)
+        return np.asarray(bare.segments_blocked(starts, np.asarray(uav_enu, dtype=float)), dtype=bool)
 
     return check
 
@@ -305,15 +264,123 @@ def summarize(
     )
 
 
-def write_csv(path, rows: Iterable[LogRow]) -> None:
-    """Write rows as CSV with a header of the :class:`LogRow` field names (atomically; ``-``: stdout)."""
+# -- the CSV file: writer and reader ---------------------------------------------
+
+
+def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None = None,
+              rate_b_mbps: float | None = None, serving_margin_m: float | None = None) -> None:
+    """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns.
+
+    The headers are what :func:`read_csv` needs to judge and draw the rows again:
+    ``requirement`` (``min_plos=0.75``), ``rate_b_mbps`` (for a rate-fraction
+    requirement) and ``serving_margin_m``.
+    """
+    buffer = io.StringIO()
+    headers = {"requirement": requirement, "rate_b_mbps": rate_b_mbps, "serving_margin_m": serving_margin_m}
+    for key, value in headers.items():
+        if value is not None:
+            buffer.write(f"# {key}: {value!r}\n" if isinstance(value, float) else f"# {key}: {value}\n")
     names = [f.name for f in fields(LogRow)]
-    buffer = io.StringIO(newline="")
-    writer = csv.DictWriter(buffer, fieldnames=names)
+    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
     writer.writeheader()
     for row in rows:
         values = asdict(row)
         values["ray_blocked"] = "" if values["ray_blocked"] is None else int(values["ray_blocked"])
         values["requirement_met"] = int(values["requirement_met"])
         writer.writerow(values)
-    atomic_write_text(path, buffer.getvalue(), newline="\n")
+    atomic_write_text(path, buffer.getvalue())
+
+
+@dataclass(frozen=True)
+class FlightLog:
+    """A telemetry log read back: one array ``(n,)`` per CSV column, in time order.
+
+    requirement, rate_b_mbps, serving_margin_m: from the file's headers (None when absent).
+    """
+
+    columns: Mapping[str, np.ndarray]
+    requirement: Requirement | None = None
+    rate_b_mbps: float | None = None
+    serving_margin_m: float | None = None
+    source: str = ""
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def __len__(self) -> int:
+        return len(self.columns["time_s"])
+
+
+def _header_number(path, headers: Mapping[str, str], key: str) -> float | None:
+    if key not in headers:
+        return None
+    try:
+        value = float(headers[key])
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise FileFormatError(f"flight log {path}: '# {key}:' header {headers[key]!r} is not a number")
+    return value
+
+
+def read_csv(path: str | Path) -> FlightLog:
+    """Read a flight log written by :func:`write_csv`; extra columns are kept.
+
+    Lines starting with ``#`` are comments; ``# key: value`` ones are headers. Missing
+    required columns (see :data:`FLIGHT_COLUMNS`) raise a FileFormatError naming them.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"flight log {path} does not exist: check the path") from None
+    except UnicodeDecodeError as exc:
+        raise FileFormatError(f"flight log {path} is not UTF-8 text: {exc.reason}") from exc
+    except OSError as exc:
+        raise InputError(f"cannot read flight log {path}: {exc.strerror}") from exc
+    headers: dict[str, str] = {}
+    body: list[str] = []
+    for line in text.splitlines():
+        if line.lstrip().startswith("#"):
+            key, sep, value = line.lstrip()[1:].partition(":")
+            if sep:
+                headers[key.strip().lower()] = value.strip()
+        elif line.strip():
+            body.append(line)
+    try:
+        rows = list(csv.reader(body))
+    except csv.Error as exc:
+        raise FileFormatError(f"flight log {path} is not valid CSV: {exc}") from exc
+    if not rows:
+        raise FileFormatError(f"flight log {path} has no header row: expected columns {', '.join(FLIGHT_COLUMNS)}")
+    names = [name.strip() for name in rows[0]]
+    missing = [name for name in FLIGHT_COLUMNS if name not in names]
+    if missing:
+        raise FileFormatError(f"flight log {path} lacks column(s) {', '.join(missing)}")
+    if len(rows) < 2:
+        raise FileFormatError(f"flight log {path} has no data rows")
+    columns: dict[str, np.ndarray] = {}
+    for index, name in enumerate(names):
+        values = []
+        for line_no, row in enumerate(rows[1:], start=2):
+            cell = row[index].strip() if index < len(row) else ""
+            try:
+                values.append(float(cell) if cell else math.nan)
+            except ValueError:
+                if name in FLIGHT_COLUMNS:
+                    raise FileFormatError(f"flight log {path}: data row {line_no - 1}, column {name}: {cell!r} is not a number") from None
+                values = None  # a text column we do not use
+                break
+        if values is not None:
+            columns[name] = np.asarray(values, dtype=float)
+    order = np.argsort(columns["time_s"], kind="stable")
+    columns = {name: values[order] for name, values in columns.items()}
+    requirement = None
+    if "requirement" in headers:
+        try:
+            requirement = Requirement.parse(headers["requirement"])
+        except InputError as exc:
+            raise FileFormatError(f"flight log {path}: '# requirement:' header: {exc}") from None
+    return FlightLog(
+        columns, requirement, _header_number(path, headers, "rate_b_mbps"),
+        _header_number(path, headers, "serving_margin_m"), str(path),
+    )

@@ -34,6 +34,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from .autopilot import model_for
+from .contract import Plan
 from .errors import InputError
 from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
@@ -99,25 +100,33 @@ class MissionOptions:
             object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
         except ValueError:
             valid = ", ".join(a.value for a in Autopilot)
-            raise InputError(f"--autopilot {self.autopilot!r} is unknown: use one of {valid}") from None
+            raise InputError(f"mission.autopilot {self.autopilot!r} is unknown: use one of {valid}", field="mission.autopilot") from None
         if self.max_fence_items is not None and self.max_fence_items < 1:
-            raise InputError(f"--fence-max-items {self.max_fence_items} must be at least 1")
+            raise InputError(f"mission.max_fence_items {self.max_fence_items} must be at least 1", field="mission.max_fence_items")
         if not (math.isfinite(self.speed_m_s) and self.speed_m_s > 0):
-            raise InputError(f"speed {self.speed_m_s!r} m/s must be positive")
+            raise InputError(f"mission.speed_m_s {self.speed_m_s!r} must be positive", field="mission.speed_m_s")
         if not (math.isfinite(self.acceptance_radius_m) and self.acceptance_radius_m >= 0):
-            raise InputError(f"acceptance radius {self.acceptance_radius_m!r} m must be zero or positive")
+            raise InputError(
+                f"mission.acceptance_radius_m {self.acceptance_radius_m!r} must be zero or positive", field="mission.acceptance_radius_m"
+            )
         if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s > 0):
-            raise InputError(f"--hold-s {self.hold_s!r} must be a positive number of seconds")
+            raise InputError(f"mission.hold_s {self.hold_s!r} must be a positive number of seconds", field="mission.hold_s")
         if self.then is not None:
             try:
                 object.__setattr__(self, "then", ThenAction(self.then))
             except ValueError:
                 valid = ", ".join(t.value for t in ThenAction)
-                raise InputError(f"--then {self.then!r} is unknown: use one of {valid}") from None
+                raise InputError(f"mission.then {self.then!r} is unknown: use one of {valid}", field="mission.then") from None
         if self.then is not None and self.hold_s is None:
-            raise InputError(f"--then {self.then.value} never runs after an unlimited hold: give --hold-s SECONDS too")
+            raise InputError(
+                f"mission.then {self.then.value} never runs after an unlimited hold: give mission.hold_s SECONDS too", field="mission.then"
+            )
         if self.spline and not model_for(self.autopilot).supports_splines:
-            raise InputError("--spline (NAV_SPLINE_WAYPOINT) is supported by ArduPilot only: add --autopilot ardupilot or drop --spline")
+            raise InputError(
+                "mission.spline (NAV_SPLINE_WAYPOINT) is supported by ArduPilot only: add mission.autopilot ardupilot "
+                "or drop mission.spline",
+                field="mission.spline",
+            )
 
 
 def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint) -> list[tuple[int, int, float]]:
@@ -195,7 +204,9 @@ def build_mission(
             below = np.array([[path[-1, 0], path[-1, 1], 0.0]])
             if world.points_blocked(below)[0]:
                 raise InputError(
-                    "--then land would land on or within the clearance of an obstacle below the serving point: use --then rtl"
+                    "mission.then land would land on or within the clearance of an obstacle below the serving point: "
+                    "use mission.then rtl",
+                    field="mission.then",
                 )
         add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
     budget = options.max_fence_items if options.max_fence_items is not None else FENCE_MAX_ITEMS[options.autopilot]
@@ -317,35 +328,11 @@ def fence_zones(
     return tuple(sorted(zones, key=lambda zone: zone.is_circle))
 
 
-def mission_metadata(problem, origin: GeoPoint, path_enu: np.ndarray, **extra: Any) -> dict[str, Any]:
-    """The facts ``fly`` needs back from a mission file (kept in the file or its sidecar).
+def mission_metadata(plan: Plan, **extra: Any) -> dict[str, Any]:
+    """The metadata a mission file keeps (in the ``.plan`` or the ``.waypoints`` sidecar).
 
-    Keys: ``user`` and ``origin`` {lat_deg, lon_deg, alt_m}, ``requirement``,
-    ``channel`` (ChannelParams fields), ``altitude_m`` (serving altitude above the user),
-    ``clearance_m`` {horizontal, vertical}, ``obstacles`` (scenario format, local ENU
-    metres), ``speed_m_s``, ``path_enu`` (the flown path), plus ``extra``.
+    ``{"plan": plan.to_dict()}``: the plan contract, unchanged, which ``fly`` reads back
+    with :func:`pso_mission.contract.plan_from_metadata`; ``extra`` adds facts the
+    contract does not hold yet (the several users of :mod:`pso_mission.multi`).
     """
-    from dataclasses import asdict
-
-    from .scenario import _obstacle_to_dict
-
-    user_lat, user_lon, user_alt = enu_to_geodetic(np.asarray(problem.user_enu, dtype=float), origin)[0]
-    data: dict[str, Any] = {
-        "version": 1,
-        "user": {"lat_deg": float(user_lat), "lon_deg": float(user_lon), "alt_m": float(user_alt)},
-        "user_enu": [float(v) for v in problem.user_enu],
-        "requirement": problem.requirement.to_dict(),
-        "channel": asdict(problem.channel),
-        "origin": {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
-        "altitude_m": float(problem.altitude_m),  # B is this far above the user
-        "clearance_m": {
-            "horizontal": problem.world.clearance.horizontal_m,
-            "vertical": problem.world.clearance.vertical_m,
-        },
-        "obstacles": [_obstacle_to_dict(o) for o in problem.world.obstacles],
-        "speed_m_s": problem.speed_m_s,
-        "climb_limit_deg": problem.climb_limit_deg,
-        "path_enu": np.asarray(path_enu, dtype=float).tolist(),
-    }
-    data.update(extra)
-    return data
+    return {"plan": plan.to_dict(), **extra}

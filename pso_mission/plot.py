@@ -5,13 +5,15 @@ never through ``pyplot``: no GUI backend, no global figure state, so it runs hea
 and in worker processes. matplotlib is imported lazily (``pip install
 "pso-mission[plot]"``): the rest of the package does not need it.
 
-The computations behind the figures (:func:`path_link_profile`, :func:`load_report`,
-:func:`load_flight_log`) need only numpy, so they are testable without matplotlib.
+The figures draw what the plan contract says (a :class:`~pso_mission.report.Report`'s
+``plan``) and what a flight log holds; the files are read by their own modules,
+beside their writers (:func:`pso_mission.report.read_report`,
+:func:`pso_mission.flightlog.read_csv`, :func:`pso_mission.sweep.read_rows_csv`).
+:func:`path_link_profile` needs only numpy, so it is testable without matplotlib.
 """
 
 from __future__ import annotations
 
-import csv
 import io
 import math
 from dataclasses import dataclass
@@ -22,43 +24,27 @@ import numpy as np
 
 from . import channel as ch
 from .atomic import atomic_write_bytes
+from .contract import PlanProblem
 from .endpoint import Requirement, RequirementKind, ServingRegion
 from .errors import FileFormatError, InputError
-from .jsonfile import read_json_file
+from .flightlog import FlightLog
+from .report import Report
 from .world import Cylinder, Prism, World
 
 __all__ = [
     "FIGURE_FORMATS",
-    "FLIGHT_COLUMNS",
-    "FlightLog",
     "PathProfile",
-    "load_report",
-    "load_flight_log",
-    "parse_requirement",
-    "report_obstacles",
     "path_link_profile",
     "report_figure",
     "flight_figure",
     "sweep_figure",
     "save_figure",
     "require_matplotlib",
+    "densify",
 ]
 
 #: Output formats by file suffix.
 FIGURE_FORMATS = ("png", "svg", "pdf")
-#: Columns a flight CSV must have (others, e.g. ``ray_blocked``, are used when present).
-FLIGHT_COLUMNS = ("time_s", "lat_deg", "lon_deg", "alt_rel_m", "plos", "rate_mbps")
-REPORT_KEYS = (
-    "start_enu",
-    "user_enu",
-    "point_b_enu",
-    "endpoint_enu",
-    "path_enu",
-    "serving_radius_m",
-    "requirement",
-    "altitude_m",
-    "channel",
-)
 
 # One colour per role, used in every figure.
 COLOR_PATH = "#1f5fbf"
@@ -79,155 +65,40 @@ def require_matplotlib():
     return matplotlib
 
 
-# -- inputs ------------------------------------------------------------------------
+# -- what a figure draws, from the plan contract ------------------------------------
 
 
-def load_report(path: str | Path) -> dict[str, Any]:
-    """Read a plan report (``pso-mission plan --report``) and check the keys a figure needs."""
-    data = read_json_file(path, "report file")
-    if not isinstance(data, dict) or data.get("format") != "pso-mission-report":
-        raise FileFormatError(f"{path} is not a pso-mission report: write one with 'pso-mission plan --report FILE.json'")
-    missing = [key for key in REPORT_KEYS if key not in data]
-    if missing:
-        raise FileFormatError(f"report {path} lacks {', '.join(missing)}: re-run 'pso-mission plan --report'")
-    try:
-        path_enu = np.asarray(data["path_enu"], dtype=float)
-    except (TypeError, ValueError):
-        path_enu = np.zeros((0,))
-    if path_enu.ndim != 2 or path_enu.shape[1] != 3 or len(path_enu) < 1 or not np.all(np.isfinite(path_enu)):
-        raise FileFormatError(f"report {path}: 'path_enu' must be a non-empty list of [x, y, z] numbers")
-    return data
-
-
-def parse_requirement(text: str) -> Requirement:
-    """``"min_plos=0.83"`` (or ``min_rate_fraction=0.97``, ``min_rate_mbps=10``) to a Requirement."""
-    kind, sep, value = str(text).partition("=")
-    try:
-        number = float(value)
-    except ValueError:
-        number = math.nan
-    if not sep or not math.isfinite(number):
-        valid = ", ".join(k.value for k in RequirementKind)
-        raise InputError(f"requirement {text!r} is not KIND=VALUE: use one of {valid}, e.g. min_plos=0.83")
-    return Requirement(kind.strip(), number)
-
-
-@dataclass(frozen=True)
-class FlightLog:
-    """A telemetry log: one array ``(n,)`` per CSV column, in time order.
-
-    requirement: from the ``# requirement: KIND=VALUE`` header (or None).
-    rate_b_mbps: from a ``# rate_b_mbps: VALUE`` header (or None); needed to draw a
-    ``min_rate_fraction`` requirement line.
-    """
-
-    columns: Mapping[str, np.ndarray]
-    requirement: Requirement | None = None
-    rate_b_mbps: float | None = None
-    source: str = ""
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        return self.columns[name]
-
-    def __len__(self) -> int:
-        return len(self.columns["time_s"])
-
-
-def load_flight_log(path: str | Path) -> FlightLog:
-    """Read a flight telemetry CSV (``pso-mission fly``); extra columns are kept.
-
-    Lines starting with ``#`` are comments; ``# requirement: min_plos=0.83`` and
-    ``# rate_b_mbps: 25.6`` are read as headers. Missing required columns (see
-    :data:`FLIGHT_COLUMNS`) raise a FileFormatError naming them.
-    """
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"flight log {path} does not exist: check the path") from None
-    except UnicodeDecodeError as exc:
-        raise FileFormatError(f"flight log {path} is not UTF-8 text: {exc.reason}") from exc
-    except OSError as exc:
-        raise InputError(f"cannot read flight log {path}: {exc.strerror}") from exc
-    headers: dict[str, str] = {}
-    body: list[str] = []
-    for line in text.splitlines():
-        if line.lstrip().startswith("#"):
-            key, sep, value = line.lstrip()[1:].partition(":")
-            if sep:
-                headers[key.strip().lower()] = value.strip()
-        elif line.strip():
-            body.append(line)
-    try:
-        rows = list(csv.reader(body))
-    except csv.Error as exc:
-        raise FileFormatError(f"flight log {path} is not valid CSV: {exc}") from exc
-    if not rows:
-        raise FileFormatError(f"flight log {path} has no header row: expected columns {', '.join(FLIGHT_COLUMNS)}")
-    names = [name.strip() for name in rows[0]]
-    missing = [name for name in FLIGHT_COLUMNS if name not in names]
-    if missing:
-        raise FileFormatError(f"flight log {path} lacks column(s) {', '.join(missing)}")
-    if len(rows) < 2:
-        raise FileFormatError(f"flight log {path} has no data rows")
-    columns: dict[str, np.ndarray] = {}
-    for index, name in enumerate(names):
-        values = []
-        for line_no, row in enumerate(rows[1:], start=2):
-            cell = row[index].strip() if index < len(row) else ""
-            try:
-                values.append(float(cell) if cell else math.nan)
-            except ValueError:
-                if name in FLIGHT_COLUMNS:
-                    raise FileFormatError(f"flight log {path}: data row {line_no - 1}, column {name}: {cell!r} is not a number") from None
-                values = None  # a text column we do not use
-                break
-        if values is not None:
-            columns[name] = np.asarray(values, dtype=float)
-    order = np.argsort(columns["time_s"], kind="stable")
-    columns = {name: values[order] for name, values in columns.items()}
-    requirement = None
-    if "requirement" in headers:
-        try:
-            requirement = parse_requirement(headers["requirement"])
-        except InputError as exc:
-            raise FileFormatError(f"flight log {path}: '# requirement:' header: {exc}") from None
-    rate_b = None
-    if "rate_b_mbps" in headers:
-        try:
-            rate_b = float(headers["rate_b_mbps"])
-        except ValueError:
-            raise FileFormatError(f"flight log {path}: '# rate_b_mbps:' header {headers['rate_b_mbps']!r} is not a number") from None
-    return FlightLog(columns, requirement, rate_b, str(path))
-
-
-def report_obstacles(report: Mapping[str, Any]) -> tuple[Cylinder | Prism, ...]:
-    """The obstacles a report was planned with (empty for reports written before they were stored)."""
-    from .scenario import _obstacle  # the scenario file's obstacle parser, shared on purpose
-
-    specs = report.get("obstacles") or []
-    try:
-        return tuple(_obstacle(i, spec) for i, spec in enumerate(specs))
-    except FileFormatError as exc:
-        raise FileFormatError(f"report: {exc}") from None
-
-
-def _report_world(report: Mapping[str, Any]) -> World:
-    from .world import Clearance
-
-    clearance = report.get("clearance_m") or {}
-    return World(
-        report_obstacles(report),
-        Clearance(float(clearance.get("horizontal", 0.0)), float(clearance.get("vertical", 0.0))),
-    )
-
-
-def _report_region(report: Mapping[str, Any]) -> ServingRegion:
-    try:
-        params = ch.ChannelParams(**report["channel"])
-        requirement = Requirement.from_dict(report["requirement"])
-    except TypeError as exc:
-        raise FileFormatError(f"report: bad 'channel' parameters ({exc})") from None
-    return ServingRegion(tuple(report["user_enu"]), params, requirement, float(report["altitude_m"]))
+def _view(report: Report) -> dict[str, Any]:
+    """The points, path and region of a report's plan that the figures draw (all from ``report.plan``)."""
+    plan = report.plan
+    problem = plan.problem
+    region = problem.service_region
+    path = plan.path_enu
+    metrics = problem.metrics(path)
+    link = problem.link(path[-1])
+    return {
+        "scenario": report.scenario,
+        "planner": plan.result.planner,
+        "seed": plan.result.seed,
+        "origin": problem.origin,
+        "start_enu": problem.start,
+        "user_enu": problem.user,
+        "point_b_enu": region.point_b,
+        "endpoint_enu": path[-1],
+        "path_enu": path,
+        "planner_path_enu": np.asarray(plan.result.path_enu, dtype=float),
+        "serving_radius_m": region.radius_at(problem.altitude_m),
+        "altitude_m": problem.altitude_m,
+        "clearance_m": problem.world.clearance.horizontal_m,
+        "area_m": problem.world.area_m,
+        "obstacles": problem.world.obstacles,
+        "region": region,
+        "distance_m": metrics.distance_m,
+        "energy_j": metrics.energy_j,
+        "time_s": metrics.time_s,
+        "plos_endpoint": float(link.plos[0]),
+        "rate_mbps_endpoint": float(link.rate_mbps[0]),
+    }
 
 
 # -- computations --------------------------------------------------------------------
@@ -272,10 +143,10 @@ def densify(path_enu: np.ndarray, spacing_m: float) -> tuple[np.ndarray, np.ndar
     return np.concatenate(pieces), np.concatenate(s_pieces), vertex_s
 
 
-def path_link_profile(report: Mapping[str, Any], spacing_m: float = 5.0, key: str = "path_enu") -> PathProfile:
-    """P_LoS, rate and the requirement along a report's path, with its channel parameters."""
-    region = _report_region(report)
-    points, s_m, vertex_s = densify(np.asarray(report[key], dtype=float), spacing_m)
+def path_link_profile(problem: PlanProblem, path_enu: np.ndarray, spacing_m: float = 5.0) -> PathProfile:
+    """P_LoS, rate and the requirement (the problem's service region) along ``path_enu`` (k, 3)."""
+    region = problem.service_region
+    points, s_m, vertex_s = densify(np.asarray(path_enu, dtype=float), spacing_m)
     link = ch.link_quality(points, region.user, region.channel, region.reference_alt_m)
     return PathProfile(s_m, points, link.plos, link.rate_mbps, link.rate_fraction, region.satisfied(points), vertex_s)
 
@@ -372,8 +243,7 @@ def _draw_plan_top(ax, report: Mapping[str, Any], obstacles, *, with_path: bool 
     """The top view of a plan: obstacles, serving region, S, U, B, D and the path."""
     from matplotlib.patches import Circle
 
-    clearance = float((report.get("clearance_m") or {}).get("horizontal", 0.0))
-    mappable = _draw_obstacles_top(ax, obstacles, clearance)
+    mappable = _draw_obstacles_top(ax, obstacles, report["clearance_m"])
     b = np.asarray(report["point_b_enu"], dtype=float)
     radius = float(report["serving_radius_m"])
     if radius >= 0:
@@ -382,7 +252,7 @@ def _draw_plan_top(ax, report: Mapping[str, Any], obstacles, *, with_path: bool 
                    label=f"serving region (r = {radius:.0f} m at {float(report['altitude_m']):.0f} m)")
         )
     path = np.asarray(report["path_enu"], dtype=float)
-    planner_path = np.asarray(report.get("planner_path_enu") or report["path_enu"], dtype=float)
+    planner_path = np.asarray(report["planner_path_enu"], dtype=float)
     if with_path:
         if planner_path.shape != path.shape or not np.allclose(planner_path, path):
             ax.plot(planner_path[:, 0], planner_path[:, 1], color=COLOR_PLANNER_PATH, linestyle="--", linewidth=1.0,
@@ -408,7 +278,7 @@ def _draw_plan_top(ax, report: Mapping[str, Any], obstacles, *, with_path: bool 
 
 def _plan_extent(report: Mapping[str, Any], obstacles) -> tuple[tuple[float, float], tuple[float, float]]:
     """The planning area, or the box around the path, the points and the obstacles (5 % margin)."""
-    area = report.get("area_m")
+    area = report["area_m"]
     if area:
         return (float(area[0][0]), float(area[0][1])), (float(area[1][0]), float(area[1][1]))
     xy = [np.asarray(report["path_enu"], dtype=float)[:, :2]]
@@ -521,22 +391,23 @@ def _profile_panel(ax, profile: PathProfile, values: np.ndarray, label: str, end
 # -- figures ---------------------------------------------------------------------------
 
 
-def report_figure(report: Mapping[str, Any], *, spacing_m: float = 5.0):
+def report_figure(source: Report, *, spacing_m: float = 5.0):
     """The plan: top view, 3D view, altitude profile, and P_LoS and rate along the path."""
-    obstacles = report_obstacles(report)
-    region = _report_region(report)
-    profile = path_link_profile(report, spacing_m)
+    report = _view(source)
+    obstacles = report["obstacles"]
+    region = report["region"]
+    profile = path_link_profile(source.plan.problem, report["path_enu"], spacing_m)
     plos_line, rate_line, req_label = _requirement_lines(region)
 
     fig = _new_figure(17, 9.5)
     fig.get_layout_engine().set(wspace=0.06)
     grid = fig.add_gridspec(2, 3, width_ratios=[1.3, 1, 1])
-    title = report.get("scenario") or "plan"
+    title = report["scenario"] or "plan"
     fig.suptitle(
-        f"{title}: planner {report.get('planner')}, seed {report.get('seed')} — "
-        f"{report.get('distance_m', float('nan')):.0f} m, {report.get('energy_j', float('nan')):.0f} J, "
-        f"{report.get('time_s', float('nan')):.1f} s; endpoint P_LoS {report.get('plos_endpoint', float('nan')):.3f}, "
-        f"{report.get('rate_mbps_endpoint', float('nan')):.2f} Mbit/s",
+        f"{title}: planner {report['planner']}, seed {report['seed']} — "
+        f"{report['distance_m']:.0f} m, {report['energy_j']:.0f} J, "
+        f"{report['time_s']:.1f} s; endpoint P_LoS {report['plos_endpoint']:.3f}, "
+        f"{report['rate_mbps_endpoint']:.2f} Mbit/s",
         fontsize=13,
     )
 
@@ -583,9 +454,8 @@ def _flight_enu(log: FlightLog, report: Mapping[str, Any] | None) -> tuple[np.nd
     from .mission import GeoPoint
 
     lat, lon, alt = log["lat_deg"], log["lon_deg"], log["alt_rel_m"]
-    if report is not None and report.get("origin"):
-        origin = report["origin"]
-        geo_origin = GeoPoint(float(origin["lat_deg"]), float(origin["lon_deg"]), float(origin.get("alt_m", 0.0)))
+    if report is not None and report["origin"] is not None:
+        geo_origin = report["origin"]
         frame = "the plan's local frame"
     else:
         finite = np.flatnonzero(np.isfinite(lat) & np.isfinite(lon))
@@ -598,14 +468,19 @@ def _flight_enu(log: FlightLog, report: Mapping[str, Any] | None) -> tuple[np.nd
     return enu, frame
 
 
-def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, requirement: Requirement | None = None):
-    """The flight: the track on the map, position vs time, rate and P_LoS vs time with the requirement."""
+def flight_figure(log: FlightLog, *, report: Report | None = None, requirement: Requirement | None = None):
+    """The flight: the track on the map, position vs time, rate and P_LoS vs time with the requirement.
+
+    The requirement is ``requirement``, else the log's header, else the report's plan's.
+    """
     from matplotlib.collections import LineCollection
 
+    view = None if report is None else _view(report)
     requirement = requirement or log.requirement
-    if requirement is None and report is not None:
-        requirement = Requirement.from_dict(report["requirement"])
-    rate_b = log.rate_b_mbps if log.rate_b_mbps is not None else (report or {}).get("rate_mbps_b")
+    if requirement is None and view is not None:
+        requirement = view["region"].requirement
+    rate_b = log.rate_b_mbps if log.rate_b_mbps is not None else (None if view is None else view["region"].rate_b_mbps)
+    report = view
     t = log["time_s"]
     enu, frame = _flight_enu(log, report)
     blocked = log.columns.get("ray_blocked")
@@ -622,7 +497,7 @@ def flight_figure(log: FlightLog, *, report: Mapping[str, Any] | None = None, re
     ax_map = fig.add_subplot(grid[:, 0])
     if report is not None:
         # heights are written on the obstacles: one colour bar (the rate) is enough
-        _draw_plan_top(ax_map, report, report_obstacles(report), with_path=False, with_colorbar=False)
+        _draw_plan_top(ax_map, report, report["obstacles"], with_path=False, with_colorbar=False)
         plan_path = np.asarray(report["path_enu"], dtype=float)
         ax_map.plot(plan_path[:, 0], plan_path[:, 1], color=COLOR_PLANNER_PATH, linestyle="--", linewidth=1.2, label="planned path")
     segments = np.stack([enu[:-1, :2], enu[1:, :2]], axis=1)

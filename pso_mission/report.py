@@ -1,67 +1,86 @@
-"""The plan report: one JSON object with everything a planning run decided.
+"""The plan report: the plan contract and the figures a planning run ended with.
 
-Keys (issue #2): ``origin`` {lat_deg, lon_deg, alt_m}, ``start_enu``, ``user_enu``,
-``endpoint_enu``, ``path_enu`` (the polyline flown, [[x, y, z], ...] metres),
-``distance_m``, ``energy_j``, ``time_s``, ``plos_endpoint``, ``rate_mbps_endpoint``,
-``rate_fraction_endpoint``, ``planner``, ``seed``, ``planning_time_s``, plus the
-problem's parameters so that the run can be repeated, and the world it was planned in
-(``obstacles`` in the scenario JSON obstacle format, ``area_m`` or None) so that a
-report can be drawn on its own (``pso-mission plot``).
+Layout (version 2)::
+
+    {"format": "pso-mission-report", "version": 2, "scenario": NAME | null,
+     "plan": {...},                      # the plan contract, pso_mission.contract.Plan.to_dict()
+     "point_b_enu", "endpoint_enu",      # [x, y, z] metres
+     "distance_m", "energy_j", "energy_path_j", "energy_curve_j", "time_s",
+     "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "rate_mbps_b",
+     "serving_radius_m",                 # of the region without margin, at the serving altitude
+     "planning_time_s",                  # how long the planner ran (not part of the plan)
+     ...}                                # mission facts when a mission was written
+
+The figures are of the path flown (the trajectory's, else the planner's polyline) and
+are derived from ``plan``: a reader that needs the problem, the result or the path
+reads ``plan``, never the figures. :func:`write_report` and :func:`read_report` are
+the writer and reader, side by side.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, replace
-from typing import Any
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 
-from . import channel as ch
 from .atomic import atomic_write_text
-from .energy import path_metrics
-from .mission import GeoPoint
-from .planners.base import PlanProblem, PlanResult
-from .scenario import _obstacle_to_dict
+from .contract import Plan
+from .errors import FileFormatError
+from .jsonfile import read_json_file
 
-__all__ = ["build_report", "write_report", "endpoint_link"]
+__all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
 
-REPORT_VERSION = 1
+FORMAT = "pso-mission-report"
+VERSION = 2
 
 
-def endpoint_link(problem: PlanProblem, point_enu: np.ndarray) -> ch.LinkQuality:
-    return ch.link_quality(np.asarray(point_enu, dtype=float), problem.user, problem.channel, problem.altitude_m)
+@dataclass(frozen=True)
+class Report:
+    """A plan, the name of its scenario (or None) and the figures of the path flown."""
+
+    plan: Plan
+    scenario: str | None = None
+    figures: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"format": FORMAT, "version": VERSION, "scenario": self.scenario, "plan": self.plan.to_dict(),
+                **self.figures}
+
+    @staticmethod
+    def from_dict(data: Any, where: str = "report") -> "Report":
+        if not isinstance(data, Mapping) or data.get("format") != FORMAT:
+            raise FileFormatError(f"{where} is not a pso-mission report: write one with 'pso-mission plan --report FILE.json'")
+        if data.get("version") != VERSION:
+            raise FileFormatError(
+                f"{where} has report version {data.get('version')!r}: this tool reads version {VERSION} "
+                "(re-run 'pso-mission plan --report')"
+            )
+        try:
+            plan = Plan.from_dict(data.get("plan"))
+        except FileFormatError as exc:
+            raise FileFormatError(f"{where}: {exc}") from None
+        scenario = data.get("scenario")
+        figures = {k: v for k, v in data.items() if k not in ("format", "version", "scenario", "plan")}
+        return Report(plan, None if scenario is None else str(scenario), figures)
 
 
 def _floats(values: np.ndarray) -> list:
     return np.asarray(values, dtype=float).tolist()
 
 
-def build_report(
-    problem: PlanProblem,
-    result: PlanResult,
-    origin: GeoPoint,
-    *,
-    scenario: str | None = None,
-    path_enu: np.ndarray | None = None,
-    extra: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """The report dict; ``path_enu`` overrides the planner's path (e.g. the smoothed one)."""
-    path = np.asarray(result.path_enu if path_enu is None else path_enu, dtype=float)
-    metrics = path_metrics(path, problem.energy, problem.speed_m_s)
-    link = endpoint_link(problem, path[-1])
-    region = problem.region
-    report: dict[str, Any] = {
-        "format": "pso-mission-report",
-        "version": REPORT_VERSION,
-        "scenario": scenario,
-        "origin": {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m},
-        "start_enu": _floats(problem.start),
-        "user_enu": _floats(problem.user),
+def report_figures(plan: Plan) -> dict[str, Any]:
+    """The figures of the path ``plan`` flies: distance, energy, time, link at the endpoint."""
+    problem = plan.problem
+    path = plan.path_enu
+    metrics = problem.metrics(path)
+    link = problem.link(path[-1])
+    region = problem.service_region
+    return {
         "point_b_enu": _floats(region.point_b),
         "endpoint_enu": _floats(path[-1]),
-        "path_enu": _floats(path),
-        "planner_path_enu": _floats(result.path_enu),
         "distance_m": metrics.distance_m,
         "energy_j": metrics.energy_j,
         "energy_path_j": metrics.energy_path_j,
@@ -71,33 +90,21 @@ def build_report(
         "rate_mbps_endpoint": float(link.rate_mbps[0]),
         "rate_fraction_endpoint": float(link.rate_fraction[0]),
         "rate_mbps_b": region.rate_b_mbps,
-        "serving_radius_m": replace(region, margin_m=0.0).radius_at(problem.altitude_m),
-        "requirement": problem.requirement.to_dict(),
-        "serving_margin_m": problem.serving_margin_m,
-        "altitude_m": problem.altitude_m,
-        "altitude_limits_m": list(problem.altitude_limits_m) if problem.altitude_limits_m else None,
-        "clearance_m": {
-            "horizontal": problem.world.clearance.horizontal_m,
-            "vertical": problem.world.clearance.vertical_m,
-        },
-        "area_m": [list(axis) for axis in problem.world.area_m] if problem.world.area_m is not None else None,
-        "obstacles": [_obstacle_to_dict(o) for o in problem.world.obstacles],
-        "speed_m_s": problem.speed_m_s,
-        "climb_limit_deg": problem.climb_limit_deg,
-        "channel": asdict(problem.channel),
-        "energy_params": asdict(problem.energy),
-        "planner": result.planner,
-        "seed": result.seed,
-        "success": result.success,
-        "message": result.message,
-        "nit": result.nit,
-        "nfev": result.nfev,
-        "planning_time_s": result.planning_time_s,
+        "serving_radius_m": region.radius_at(problem.altitude_m),
     }
-    if extra:
-        report.update(extra)
-    return report
 
 
-def write_report(path, report: dict[str, Any]) -> None:
-    atomic_write_text(path, json.dumps(report, indent=2, allow_nan=False) + "\n")
+def build_report(plan: Plan, *, scenario: str | None = None, extra: Mapping[str, Any] | None = None) -> Report:
+    """The report of ``plan`` and its planning time; ``extra`` adds facts such as the mission file written."""
+    figures = {**report_figures(plan), "planning_time_s": float(plan.result.planning_time_s)}
+    return Report(plan, scenario, {**figures, **dict(extra or {})})
+
+
+def write_report(path, report: Report) -> None:
+    """Write ``report`` as JSON, atomically."""
+    atomic_write_text(path, json.dumps(report.to_dict(), indent=2, allow_nan=False) + "\n")
+
+
+def read_report(path: str | Path) -> Report:
+    """Read a report written by :func:`write_report`; a FileFormatError names what is wrong."""
+    return Report.from_dict(read_json_file(path, "report file"), f"report {path}")

@@ -19,15 +19,14 @@ import io
 import math
 import multiprocessing
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
 from .atomic import atomic_write_text
 from .errors import FileFormatError, InfeasibleError, InputError, PsoMissionError
-from .planners import DEFAULT_PLANNER, plan, planner_names, problem_from_scenario
-from .report import endpoint_link
+from .planners import DEFAULT_PLANNER, plan, planner_names
 from .scenario import Scenario
 from .world import Clearance
 
@@ -130,12 +129,12 @@ def default_grid(scenario: Scenario, n: int = 3) -> np.ndarray:
     For the paper's 2 km map: x, y in {1500, 1725, 1950}; without an area, a 900 m
     square ending 50 m beyond the scenario's own user.
     """
-    if scenario.world.area_m is not None:
-        (x0, x1), (y0, y1) = scenario.world.area_m
+    if scenario.problem.world.area_m is not None:
+        (x0, x1), (y0, y1) = scenario.problem.world.area_m
         xs = np.linspace(x0 + 0.75 * (x1 - x0), x1 - 0.025 * (x1 - x0), n)
         ys = np.linspace(y0 + 0.75 * (y1 - y0), y1 - 0.025 * (y1 - y0), n)
     else:
-        ux, uy = scenario.user_enu[0], scenario.user_enu[1]
+        ux, uy = scenario.problem.user_enu[0], scenario.problem.user_enu[1]
         xs, ys = np.linspace(ux - 450, ux + 50, n), np.linspace(uy - 450, uy + 50, n)
     gx, gy = np.meshgrid(xs, ys)
     return np.column_stack([gx.ravel(), gy.ravel()])
@@ -170,7 +169,7 @@ def make_jobs(
         raise InputError(f"the sweep has {total} runs, more than {MAX_JOBS}: use a smaller grid or fewer seeds")
     children = np.random.SeedSequence(root_seed).spawn(len(users) * n_seeds)
     jobs = []
-    z = float(scenario.user_enu[2])
+    z = float(scenario.problem.user_enu[2])
     for i, (x, y) in enumerate(users):
         for k in range(n_seeds):
             seed = int(children[i * n_seeds + k].generate_state(1, dtype=np.uint32)[0])
@@ -200,13 +199,13 @@ def run_job(scenario: Scenario, job: SweepJob) -> dict[str, Any]:
     """Plan one job; failures become a row with ``status`` and ``message``, not an exception."""
     user = np.asarray(job.user_enu, dtype=float)
     # The clearance is the UAV's margin: a user may stand right next to a building.
-    world = scenario.world.with_clearance(Clearance())
+    world = scenario.problem.world.with_clearance(Clearance())
     if world.points_blocked(user)[0]:
         hits = world.blocking_obstacles(user)
         return _row(scenario, job, "skipped", f"the user stands inside obstacle(s) {hits}")
     if not world.points_in_area(user)[0]:
         return _row(scenario, job, "skipped", "the user stands outside the planning area")
-    problem = problem_from_scenario(scenario, user_enu=tuple(job.user_enu))
+    problem = replace(scenario.problem, user_enu=tuple(job.user_enu))
     try:
         result = plan(problem, job.planner, rng=job.seed)
     except InfeasibleError as exc:
@@ -215,7 +214,7 @@ def run_job(scenario: Scenario, job: SweepJob) -> dict[str, Any]:
         return _row(scenario, job, "invalid", str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
     metrics = result.metrics(problem)
     end = result.path_enu[-1]
-    link = endpoint_link(problem, end)
+    link = problem.link(end)
     return _row(
         scenario,
         job,

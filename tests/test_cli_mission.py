@@ -8,6 +8,7 @@ import pytest
 
 from independent import collisions
 from pso_mission.cli import main
+from pso_mission.contract import Plan, plan_from_metadata
 from pso_mission.files import read_mission, sidecar_path
 from pso_mission.geodesy import enu_to_geodetic, geodetic_to_enu
 from pso_mission.geojson import load_obstacles
@@ -56,11 +57,11 @@ def test_two_coordinates_give_a_valid_mission_and_state_the_defaults(capsys, tmp
     assert mission.autopilot is Autopilot.PX4
     assert mission.items[0].command is MavCmd.NAV_TAKEOFF and mission.items[-1].command is MavCmd.NAV_LOITER_UNLIM
     assert (mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m) == (HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
-    meta = mission.metadata
-    for key in ("user", "requirement", "channel", "origin", "altitude_m", "clearance_m", "obstacles", "speed_m_s"):
-        assert key in meta
-    assert meta["requirement"] == {"min_plos": 0.75} and meta["altitude_m"] == 60
-    assert meta["user"]["lat_deg"] == pytest.approx(float(USER_ARG.split(",")[0]), abs=1e-7)
+    problem = plan_from_metadata(mission.metadata).problem
+    assert problem.requirement.to_dict() == {"min_plos": 0.75} and problem.altitude_m == 60
+    assert problem.origin == HOME and problem.world.clearance == Clearance(5, 5) and problem.speed_m_s == 10
+    user_lat, user_lon, _ = enu_to_geodetic(problem.user, HOME)[0]
+    assert (user_lat, user_lon) == pytest.approx(tuple(float(v) for v in USER_ARG.split(",")), abs=1e-7)
 
 
 def test_city_mission_avoids_every_building_and_the_report_is_what_is_flown(capsys, tmp_path):
@@ -70,14 +71,16 @@ def test_city_mission_avoids_every_building_and_the_report_is_what_is_flown(caps
                        "--fence", "--out", out, "--report", report)
     assert code == 0, err
     data = json.loads(report.read_text())
-    path = np.array(data["path_enu"])
+    path = Plan.from_dict(data["plan"]).path_enu
     world = World.of(load_obstacles(geojson, HOME), Clearance(5, 5))
     assert collisions(world, path) == []
     assert collisions(World.of(world.obstacles), path[[1, -1]]) != []  # the straight line would hit
     mission = read_mission(out)
     assert np.allclose(flown_enu(mission), path[1:], atol=0.03)
     assert data["plos_endpoint"] >= 0.75 and mission.fence
-    assert len(mission.metadata["obstacles"]) == len(world.obstacles)
+    # One contract: the report and the mission file carry the same plan, unchanged.
+    assert mission.metadata["plan"] == data["plan"]
+    assert plan_from_metadata(mission.metadata).problem.world.obstacles == world.obstacles
 
 
 def test_waypoints_output_defaults_to_ardupilot_with_sidecar(capsys, tmp_path):
@@ -88,7 +91,7 @@ def test_waypoints_output_defaults_to_ardupilot_with_sidecar(capsys, tmp_path):
     mission = read_mission(out)
     assert mission.autopilot is Autopilot.ARDUPILOT and sidecar_path(out).is_file()
     assert [i.command for i in mission.items[-2:]] == [MavCmd.NAV_LOITER_TIME, MavCmd.NAV_RETURN_TO_LAUNCH]
-    assert mission.metadata["user"]
+    assert plan_from_metadata(mission.metadata).trajectory is not None
 
 
 def test_same_seed_same_file(capsys, tmp_path):
@@ -110,8 +113,8 @@ def test_scenario_out_uses_the_scenario_origin(capsys, tmp_path):
     from pso_mission.scenario import load_scenario
 
     scenario = load_scenario("paper-2")
-    home_enu = geodetic_to_enu(np.array([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m]]), scenario.origin)[0]
-    assert np.allclose(home_enu, [scenario.start_enu[0], scenario.start_enu[1], 0], atol=0.01)
+    home_enu = geodetic_to_enu(np.array([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m]]), scenario.problem.origin)[0]
+    assert np.allclose(home_enu, [scenario.problem.start_enu[0], scenario.problem.start_enu[1], 0], atol=0.01)
 
 
 def _city_file(tmp_path, features):
@@ -175,8 +178,9 @@ def test_bad_positions_and_combinations(capsys, argv, needle):
 def test_committed_examples_read_and_avoid_the_city(name):
     mission = read_mission(CITY / name)
     world = World.of(load_obstacles(CITY / "city.geojson", HOME), Clearance(5, 5))
-    path = np.array(mission.metadata["path_enu"])
-    if mission.metadata["obstacles"]:
+    plan = plan_from_metadata(mission.metadata)
+    path = plan.path_enu
+    if plan.problem.world.obstacles:
         assert collisions(world, path) == []
     else:  # open.plan: planned without obstacles
         assert name == "open.plan"
@@ -189,11 +193,11 @@ def test_scenario_starting_in_the_air_takes_off_to_the_start(capsys, tmp_path):
     assert code == 0, err
     mission = read_mission(out)
     data = json.loads(report.read_text())
-    path = np.array(data["path_enu"])
+    path = Plan.from_dict(data["plan"]).path_enu
     assert np.allclose(path[0], [50, 50, 0]) and np.allclose(path[1], [50, 50, 800])
     assert mission.items[0].command is MavCmd.NAV_TAKEOFF and mission.items[0].z == pytest.approx(800, abs=0.01)
     from pso_mission.scenario import load_scenario
 
-    world = load_scenario("paper-1").world
+    world = load_scenario("paper-1").problem.world
     assert collisions(world, path) == []
     assert data["plos_endpoint"] >= 0.83 - 1e-9

@@ -18,11 +18,14 @@ def test_plan_paper1_prints_table_and_writes_report(capsys, tmp_path):
     for label in ("energy (J)", "distance (m)", "time (s)", "rate (Mbit/s)", "P_LoS at endpoint"):
         assert label in out
     data = json.loads(report.read_text())
-    for key in ("origin", "start_enu", "user_enu", "endpoint_enu", "path_enu", "distance_m", "energy_j", "time_s",
-                "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "planner", "seed", "planning_time_s"):
+    for key in ("plan", "endpoint_enu", "distance_m", "energy_j", "time_s", "plos_endpoint", "rate_mbps_endpoint",
+                "rate_fraction_endpoint"):
         assert key in data
-    assert set(data["origin"]) == {"lat_deg", "lon_deg", "alt_m"}
-    assert data["path_enu"][0] == data["start_enu"] and data["path_enu"][-1] == data["endpoint_enu"]
+    problem, result = data["plan"]["problem"], data["plan"]["result"]
+    assert set(problem["origin"]) == {"lat_deg", "lon_deg", "alt_m"}
+    assert result["planner"] == "paper" and result["seed"] == 0 and data["planning_time_s"] > 0
+    assert data["plan"]["trajectory"] is None  # no mission, no trajectory: the planner's path is flown
+    assert result["path_enu"][0] == problem["start_enu"] and result["path_enu"][-1] == data["endpoint_enu"]
     assert data["energy_j"] == pytest.approx(0.7 * data["distance_m"])
     assert data["time_s"] == pytest.approx(data["distance_m"] / 46)
     assert data["plos_endpoint"] >= 0.83

@@ -3,17 +3,19 @@ buildings, write the .plan, upload, verify, fly to the serving point, log the li
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
 from vehicle_support import sim_running
 
 from independent import collisions
 from pso_mission.cli import main
+from pso_mission.contract import plan_from_metadata
 from pso_mission.files import read_mission
+from pso_mission.flightlog import read_csv
+from pso_mission.geodesy import enu_to_geodetic
 from pso_mission.geojson import load_obstacles
 from pso_mission.mission import GeoPoint
+from pso_mission.report import read_report
 from pso_mission.world import Clearance, World
 
 CITY = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
@@ -34,15 +36,18 @@ def test_plan_from_vehicle_home_then_fly_it(tmp_path, capsys):
                      "--flight-timeout", "120"])
         out, err = capsys.readouterr()
     assert code == 0, out + err
-    report = json.loads(report_file.read_text())
+    plan = read_report(report_file).plan
+    origin = plan.problem.origin
     # The plan started at the vehicle's home and avoids every building with clearance (shapely).
-    assert abs(report["origin"]["lat_deg"] - HOME.lat_deg) < 1e-7 and abs(report["origin"]["lon_deg"] - HOME.lon_deg) < 1e-7
+    assert abs(origin.lat_deg - HOME.lat_deg) < 1e-7 and abs(origin.lon_deg - HOME.lon_deg) < 1e-7
     world = World(load_obstacles(CITY, HOME), Clearance(5.0, 5.0))
-    assert collisions(world, report["path_enu"]) == []
-    assert abs(read_mission(plan_file).metadata["user"]["lat_deg"] - float(USER.split(",")[0])) < 1e-7
-    with open(log, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert rows, "no telemetry logged"
+    assert collisions(world, plan.path_enu) == []
+    # The mission file carries the very plan of the report.
+    assert plan_from_metadata(read_mission(plan_file).metadata) == plan
+    user_lat, _, _ = enu_to_geodetic(plan.problem.user, origin)[0]
+    assert abs(user_lat - float(USER.split(",")[0])) < 1e-7
+    flown = read_csv(log)
+    assert len(flown), "no telemetry logged"
     # At the serving point the requirement holds.
-    assert rows[-1]["requirement_met"] in ("1", "True", "true")
+    assert flown["requirement_met"][-1] == 1.0 and flown.requirement == plan.problem.requirement
     assert "reached the serving point" in out

@@ -1,32 +1,28 @@
-"""Flight-log geometry, requirement bookkeeping and summary figures."""
+"""Flight-log geometry, the requirement judged by the plan's own test, summary figures, the CSV round trip."""
 
 from __future__ import annotations
 
-import csv
 import math
 
 import numpy as np
 import pytest
 import pymap3d
+from hypothesis import given, settings, strategies as st
 
-from pso_mission.errors import InputError
-from pso_mission.flightlog import (
-    FlightLogger,
-    Requirement,
-    link_model_from_metadata,
-    requirement_from_metadata,
-    summarize,
-    user_from_metadata,
-    write_csv,
-)
+from pso_mission import channel as ch
+from pso_mission.contract import PlanProblem
+from pso_mission.endpoint import Requirement
+from pso_mission.errors import FileFormatError, InputError
+from pso_mission.flightlog import FlightLogger, problem_for_user, read_csv, summarize, world_ray_check, write_csv
 from pso_mission.mission import GeoPoint
+from pso_mission.world import Clearance, Cylinder, World
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 USER = GeoPoint(47.3990, 8.5470, 480.0)
 
 
 def reference_link(uav, user):
-    """SPEC §2 written out independently: b1 = 0.36, b2 = 0.21, zeta = 15 deg, 1 W, dB factors."""
+    """docs/model.md §2 written out independently: b1 = 0.36, b2 = 0.21, zeta = 15 deg, 1 W, dB factors."""
     uav = np.atleast_2d(uav)
     d = np.linalg.norm(uav - user, axis=1)
     theta = np.degrees(np.arcsin((uav[:, 2] - user[2]) / d))
@@ -37,13 +33,24 @@ def reference_link(uav, user):
     return p, 1e6 * np.log2(1 + snr) / 1e6
 
 
+def problem(requirement=Requirement("min_plos", 0.8), *, origin=USER, altitude_m=300.0, margin_m=0.0, world=None):
+    """A problem whose user stands at ``USER``, in a frame around ``origin``."""
+    e, n, u = pymap3d.geodetic2enu(USER.lat_deg, USER.lon_deg, USER.alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
+    user = (float(e), float(n), float(u))
+    return PlanProblem(
+        world=world or World(), start_enu=(user[0], user[1], user[2] + 10.0), user_enu=user,
+        channel=ch.preset("default"), requirement=requirement, altitude_m=user[2] + altitude_m,
+        serving_margin_m=margin_m, origin=origin,
+    )
+
+
 def at_enu(e, n, u, origin=USER):
     lat, lon, alt = pymap3d.enu2geodetic(e, n, u, origin.lat_deg, origin.lon_deg, origin.alt_m)
     return float(lat), float(lon), float(alt) - HOME.alt_m  # relative to home
 
 
 def test_geometry_directly_above_and_at_45_degrees():
-    logger = FlightLogger(USER, HOME)
+    logger = FlightLogger(HOME, user=USER)
     above = logger.add(0.0, *at_enu(0.0, 0.0, 100.0))
     assert above.distance_to_user_m == pytest.approx(100.0, abs=1e-6)
     assert above.elevation_deg == pytest.approx(90.0, abs=1e-4)
@@ -52,33 +59,72 @@ def test_geometry_directly_above_and_at_45_degrees():
     assert diagonal.elevation_deg == pytest.approx(45.0, abs=1e-4)
     below = logger.add(2.0, *at_enu(100.0, 0.0, -5.0))
     assert below.elevation_deg < 0
-    # Without a channel model nothing is invented.
-    assert math.isnan(above.plos) and math.isnan(above.rate_mbps) and above.ray_blocked is None
+    # A mission planned elsewhere: no requirement is known, so none is claimed met, and no ray is checked.
+    assert not above.requirement_met and above.ray_blocked is None
 
 
-def test_link_model_and_ray_check_are_applied_per_sample():
-    blocked_east = lambda uav, user: np.asarray(uav)[:, 0] > 50.0  # noqa: E731
-    logger = FlightLogger(USER, HOME, link=reference_link, ray_blocked=blocked_east,
-                          requirement=Requirement(min_plos=0.8))
+def test_link_and_requirement_are_the_plans_own_per_sample():
+    logger = FlightLogger(HOME, problem=problem())
     near = logger.add(0.0, *at_enu(10.0, 0.0, 300.0))
     far = logger.add(1.0, *at_enu(900.0, 0.0, 300.0))
-    assert near.plos == pytest.approx(reference_link(np.array([10.0, 0.0, 300.0]), np.zeros(3))[0][0], abs=1e-6)
+    p_ref, r_ref = reference_link(np.array([[10.0, 0.0, 300.0], [900.0, 0.0, 300.0]]), np.zeros(3))
+    assert near.plos == pytest.approx(p_ref[0], abs=1e-6) and far.rate_mbps == pytest.approx(r_ref[1], rel=1e-5)
     assert near.requirement_met and not far.requirement_met
-    assert near.rate_mbps > far.rate_mbps
-    assert far.ray_blocked is True and near.ray_blocked is False
 
 
-def test_rate_fraction_requirement_is_relative_to_the_point_above_the_user():
-    req = Requirement(min_rate_fraction=0.97, reference_alt_m=300.0)
-    logger = FlightLogger(USER, HOME, link=reference_link, requirement=req)
-    assert logger.add(0.0, *at_enu(0.0, 0.0, 300.0)).requirement_met
-    assert not logger.add(1.0, *at_enu(1500.0, 0.0, 300.0)).requirement_met
-    with pytest.raises(InputError, match="reference_alt_m"):
-        FlightLogger(USER, HOME, link=reference_link, requirement=Requirement(min_rate_fraction=0.9))
+@pytest.mark.parametrize("requirement", [Requirement("min_plos", 0.8), Requirement("min_rate_fraction", 0.97),
+                                         Requirement("min_rate_mbps", 12.0)])
+def test_every_requirement_kind_is_judged_by_the_link_itself(requirement):
+    """The requirement is met where the independently computed link meets it (no margin on the flight side)."""
+    logger = FlightLogger(HOME, problem=problem(requirement, margin_m=5.0))
+    distances_m = np.linspace(0.0, 400.0, 81)
+    rows = [logger.add(float(k), *at_enu(r, 0.0, 300.0)) for k, r in enumerate(distances_m)]
+    uav = np.column_stack([distances_m, np.zeros_like(distances_m), np.full_like(distances_m, 300.0)])
+    p_ref, r_ref = reference_link(uav, np.zeros(3))
+    metric = {"min_plos": p_ref, "min_rate_mbps": r_ref, "min_rate_fraction": r_ref / r_ref[0]}[requirement.kind.value]
+    expected = metric >= requirement.value
+    assert expected.any() and not expected.all(), "the samples must cross the requirement"
+    assert [r.requirement_met for r in rows] == expected.tolist()
+
+
+def test_the_rate_fraction_is_relative_to_the_point_above_the_user():
+    plan_problem = problem(Requirement("min_rate_fraction", 0.97))
+    logger = FlightLogger(HOME, problem=plan_problem)
+    b = logger.add(0.0, *at_enu(0.0, 0.0, 300.0))
+    assert b.requirement_met and logger.rate_b_mbps == pytest.approx(b.rate_mbps, rel=1e-6)
+
+
+def test_an_origin_other_than_the_user_changes_no_geometry():
+    origin = GeoPoint(47.3970, 8.5440, 470.0)
+    around_user = FlightLogger(HOME, problem=problem())
+    around_origin = FlightLogger(HOME, problem=problem(origin=origin))
+    position = at_enu(120.0, -40.0, 200.0)
+    a, b = around_user.add(0.0, *position), around_origin.add(0.0, *position)
+    assert b.distance_to_user_m == pytest.approx(a.distance_to_user_m, abs=1e-6)
+    assert b.elevation_deg == pytest.approx(a.elevation_deg, abs=1e-6)
+    assert b.rate_mbps == pytest.approx(a.rate_mbps, rel=1e-4)  # the frames tilt a little apart
+
+
+def test_the_plans_obstacles_decide_the_ray_without_the_planning_clearance():
+    # A 50 m tower 100 m east of the user, with a planning clearance that must not count.
+    world = World.of([Cylinder((100.0, 0.0), 10.0, 50.0)], Clearance(30.0, 30.0))
+    logger = FlightLogger(HOME, problem=problem(world=world))
+    behind_low = logger.add(0.0, *at_enu(200.0, 0.0, 60.0))   # ray passes x = 100 at 30 m: blocked
+    behind_high = logger.add(1.0, *at_enu(200.0, 0.0, 140.0))  # at 70 m: clear
+    beside = logger.add(2.0, *at_enu(0.0, 200.0, 60.0))        # other direction: clear
+    assert behind_low.ray_blocked is True
+    assert behind_high.ray_blocked is False and beside.ray_blocked is False
+    assert world_ray_check(world)(np.array([[200.0, 0.0, 60.0]]), np.zeros(3))[0]
+
+
+def test_problem_for_user_moves_only_the_user():
+    moved = problem_for_user(problem(origin=HOME), GeoPoint(HOME.lat_deg + 1e-3, HOME.lon_deg))
+    assert moved.user_enu[0] == pytest.approx(0.0, abs=1e-6) and moved.user_enu[1] == pytest.approx(111.2, abs=0.5)
+    assert moved.user_enu[2] == problem(origin=HOME).user_enu[2]
 
 
 def test_summary_of_a_straight_constant_speed_flight():
-    logger = FlightLogger(USER, HOME, link=reference_link, requirement=Requirement(min_plos=0.8))
+    logger = FlightLogger(HOME, problem=problem())
     # 1 m/s toward the user at 300 m, crossing P_LoS = 0.8 at about 175 m out: 101 samples.
     for k in range(101):
         logger.add(float(k), *at_enu(-250.0 + k, 0.0, 300.0))
@@ -100,69 +146,112 @@ def test_summary_of_a_straight_constant_speed_flight():
 
 def test_summary_of_nothing_and_of_one_sample():
     assert summarize([]).samples == 0
-    logger = FlightLogger(USER, HOME, requirement=Requirement(min_plos=0.1))
+    logger = FlightLogger(HOME, problem=problem(Requirement("min_plos", 0.1)))
     logger.add(0.0, *at_enu(0.0, 0.0, 50.0))
     one = summarize(logger.rows)
-    assert one.distance_m == 0.0 and one.time_flown_s == 0.0 and math.isnan(one.mean_rate_mbps)
+    assert one.distance_m == 0.0 and one.time_flown_s == 0.0 and one.samples == 1
 
 
-def test_csv_has_one_row_per_sample_with_named_columns(tmp_path):
-    logger = FlightLogger(USER, HOME, link=reference_link)
+def test_a_logger_needs_a_plan_or_a_user():
+    with pytest.raises(InputError, match="user"):
+        FlightLogger(HOME)
+
+
+# -- the CSV: writer and reader round trip -------------------------------------------------
+
+
+@pytest.mark.parametrize("requirement", [Requirement("min_plos", 0.8), Requirement("min_rate_fraction", 0.97),
+                                         Requirement("min_rate_mbps", 20.0)])
+def test_csv_round_trip_keeps_rows_requirement_and_rate_at_b(tmp_path, requirement):
+    plan_problem = problem(requirement, margin_m=3.0)
+    logger = FlightLogger(HOME, problem=plan_problem)
     for k in range(5):
-        logger.add(k * 0.5, *at_enu(10.0 * k, 0.0, 100.0), mission_item=k)
+        logger.add(k * 0.5, *at_enu(40.0 * k, 0.0, 300.0), mission_item=k)
     path = tmp_path / "log.csv"
-    write_csv(path, logger.rows)
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) == 5
-    assert {"time_s", "lat_deg", "lon_deg", "alt_rel_m", "distance_to_user_m", "elevation_deg", "plos",
-            "rate_mbps", "ray_blocked"} <= set(rows[0])
-    assert [int(r["mission_item"]) for r in rows] == list(range(5))
-    assert float(rows[3]["rate_mbps"]) == pytest.approx(logger.rows[3].rate_mbps)
-    assert rows[0]["ray_blocked"] == ""
+    logger.write_csv(path)
+    log = read_csv(path)
+    assert len(log) == 5
+    assert log.requirement == requirement
+    assert log.rate_b_mbps == pytest.approx(plan_problem.service_region.rate_b_mbps, rel=1e-12)
+    assert log.serving_margin_m == 3.0
+    for name in ("time_s", "lat_deg", "lon_deg", "alt_rel_m", "distance_to_user_m", "elevation_deg", "plos", "rate_mbps"):
+        assert np.array_equal(log[name], [getattr(r, name) for r in logger.rows]), name
+    assert log["mission_item"].tolist() == list(range(5))
+    assert log["requirement_met"].tolist() == [float(r.requirement_met) for r in logger.rows]
+    assert np.all(np.isnan(log["ray_blocked"]))  # no obstacles: not checked, an empty cell
 
 
-def test_metadata_readers():
-    meta = {"user": {"lat_deg": 1.5, "lon_deg": 2.5}, "requirement": {"min_plos": 0.83}}
-    assert user_from_metadata(meta) == GeoPoint(1.5, 2.5, 0.0)
-    assert user_from_metadata({}) is None
-    assert requirement_from_metadata(meta) == Requirement(min_plos=0.83)
-    with pytest.raises(InputError, match="min_plos"):
-        requirement_from_metadata({"requirement": {"plos": 0.8}})
-    with pytest.raises(InputError, match="lat_deg"):
-        user_from_metadata({"user": {"lat": 1.0}})
+def test_csv_without_a_plan_has_no_requirement_headers(tmp_path):
+    logger = FlightLogger(HOME, user=USER)
+    logger.add(0.0, *at_enu(0.0, 0.0, 50.0))
+    logger.add(1.0, *at_enu(10.0, 0.0, 50.0))
+    path = tmp_path / "log.csv"
+    logger.write_csv(path)
+    log = read_csv(path)
+    assert log.requirement is None and log.rate_b_mbps is None and len(log) == 2
 
 
-def test_channel_module_gives_the_same_link_as_the_spec():
-    pytest.importorskip("pso_mission.channel", reason="the channel module is not on this branch yet")
-    model = link_model_from_metadata({"channel": {"preset": "default"}})
-    uav = np.array([[300.0, -200.0, 400.0], [10.0, 0.0, 100.0]])
-    p, r = model(uav, np.zeros(3))
-    p_ref, r_ref = reference_link(uav, np.zeros(3))
-    np.testing.assert_allclose(p, p_ref, rtol=1e-9)
-    np.testing.assert_allclose(r, r_ref, rtol=1e-6)
+def test_csv_is_written_atomically(tmp_path, monkeypatch):
+    path = tmp_path / "log.csv"
+    path.write_text("the old log\n")
+    logger = FlightLogger(HOME, user=USER)
+    logger.add(0.0, *at_enu(0.0, 0.0, 50.0))
+    import pso_mission.atomic as atomic
+
+    def broken_replace(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(atomic.os, "replace", broken_replace)
+    with pytest.raises(Exception):
+        write_csv(path, logger.rows)
+    assert path.read_text() == "the old log\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["log.csv"]
 
 
-def test_an_origin_other_than_the_user_changes_no_geometry():
-    origin = GeoPoint(47.3970, 8.5440, 470.0)
-    around_user = FlightLogger(USER, HOME, link=reference_link)
-    around_origin = FlightLogger(USER, HOME, link=reference_link, origin=origin)
-    position = at_enu(120.0, -40.0, 200.0)
-    a, b = around_user.add(0.0, *position), around_origin.add(0.0, *position)
-    assert b.distance_to_user_m == pytest.approx(a.distance_to_user_m, abs=1e-6)
-    assert b.elevation_deg == pytest.approx(a.elevation_deg, abs=1e-6)
-    assert b.rate_mbps == pytest.approx(a.rate_mbps, rel=1e-4)  # the frames tilt a little apart
+def _written(tmp_path) -> str:
+    logger = FlightLogger(HOME, problem=problem())
+    for k in range(4):
+        logger.add(float(k), *at_enu(10.0 * k, 0.0, 300.0))
+    path = tmp_path / "w.csv"
+    logger.write_csv(path)
+    return path.read_text()
 
 
-def test_world_ray_check_sees_an_obstacle_between_uav_and_user():
-    world_module = pytest.importorskip("pso_mission.world", reason="the world module is not on this branch yet")
-    from pso_mission.flightlog import world_ray_check
+def test_reader_names_missing_columns_and_bad_cells(tmp_path):
+    text = _written(tmp_path)
+    lines = text.splitlines()
+    header_at = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    names = lines[header_at].split(",")
+    keep = [k for k, name in enumerate(names) if name not in ("plos", "lon_deg")]
+    dropped = [",".join(line.split(",")[k] for k in keep) if i >= header_at else line for i, line in enumerate(lines)]
+    path = tmp_path / "d.csv"
+    path.write_text("\n".join(dropped) + "\n")
+    with pytest.raises(FileFormatError) as info:
+        read_csv(path)
+    assert "plos" in str(info.value) and "lon_deg" in str(info.value) and "\n" not in str(info.value)
+    cells = lines[header_at + 2].split(",")
+    cells[names.index("rate_mbps")] = "fast"
+    lines[header_at + 2] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(FileFormatError, match="rate_mbps.*'fast'"):
+        read_csv(path)
 
-    # User at the origin; a 50 m tower 100 m east of it, with a planning clearance that must not count.
-    world = world_module.World.of([world_module.Cylinder((100.0, 0.0), 10.0, 50.0)], world_module.Clearance(30.0, 30.0))
-    logger = FlightLogger(USER, HOME, ray_blocked=world_ray_check(world))
-    behind_low = logger.add(0.0, *at_enu(200.0, 0.0, 60.0))   # ray passes x = 100 at 30 m: blocked
-    behind_high = logger.add(1.0, *at_enu(200.0, 0.0, 140.0))  # at 70 m: clear
-    beside = logger.add(2.0, *at_enu(0.0, 200.0, 60.0))        # other direction: clear
-    assert behind_low.ray_blocked is True
-    assert behind_high.ray_blocked is False and beside.ray_blocked is False
+
+def test_reader_rejects_a_bad_requirement_header(tmp_path):
+    path = tmp_path / "h.csv"
+    path.write_text(_written(tmp_path).replace("# requirement: min_plos=0.8", "# requirement: min_plos=1.5"))
+    with pytest.raises(FileFormatError, match="requirement.min_plos 1.5"):
+        read_csv(path)
+
+
+@settings(max_examples=60, deadline=None)
+@given(text=st.text(alphabet=st.sampled_from(list("0123456789.,-#:e \nabcdtimes_latlonplosrate")), max_size=300))
+def test_reader_fails_only_with_our_errors(tmp_path_factory, text):
+    path = tmp_path_factory.mktemp("f") / "f.csv"
+    path.write_text(text)
+    try:
+        log = read_csv(path)
+    except InputError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert len(log) >= 1

@@ -94,7 +94,7 @@ def test_landing_on_a_building_is_refused():
 
 
 def test_then_needs_a_hold_time_and_options_are_checked():
-    with pytest.raises(InputError, match="--hold-s"):
+    with pytest.raises(InputError, match="mission.hold_s"):
         MissionOptions(then="rtl")
     with pytest.raises(InputError, match="rtl, land"):
         MissionOptions(hold_s=5, then="loiter")
@@ -135,7 +135,7 @@ def test_waypoints_carry_an_explicit_acceptance_radius_below_the_clearance():
     mission = build_mission(PATH, ORIGIN, MissionOptions(autopilot="px4"), world=WORLD)
     radii = {i.param2 for i in mission.items if i.command is MavCmd.NAV_WAYPOINT}
     assert radii == {2.0} and 2.0 < WORLD.clearance.horizontal_m
-    with pytest.raises(InputError, match="acceptance radius"):
+    with pytest.raises(InputError, match="acceptance_radius_m"):
         MissionOptions(acceptance_radius_m=-1)
 
 

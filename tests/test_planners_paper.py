@@ -1,9 +1,11 @@
+from dataclasses import replace
+
 """The paper's planner and the direct baseline on the paper's three scenarios."""
 
 import numpy as np
 import pytest
 
-from pso_mission.planners import plan, problem_from_scenario
+from pso_mission.planners import plan
 from pso_mission.scenario import load_scenario
 from pso_mission.world import Clearance
 
@@ -14,7 +16,7 @@ SCENARIOS = ["paper-1", "paper-2", "paper-3"]
 
 @pytest.fixture(scope="module", params=SCENARIOS)
 def problem(request):
-    return problem_from_scenario(load_scenario(request.param))
+    return load_scenario(request.param).problem
 
 
 @pytest.mark.parametrize("planner", ["paper", "direct"])
@@ -63,8 +65,8 @@ def test_same_seed_same_path(problem):
 
 def test_with_clearance_still_collision_free():
     scenario = load_scenario("paper-3")
-    world = scenario.world.with_clearance(Clearance(10.0, 10.0))
-    problem = problem_from_scenario(scenario, world=world)
+    world = scenario.problem.world.with_clearance(Clearance(10.0, 10.0))
+    problem = replace(scenario.problem, world=world)
     for planner in ("paper", "direct"):
         path = plan(problem, planner, rng=3).path_enu
         assert collisions(world, path) == []
@@ -73,6 +75,6 @@ def test_with_clearance_still_collision_free():
 def test_time_limit_is_enforced():
     from pso_mission.errors import PlanningTimeout
 
-    problem = problem_from_scenario(load_scenario("paper-2"), time_limit_s=1e-6)
+    problem = replace(load_scenario("paper-2").problem, time_limit_s=1e-6)
     with pytest.raises(PlanningTimeout, match="time limit"):
         plan(problem, "paper", rng=0)

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 """The whole-path swarm planner: feasibility (shapely), near-optimality, determinism."""
 
 import math
@@ -8,7 +10,7 @@ from hypothesis import given, settings, strategies as st
 
 from pso_mission.citygen import random_city
 from pso_mission.errors import InfeasibleError, InputError
-from pso_mission.planners import plan, planner_names, problem_from_scenario
+from pso_mission.planners import plan, planner_names
 from pso_mission.planners.base import PlanProblem
 from pso_mission.planners.reference import reference_solution
 from pso_mission.scenario import load_scenario
@@ -19,8 +21,8 @@ from independent import collisions
 
 def _problem(name, clearance=0.0, **overrides):
     scenario = load_scenario(name)
-    world = scenario.world.with_clearance(Clearance(clearance, clearance))
-    return problem_from_scenario(scenario, world=world, **overrides)
+    world = scenario.problem.world.with_clearance(Clearance(clearance, clearance))
+    return replace(scenario.problem, world=world, **overrides)
 
 
 def test_registered():

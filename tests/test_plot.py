@@ -1,9 +1,9 @@
 """Figures: every kind rendered headless to PNG and SVG, inputs checked, link along the path."""
 
 import json
-import math
 import sys
 import xml.etree.ElementTree as ET
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,9 +13,11 @@ from hypothesis import given, settings, strategies as st
 from independent import footprints
 from pso_mission import plot
 from pso_mission.cli import main
-from pso_mission.errors import FileFormatError, InputError
-from pso_mission.planners import plan, problem_from_scenario
-from pso_mission.report import build_report, write_report
+from pso_mission.contract import Plan
+from pso_mission.endpoint import Requirement
+from pso_mission.flightlog import FlightLogger, read_csv
+from pso_mission.planners import plan
+from pso_mission.report import build_report, read_report, write_report
 from pso_mission.scenario import load_scenario
 
 pytest.importorskip("matplotlib")
@@ -32,9 +34,9 @@ def run(capsys, *argv):
 @pytest.fixture(scope="module")
 def report3():
     scenario = load_scenario("paper-3")
-    problem = problem_from_scenario(scenario)
+    problem = scenario.problem
     result = plan(problem, "paper", rng=0)
-    return json.loads(json.dumps(build_report(problem, result, scenario.origin, scenario=scenario.name)))
+    return build_report(Plan(problem, result), scenario=scenario.name)
 
 
 @pytest.fixture
@@ -65,16 +67,20 @@ def labelled(fig):
         assert "(" in xlabel and ")" in xlabel, xlabel
 
 
-def test_report_obstacles_round_trip_through_the_report(report3):
+def test_report_round_trips_with_its_obstacles(report3, report_file):
     scenario = load_scenario("paper-3")
-    obstacles = plot.report_obstacles(report3)
-    assert len(obstacles) == len(scenario.world.obstacles) == 12
+    back = read_report(report_file)
+    assert back.plan.problem == scenario.problem and back.scenario == "paper-3"
+    assert np.array_equal(back.plan.path_enu, report3.plan.path_enu)
+    assert back.figures == pytest.approx(report3.figures)
+    obstacles = back.plan.problem.world.obstacles
+    assert len(obstacles) == len(scenario.problem.world.obstacles) == 12
     rng = np.random.default_rng(1)
     points = np.column_stack([rng.uniform(0, 2000, (2000, 2)), rng.uniform(0, 1800, 2000)])
     from pso_mission.world import World
 
-    assert np.array_equal(World(obstacles).points_blocked(points), scenario.world.points_blocked(points))
-    assert report3["area_m"] == [[0.0, 2000.0], [0.0, 2000.0]]
+    assert np.array_equal(World(obstacles).points_blocked(points), scenario.problem.world.points_blocked(points))
+    assert json.loads(report_file.read_text())["plan"]["problem"]["area_m"] == [[0.0, 2000.0], [0.0, 2000.0]]
 
 
 def test_report_figure_png_and_svg(tmp_path, report3):
@@ -96,16 +102,13 @@ def test_report_figure_png_and_svg(tmp_path, report3):
     assert "altitude profile" in svg_texts(svg)
 
 
-def test_old_report_without_obstacles_still_plots(tmp_path, report3):
-    old = {k: v for k, v in report3.items() if k not in ("obstacles", "area_m")}
-    assert png_size(plot.save_figure(plot.report_figure(old), tmp_path / "old.png"))[0] > 0
-
-
 def test_profile_matches_the_channel_formula_and_report(report3):
-    profile = plot.path_link_profile(report3, spacing_m=10.0)
-    # independent LoS probability, from SPEC §2 with the report's parameters
-    p = report3["channel"]
-    user = np.asarray(report3["user_enu"])
+    problem = report3.plan.problem
+    profile = plot.path_link_profile(problem, report3.plan.path_enu, spacing_m=10.0)
+    # independent LoS probability, from docs/model.md §2 with the report's parameters
+    p = vars(problem.channel)
+    user = problem.user
+    report3 = report3.figures
     d = np.linalg.norm(profile.points_enu - user, axis=1)
     theta = np.degrees(np.arcsin((profile.points_enu[:, 2] - user[2]) / d))
     expected = np.clip(p["b1"] * np.maximum(theta - p["zeta_deg"], 0) ** p["b2"], 0, 1)
@@ -138,9 +141,9 @@ def test_obstacle_height_under_agrees_with_shapely():
     scenario = load_scenario("paper-3")
     rng = np.random.default_rng(3)
     points = np.column_stack([rng.uniform(0, 2000, (3000, 2)), np.full(3000, 700.0)])
-    heights = plot.obstacle_height_under(scenario.world.obstacles, points)
+    heights = plot.obstacle_height_under(scenario.problem.world.obstacles, points)
     expected = np.zeros(len(points))
-    for geom, top in footprints(scenario.world):
+    for geom, top in footprints(scenario.problem.world):
         inside = shapely.contains_xy(geom, points[:, 0], points[:, 1])
         expected = np.where(inside, np.maximum(expected, top), expected)
     assert np.array_equal(heights, expected)
@@ -149,66 +152,23 @@ def test_obstacle_height_under_agrees_with_shapely():
 
 # -- flight logs -------------------------------------------------------------------------
 
-def write_flight(path, report, *, header="# requirement: min_plos=0.83\n", columns=None, n=40, drop=()):
-    """A synthetic flight: the report's path interpolated in time, converted to lat/lon."""
+def write_flight(path, report, *, n=40):
+    """A synthetic flight along the report's path, logged and written as ``fly`` does."""
     from pso_mission.geodesy import enu_to_geodetic
-    from pso_mission.mission import GeoPoint
 
-    points, s_m, _ = plot.densify(np.asarray(report["path_enu"]), 50.0)
+    problem = report.plan.problem
+    points, s_m, _ = plot.densify(report.plan.path_enu, 50.0)
     t = np.linspace(0, s_m[-1] / 10.0, n)
     enu = np.column_stack([np.interp(t * 10.0, s_m, points[:, k]) for k in range(3)])
-    geo = enu_to_geodetic(enu, GeoPoint(**report["origin"]))
-    plos = np.linspace(0, 0.9, n)
-    data = {
-        "mission_item": np.arange(n) // 5,
-        "rate_mbps": np.linspace(10, 18, n),
-        "time_s": t,
-        "lat_deg": geo[:, 0],
-        "lon_deg": geo[:, 1],
-        "alt_rel_m": enu[:, 2],
-        "plos": plos,
-        "ray_blocked": (np.arange(n) % 10 < 3).astype(int),
-        "requirement_met": (plos >= 0.83).astype(int),
-        "flight_mode": ["MISSION"] * n,
-    }
-    names = [c for c in (columns or data) if c not in drop]
-    lines = [",".join(names)]
-    for i in range(n):
-        lines.append(",".join(str(data[c][i]) for c in names))
-    path.write_text(header + "\n".join(lines) + "\n")
+    logger = FlightLogger(problem.origin, problem=problem)
+    for k, ((lat, lon, _), z) in enumerate(zip(enu_to_geodetic(enu, problem.origin), enu[:, 2])):
+        logger.add(float(t[k]), float(lat), float(lon), float(z), mission_item=k // 5)
+    logger.write_csv(path)
     return path
 
 
-def test_flight_log_reads_headers_extras_and_any_order(tmp_path, report3):
-    path = write_flight(tmp_path / "f.csv", report3)
-    log = plot.load_flight_log(path)
-    assert log.requirement is not None and log.requirement.to_dict() == {"min_plos": 0.83}
-    assert len(log) == 40 and "ray_blocked" in log.columns and "flight_mode" not in log.columns
-    assert np.all(np.diff(log["time_s"]) >= 0)
-
-
-def test_flight_log_missing_columns_are_named(tmp_path, report3):
-    path = write_flight(tmp_path / "f.csv", report3, drop=("plos", "lon_deg"))
-    with pytest.raises(FileFormatError) as info:
-        plot.load_flight_log(path)
-    message = str(info.value)
-    assert "plos" in message and "lon_deg" in message and "\n" not in message
-
-
-def test_flight_log_bad_number_names_row_and_column(tmp_path, report3):
-    path = write_flight(tmp_path / "f.csv", report3)
-    lines = path.read_text().splitlines()
-    cells = lines[3].split(",")
-    header = lines[1].split(",")
-    cells[header.index("rate_mbps")] = "fast"
-    lines[3] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
-    with pytest.raises(FileFormatError, match="rate_mbps.*'fast'"):
-        plot.load_flight_log(path)
-
-
 def test_flight_figure_has_requirement_line_and_track(tmp_path, report3):
-    log = plot.load_flight_log(write_flight(tmp_path / "f.csv", report3))
+    log = read_csv(write_flight(tmp_path / "f.csv", report3))
     for report in (None, report3):
         fig = plot.flight_figure(log, report=report)
         labelled(fig)
@@ -218,15 +178,19 @@ def test_flight_figure_has_requirement_line_and_track(tmp_path, report3):
         assert any(np.allclose(line.get_ydata(), 0.83) for line in ax_plos.get_lines())
         assert png_size(plot.save_figure(fig, tmp_path / "f.png"))[0] > 1000
     # an explicit requirement overrides the header; a rate requirement moves the line to the rate axes
-    fig = plot.flight_figure(log, requirement=plot.parse_requirement("min_rate_mbps=15"))
+    fig = plot.flight_figure(log, requirement=Requirement.parse("min_rate_mbps=15"))
     ax_rate = next(ax for ax in fig.axes if ax.get_ylabel() == "rate (Mbit/s)")
     assert any(np.allclose(line.get_ydata(), 15) for line in ax_rate.get_lines())
 
 
-@pytest.mark.parametrize("text", ["min_plos", "min_plos=x", "fast=3", "min_plos=1.5"])
-def test_parse_requirement_rejects(text):
-    with pytest.raises(InputError):
-        plot.parse_requirement(text)
+def test_flight_figure_draws_a_rate_fraction_line_from_the_log_alone(tmp_path, report3):
+    problem = replace(report3.plan.problem, requirement=Requirement("min_rate_fraction", 0.97))
+    report = build_report(Plan(problem, report3.plan.result))
+    log = read_csv(write_flight(tmp_path / "f.csv", report))
+    fig = plot.flight_figure(log)  # the log's headers carry the requirement and the rate at B
+    ax_rate = next(ax for ax in fig.axes if ax.get_ylabel() == "rate (Mbit/s)")
+    level = 0.97 * problem.service_region.rate_b_mbps
+    assert any(np.allclose(line.get_ydata(), level) for line in ax_rate.get_lines())
 
 
 # -- CLI -------------------------------------------------------------------------------
@@ -241,17 +205,34 @@ def test_cli_plot_report_default_and_svg(capsys, tmp_path, report_file):
 
 
 def test_cli_plot_flight_with_report_and_requirement(capsys, tmp_path, report3, report_file):
-    flight = write_flight(tmp_path / "f.csv", report3, header="")
+    flight = write_flight(tmp_path / "f.csv", report3)
     code, out, err = run(capsys, "plot", str(flight), "--report", str(report_file), "--requirement", "min_plos=0.8",
                          "--out", str(tmp_path / "f.png"))
     assert code == 0, err
     assert "flight figure" in out and png_size(tmp_path / "f.png")[0] > 0
 
 
+def drop_column(path, name):
+    """The CSV at ``path`` without column ``name`` (a log from some other tool)."""
+    lines = path.read_text().splitlines()
+    header = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    index = lines[header].split(",").index(name)
+    path.write_text("\n".join(
+        line if line.startswith("#") else ",".join(c for k, c in enumerate(line.split(",")) if k != index) for line in lines
+    ) + "\n")
+    return path
+
+
+def old_report(path):
+    path.write_text(json.dumps({"format": "pso-mission-report", "version": 1, "path_enu": [[0, 0, 0]]}))
+    return path
+
+
 @pytest.mark.parametrize(
     "make,extra,needle",
     [
-        (lambda d, r: write_flight(d / "f.csv", r, drop=("time_s",)), [], "time_s"),
+        (lambda d, r: drop_column(write_flight(d / "f.csv", r), "time_s"), [], "time_s"),
+        (lambda d, r: old_report(d / "old.json"), [], "report version"),
         (lambda d, r: (d / "x.txt").write_text("hi") and d / "x.txt", [], "cannot tell"),
         (lambda d, r: (d / "b.json").write_text("{") and d / "b.json", [], "not valid JSON"),
         (lambda d, r: (d / "n.json").write_text("{}") and d / "n.json", [], "not a pso-mission report"),
@@ -276,11 +257,12 @@ def test_cli_plot_without_matplotlib_says_how_to_install(capsys, monkeypatch, re
 
 
 def test_rate_requirement_moves_the_line_to_the_rate_panel(report3):
-    report = dict(report3, requirement={"min_rate_fraction": 0.97})
+    problem = replace(report3.plan.problem, requirement=Requirement("min_rate_fraction", 0.97))
+    report = build_report(Plan(problem, report3.plan.result))
     fig = plot.report_figure(report)
     ax_rate = next(ax for ax in fig.axes if ax.get_title() == "rate along the path")
     ax_plos = next(ax for ax in fig.axes if ax.get_title() == "P_LoS along the path")
-    level = 0.97 * report3["rate_mbps_b"]
+    level = 0.97 * report3.figures["rate_mbps_b"]
     assert any(np.allclose(line.get_ydata(), level) for line in ax_rate.get_lines())
     assert not any(np.allclose(line.get_ydata(), 0.83) for line in ax_plos.get_lines())
 
@@ -294,19 +276,6 @@ def test_core_package_does_not_import_matplotlib():
         "assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
-
-
-@settings(max_examples=60, deadline=None)
-@given(text=st.text(alphabet=st.sampled_from(list("0123456789.,-#:e \nabcdtimes_latlonplosrate")), max_size=300))
-def test_flight_log_parser_fails_only_with_our_errors(tmp_path_factory, text):
-    path = tmp_path_factory.mktemp("f") / "f.csv"
-    path.write_text(text)
-    try:
-        log = plot.load_flight_log(path)
-    except InputError as exc:
-        assert "\n" not in str(exc)
-    else:
-        assert len(log) >= 1
 
 
 def test_sweep_figure_with_identical_seeds_draws(tmp_path):

@@ -1,7 +1,9 @@
+from dataclasses import replace
+
 import pytest
 
 from pso_mission.errors import InfeasibleError, InputError
-from pso_mission.planners import plan, problem_from_scenario
+from pso_mission.planners import plan
 from pso_mission.scenario import load_scenario
 from pso_mission.world import World
 
@@ -12,29 +14,27 @@ def scenario():
 
 
 def test_start_inside_obstacle(scenario):
-    problem = problem_from_scenario(scenario, start_enu=(275.0, 575.0, 10.0))
-    with pytest.raises(InputError, match="start point is inside an obstacle"):
+    problem = replace(scenario.problem, start_enu=(275.0, 575.0, 10.0))
+    with pytest.raises(InputError, match="start_enu is inside obstacle"):
         plan(problem, "paper")
 
 
 def test_user_inside_obstacle(scenario):
-    problem = problem_from_scenario(scenario, user_enu=(1700.0, 1600.0, 0.0))
-    with pytest.raises(InputError, match="user position is inside obstacle 7: move"):
+    problem = replace(scenario.problem, user_enu=(1700.0, 1600.0, 0.0))
+    with pytest.raises(InputError, match="user_enu is inside obstacle 7: give"):
         plan(problem, "paper")
 
 
 def test_unreachable_requirement(scenario):
     from pso_mission.endpoint import Requirement
 
-    problem = problem_from_scenario(scenario, requirement=Requirement("min_plos", 0.95))
+    problem = replace(scenario.problem, requirement=Requirement("min_plos", 0.95))
     with pytest.raises(InfeasibleError, match="raise the altitude or relax"):
         plan(problem, "paper")
 
 
 def test_region_outside_area(scenario):
-    problem = problem_from_scenario(
-        scenario, user_enu=(3000.0, 3000.0, 0.0), world=World.of([], area_m=((0, 2000), (0, 2000)))
-    )
+    problem = replace(scenario.problem, user_enu=(3000.0, 3000.0, 0.0), world=World.of([], area_m=((0, 2000), (0, 2000))))
     with pytest.raises(InfeasibleError, match="outside"):
         plan(problem, "paper")
 
@@ -42,9 +42,9 @@ def test_region_outside_area(scenario):
 def test_user_beside_a_wall_within_the_uav_clearance_is_fine(scenario):
     from pso_mission.world import Clearance
 
-    world = scenario.world.with_clearance(Clearance(10.0, 10.0))
+    world = scenario.problem.world.with_clearance(Clearance(10.0, 10.0))
     # obstacle 7 spans x 1500..1900; the user stands 3 m east of its wall
-    problem = problem_from_scenario(scenario, world=world, user_enu=(1903.0, 1600.0, 0.0))
+    problem = replace(scenario.problem, world=world, user_enu=(1903.0, 1600.0, 0.0))
     problem.validate()
 
 
@@ -52,7 +52,7 @@ def test_serving_altitude_is_local_z_when_the_user_is_raised(scenario):
     """B sits at the serving altitude, whatever the user's own height (a rooftop user)."""
     import numpy as np
 
-    problem = problem_from_scenario(scenario, user_enu=(1950.0, 1950.0, 100.0), world=World.of([]))
+    problem = replace(scenario.problem, user_enu=(1950.0, 1950.0, 100.0), world=World.of([]))
     assert np.allclose(problem.region.point_b, [1950.0, 1950.0, 800.0])
     result = plan(problem, "direct", rng=0)
     assert np.allclose(result.path_enu[-1], [1950.0, 1950.0, 800.0])

@@ -1,11 +1,12 @@
 """The benchmark's reference solver: analytic cases, bounds, feasibility by shapely."""
 
+from dataclasses import replace
+
 import math
 
 import numpy as np
 import pytest
 
-from pso_mission.planners import problem_from_scenario
 from pso_mission.planners.reference import reference_solution, shortest_path_2d
 from pso_mission.scenario import load_scenario
 from pso_mission.world import Clearance, Cylinder, World, rectangle, square
@@ -65,7 +66,7 @@ def test_low_obstacles_do_not_block_and_no_path_is_reported():
 @pytest.mark.parametrize("clearance", [0.0, 10.0])
 def test_paper_references_are_feasible_and_bracketed(name, clearance):
     scenario = load_scenario(name)
-    problem = problem_from_scenario(scenario, world=scenario.world.with_clearance(Clearance(clearance, clearance)))
+    problem = replace(scenario.problem, world=scenario.problem.world.with_clearance(Clearance(clearance, clearance)))
     ref = reference_solution(problem)
     assert ref.feasible
     assert ref.lower_m <= ref.upper_m + 1e-6

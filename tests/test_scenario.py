@@ -33,8 +33,8 @@ def test_builtin_names():
 @pytest.mark.parametrize("number", [1, 2, 3])
 def test_paper_scenarios_hold_table4(number):
     s = load_scenario(f"paper-{number}")
-    assert len(s.world.obstacles) == 12
-    for obstacle, (kind, centre, radius, heights) in zip(s.world.obstacles, TABLE4):
+    assert len(s.problem.world.obstacles) == 12
+    for obstacle, (kind, centre, radius, heights) in zip(s.problem.world.obstacles, TABLE4):
         assert obstacle.height_m == heights[number - 1]
         if kind == "circle":
             assert isinstance(obstacle, Cylinder)
@@ -44,11 +44,11 @@ def test_paper_scenarios_hold_table4(number):
             ys = [v[1] for v in obstacle.vertices_m]
             assert (min(xs), max(xs)) == (centre[0] - radius, centre[0] + radius)
             assert (min(ys), max(ys)) == (centre[1] - radius, centre[1] + radius)
-    assert s.requirement.to_dict() == {"min_plos": 0.83}
-    assert s.world.clearance.horizontal_m == 0 and s.world.clearance.vertical_m == 0
-    assert s.channel.mu_los == 3.0 and s.channel.mu_nlos == 23.0
-    assert s.start_enu == ((50, 50, 800) if number == 1 else (50, 50, 0))
-    assert s.user_enu == ((1650, 1900, 0) if number == 3 else (1950, 1950, 0))
+    assert s.problem.requirement.to_dict() == {"min_plos": 0.83}
+    assert s.problem.world.clearance.horizontal_m == 0 and s.problem.world.clearance.vertical_m == 0
+    assert s.problem.channel.mu_los == 3.0 and s.problem.channel.mu_nlos == 23.0
+    assert s.problem.start_enu == ((50, 50, 800) if number == 1 else (50, 50, 0))
+    assert s.problem.user_enu == ((1650, 1900, 0) if number == 3 else (1950, 1950, 0))
 
 
 @pytest.mark.parametrize("name", ["paper-1", "paper-2", "paper-3"])
@@ -74,7 +74,7 @@ def test_bad_files(tmp_path):
         with pytest.raises(FileFormatError, match=key):
             scenario_from_dict(broken)
     broken = dict(good, obstacles=[{"type": "circle", "center": [0, 0], "radius": 5, "height": -3}])
-    with pytest.raises(FileFormatError, match="obstacle 0"):
+    with pytest.raises(FileFormatError, match=r"obstacles\[0\]\.height"):
         scenario_from_dict(broken)
 
 

@@ -97,7 +97,7 @@ def test_rows_are_feasible_and_meet_the_requirement(scenario, serial_rows):
     assert [(r["planner"], r["user_x_m"], r["user_y_m"]) for r in rows] == [
         (j.planner, j.user_enu[0], j.user_enu[1]) for j in jobs
     ]
-    start = np.array(scenario.start_enu)
+    start = np.array(scenario.problem.start_enu)
     for row in rows:
         assert row["status"] == "ok", row["message"]
         end = np.array([row["endpoint_x_m"], row["endpoint_y_m"], row["endpoint_z_m"]])
@@ -129,7 +129,7 @@ def test_pool_gives_the_same_rows_as_serial(scenario, serial_rows):
 
 def test_user_inside_an_obstacle_is_skipped_with_reason(scenario):
     inside = np.array([[275.0, 575.0]])  # centre of obstacle 0
-    geom, _ = footprints(scenario.world)[0]
+    geom, _ = footprints(scenario.problem.world)[0]
     assert shapely.contains_xy(geom, *inside[0])  # independent check that it is inside
     rows = sweep.run_sweep(scenario, sweep.make_jobs(scenario, inside, ["paper"]), workers=1)
     assert rows[0]["status"] == "skipped" and "[0]" in rows[0]["message"]
@@ -232,7 +232,7 @@ def test_dask_bad_address_is_a_clear_input_error(scenario):
 def test_user_within_the_clearance_margin_is_not_skipped(scenario):
     from pso_mission.world import Clearance
 
-    wide = scenario.with_(world=scenario.world.with_clearance(Clearance(horizontal_m=30.0)))
+    wide = scenario.with_problem(world=scenario.problem.world.with_clearance(Clearance(horizontal_m=30.0)))
     # 10 m east of obstacle 0's east face (x = 425): inside the UAV's margin, outside the building
     jobs = sweep.make_jobs(wide, np.array([[435.0, 575.0]]), ["direct"])
     row = sweep.run_job(wide, jobs[0])

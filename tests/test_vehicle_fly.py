@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import csv
 import math
 
 import pytest
-from vehicle_support import HOME, line_mission, sim_running
+from vehicle_support import HOME, line_mission, plan_metadata, sim_running
 
 import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
+from pso_mission.endpoint import Requirement
 from pso_mission.errors import VehicleError
+from pso_mission.flightlog import read_csv
 from pso_mission.mission import Autopilot
 
 USER = {"lat_deg": HOME.lat_deg + 9e-4, "lon_deg": HOME.lon_deg + 2e-4, "alt_m": HOME.alt_m}
@@ -23,13 +24,14 @@ def haversine_m(lat1, lon1, lat2, lon2, radius_m=6371008.8):
 
 
 def read_log(path):
-    with open(path, newline="") as fh:
-        return list(csv.DictReader(fh))
+    """The log's rows as dicts of numbers, through the log's own reader."""
+    log = read_csv(path)
+    return [{name: values[i] for name, values in log.columns.items()} for i in range(len(log))]
 
 
 @pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
 def test_fly_reaches_the_serving_point_and_logs_every_sample(tmp_path, monkeypatch, capsys, autopilot):
-    mission = line_mission(3, metadata={"user": USER, "requirement": {"min_plos": 0.5}})
+    mission = line_mission(3, metadata=plan_metadata(USER, Requirement("min_plos", 0.5)))
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     log = tmp_path / "flight.csv"
     speedup = 8.0
@@ -67,7 +69,7 @@ def test_fly_without_a_user_position_is_bad_input(monkeypatch, capsys):
 
 
 def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, monkeypatch, capsys):
-    mission = line_mission(3, spacing_deg=5e-3, metadata={"user": USER})  # about 1.7 km
+    mission = line_mission(3, spacing_deg=5e-3, metadata=plan_metadata(USER))  # about 1.7 km
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     log = tmp_path / "f.csv"
     with sim_running(speedup=2.0) as (url, _sim):
@@ -78,34 +80,27 @@ def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, monkeypatch, ca
     assert read_log(log), "the log is written even when the flight fails"
 
 
-def test_fly_logs_rate_and_obstacle_blocking_from_the_scenario(tmp_path, monkeypatch, capsys):
-    pytest.importorskip("pso_mission.scenario", reason="the scenario module is not on this branch yet")
-    pytest.importorskip("pso_mission.channel", reason="the channel module is not on this branch yet")
+def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, monkeypatch, capsys):
     import numpy as np
     import pymap3d
 
+    from pso_mission.world import Cylinder
+
     # Local frame at home; the user 100 m north; a 12 m tower half way, on the ray's path.
-    origin = {"lat_deg": HOME.lat_deg, "lon_deg": HOME.lon_deg, "alt_m": HOME.alt_m}
-    scenario = {
-        "format": "pso-mission-scenario", "version": 1, "name": "bridge-test", "origin": origin,
-        "start_enu": [0, 0, 0], "user_enu": [0, 100, 0], "altitude_m": 15,
-        "requirement": {"min_plos": 0.5}, "channel": "default",
-        "obstacles": [{"type": "circle", "center": [0, 50], "radius": 3, "height": 12}],
-    }
     lat, lon, alt = pymap3d.enu2geodetic(0.0, 100.0, 0.0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
     user = {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
-    mission = line_mission(3, spacing_deg=1.5e-4, alt_m=12.0, metadata={"user": user, "scenario": scenario,
-                                                            "channel": {"preset": "default"}})
+    tower = Cylinder((0.0, 50.0), 3.0, 12.0)
+    mission = line_mission(3, spacing_deg=1.5e-4, alt_m=12.0, metadata=plan_metadata(user, obstacles=[tower]))
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     log = tmp_path / "f.csv"
     with sim_running(speedup=4.0) as (url, _sim):
         code = main(["fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", "4"])
     assert code == 0, capsys.readouterr().err
     rows = read_log(log)
-    assert all(r["rate_mbps"] not in ("", "nan") for r in rows)
+    assert all(math.isfinite(r["rate_mbps"]) for r in rows)
 
     def crosses_tower(r):
-        e, n, u = pymap3d.geodetic2enu(float(r["lat_deg"]), float(r["lon_deg"]), HOME.alt_m + float(r["alt_rel_m"]),
+        e, n, u = pymap3d.geodetic2enu(r["lat_deg"], r["lon_deg"], HOME.alt_m + r["alt_rel_m"],
                                        HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
         t = np.linspace(0.0, 1.0, 4001)
         pts = np.array([0.0, 100.0, float(alt) - HOME.alt_m]) + t[:, None] * (np.array([e, n, u]) - [0.0, 100.0, float(alt) - HOME.alt_m])
@@ -113,14 +108,14 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_scenario(tmp_path, monkeyp
         return bool(inside.any())
 
     expected = [crosses_tower(r) for r in rows]
-    got = [r["ray_blocked"] == "1" for r in rows]
+    got = [r["ray_blocked"] == 1.0 for r in rows]
     assert any(expected) and not all(expected), "the flight must pass both blocked and clear positions"
     agree = sum(a == b for a, b in zip(expected, got))
     assert agree >= len(rows) - 1  # a sample grazing the tower's edge may differ in a sampled check
 
 
 def test_fly_warns_when_the_vehicle_home_is_not_the_planned_one(tmp_path, monkeypatch, capsys):
-    mission = line_mission(1, metadata={"user": USER})
+    mission = line_mission(1, metadata=plan_metadata(USER))
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     elsewhere = type(HOME)(HOME.lat_deg + 1e-3, HOME.lon_deg, HOME.alt_m)  # 111 m north
     with sim_running(home=elsewhere, speedup=8.0) as (url, _sim):
@@ -131,9 +126,35 @@ def test_fly_warns_when_the_vehicle_home_is_not_the_planned_one(tmp_path, monkey
 
 def test_fly_fails_when_the_vehicle_stops_making_progress(monkeypatch, capsys):
     # 1 cm/s: in mission mode, yet going nowhere (as PX4 does with a mission it judged invalid).
-    mission = line_mission(2, speed_m_s=0.01, metadata={"user": USER})
+    mission = line_mission(2, speed_m_s=0.01, metadata=plan_metadata(USER))
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
     with sim_running(speedup=1.0) as (url, _sim):
         code = main(["fly", "m.plan", "--connect", url, "--stall-timeout", "2", "--flight-timeout", "30"])
     err = capsys.readouterr().err
     assert code == VehicleError.exit_code and "no progress for 2 s" in err
+
+
+@pytest.mark.parametrize("requirement", [["--min-plos", "0.75"], ["--min-rate-fraction", "0.9"],
+                                         ["--min-rate-mbps", "15"]])
+def test_fly_a_mission_planned_with_each_requirement_kind(tmp_path, capsys, requirement):
+    """``plan --out`` then ``fly`` of the written file: the flight is judged by the plan's own requirement."""
+    import pymap3d
+
+    lat, lon, _ = pymap3d.enu2geodetic(60.0, 90.0, 0.0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m)
+    mission_file, log = tmp_path / "m.plan", tmp_path / "f.csv"
+    home = f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m:g}"
+    code = main(["plan", "--home", home, "--user", f"{lat:.7f},{lon:.7f}", *requirement, "--out", str(mission_file)])
+    assert code == 0, capsys.readouterr().err
+    speedup = 8.0
+    with sim_running(speedup=speedup, cruise_speed_m_s=10.0) as (url, _sim):
+        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log), "--time-scale", str(speedup),
+                     "--flight-timeout", "60"])
+    out, err = capsys.readouterr()
+    assert code == 0, out + err
+    flown = read_csv(log)
+    assert flown.requirement.kind.value == requirement[0][2:].replace("-", "_")
+    assert flown.requirement.value == float(requirement[1])
+    # The vehicle holds at the serving point, a margin inside the region: there the requirement holds.
+    assert flown["requirement_met"][-1] == 1.0 and flown["requirement_met"][0] == 0.0
+    held = float(next(line for line in out.splitlines() if line.startswith("requirement held:")).split()[2])
+    assert 0.0 < held < 100.0

@@ -6,6 +6,7 @@ import contextlib
 import socket
 import time
 
+from pso_mission.mission import GeoPoint
 from pso_mission.sim import SimConfig
 from pso_mission.sim.relay import LossyRelay, ScriptedRelay  # noqa: F401  (re-exported for the tests)
 from pso_mission.sim.thread import SimThread
@@ -16,6 +17,29 @@ def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+def plan_metadata(user: dict, requirement=None, *, obstacles=(), altitude_m: float = 15.0, home: GeoPoint = HOME) -> dict:
+    """Mission metadata as ``plan`` writes it: the plan contract of a problem whose user is ``user``.
+
+    ``user``: {lat_deg, lon_deg, alt_m}; the local frame's origin is ``home``. The planner's
+    result is the straight line from home to above the user (the tests fly their own items).
+    """
+    import numpy as np
+
+    from pso_mission import channel as ch
+    from pso_mission.contract import Plan, PlanProblem, PlanResult
+    from pso_mission.endpoint import Requirement
+    from pso_mission.geodesy import geodetic_to_enu
+    from pso_mission.world import World
+
+    user_enu = geodetic_to_enu(np.array([[user["lat_deg"], user["lon_deg"], user["alt_m"]]]), home)[0]
+    problem = PlanProblem(
+        world=World(tuple(obstacles)), start_enu=(0.0, 0.0, 10.0), user_enu=tuple(user_enu), channel=ch.preset("default"),
+        requirement=requirement or Requirement("min_plos", 0.5), altitude_m=float(user_enu[2]) + altitude_m, origin=home,
+    )
+    path = np.array([problem.start, [user_enu[0], user_enu[1], problem.altitude_m]])
+    return {"plan": Plan(problem, PlanResult(path, "test", True, "a straight line")).to_dict()}
 
 
 @contextlib.contextmanager

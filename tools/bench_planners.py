@@ -31,6 +31,7 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 from pso_mission.citygen import random_city  # noqa: E402
 from pso_mission.errors import InfeasibleError, PsoMissionError  # noqa: E402
 from pso_mission.mission import GeoPoint  # noqa: E402
-from pso_mission.planners import plan, problem_from_scenario  # noqa: E402
+from pso_mission.planners import plan  # noqa: E402
 from pso_mission.planners.base import check_path  # noqa: E402
 from pso_mission.planners.reference import reference_solution  # noqa: E402
 from pso_mission.planners.swarm import _bounds, _cost, _decode, _Setup  # noqa: E402
@@ -58,7 +59,7 @@ def paper_cases(n_seeds: int):
     for name in ("paper-1", "paper-2", "paper-3"):
         for clearance in (0.0, 10.0):
             base = load_scenario(name)
-            scenario = base.with_(world=base.world.with_clearance(Clearance(clearance, clearance)))
+            scenario = base.with_problem(world=base.problem.world.with_clearance(Clearance(clearance, clearance)))
             yield f"{name}/c{clearance:g}", scenario, list(range(n_seeds))
 
 
@@ -72,9 +73,9 @@ def random_cases(n_maps: int):
             rng, 40, keep_clear_m=[(start[0], start[1], 40.0), (user[0], user[1], 40.0)], height_range_m=(50.0, 400.0)
         )
         scenario = Scenario(
-            name=f"city-{index}", origin=paper.origin, start_enu=start, user_enu=user, altitude_m=200.0, world=world,
-            channel=paper.channel, requirement=paper.requirement, speed_m_s=paper.speed_m_s, energy=paper.energy,
-            channel_preset=paper.channel_preset,
+            name=f"city-{index}",
+            problem=replace(paper.problem, start_enu=start, user_enu=user, altitude_m=200.0, world=world,
+                            altitude_limits_m=None),
         )
         yield f"city-{index}", scenario, [index]
 
@@ -307,7 +308,7 @@ def main(argv=None) -> int:
     per_case, table5 = [], []
     cases = [("paper",) + c for c in paper_cases(n_seeds)] + [("random",) + c for c in random_cases(n_maps)]
     for suite, case, scenario, seeds in cases:
-        problem = problem_from_scenario(scenario)
+        problem = scenario.problem
         t0 = time.perf_counter()
         ref = reference_solution(problem)
         ref_time = time.perf_counter() - t0

@@ -32,7 +32,8 @@ from pso_mission.world import World  # noqa: E402
 def problem_for(world: World) -> PlanProblem:
     paper = load_scenario("paper-1")
     return PlanProblem(world=world, start_enu=(100.0, 100.0, 200.0), user_enu=(1850.0, 1850.0, 0.0),
-                       channel=paper.channel, requirement=paper.requirement, altitude_m=200.0, energy=paper.energy)
+                       channel=paper.problem.channel, requirement=paper.problem.requirement, altitude_m=200.0,
+                       energy=paper.problem.energy)
 
 
 def segment_time(world: World, rng: np.random.Generator, use_index: bool) -> float:

@@ -20,37 +20,27 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
-from pso_mission import channel as ch
 from pso_mission.cli import main
+from pso_mission.flightlog import FlightLogger
 from pso_mission.geodesy import enu_to_geodetic
-from pso_mission.mission import GeoPoint
-from pso_mission.plot import densify, load_report, report_obstacles
-from pso_mission.world import World
+from pso_mission.plot import densify
+from pso_mission.report import read_report
 
 
 def synthetic_flight_csv(report_path: Path, csv_path: Path, dt_s: float = 1.0) -> None:
     """A telemetry CSV for flying the report's path at its speed (no wind, no noise)."""
-    report = load_report(report_path)
-    speed = float(report.get("speed_m_s", 10.0))
-    points, s_m, _ = densify(np.asarray(report["path_enu"]), speed * dt_s / 10)
+    plan = read_report(report_path).plan
+    problem = plan.problem
+    speed = problem.speed_m_s
+    points, s_m, _ = densify(plan.path_enu, speed * dt_s / 10)
     t_grid = np.arange(0.0, s_m[-1] / speed + dt_s, dt_s)
     s_at = np.minimum(t_grid * speed, s_m[-1])
     enu = np.column_stack([np.interp(s_at, s_m, points[:, k]) for k in range(3)])
-    origin = GeoPoint(**report["origin"])
-    geo = enu_to_geodetic(enu, origin)
-    params = ch.ChannelParams(**report["channel"])
-    user = np.asarray(report["user_enu"], dtype=float)
-    link = ch.link_quality(enu, user, params, float(report["altitude_m"]))
-    world = World(report_obstacles(report))
-    blocked = world.segments_blocked(enu, np.repeat(user[None, :] + [0, 0, 1.5], len(enu), axis=0))
-    min_plos = report["requirement"].get("min_plos", 0.0)
-    lines = [f"# requirement: min_plos={min_plos}", "time_s,lat_deg,lon_deg,alt_rel_m,distance_m,elevation_deg,plos,rate_mbps,ray_blocked,requirement_met"]
-    for i in range(len(enu)):
-        lines.append(
-            f"{t_grid[i]:.1f},{geo[i, 0]:.7f},{geo[i, 1]:.7f},{enu[i, 2]:.2f},{link.distance_m[i]:.2f},"
-            f"{link.elevation_deg[i]:.3f},{link.plos[i]:.4f},{link.rate_mbps[i]:.4f},{int(blocked[i])},{int(link.plos[i] >= min_plos)}"
-        )
-    csv_path.write_text("\n".join(lines) + "\n")
+    geo = enu_to_geodetic(enu, problem.origin)
+    logger = FlightLogger(problem.origin, problem=problem)  # home = the origin, on the ground
+    for t, (lat, lon, _), z in zip(t_grid, geo, enu[:, 2]):
+        logger.add(float(t), float(lat), float(lon), float(z))
+    logger.write_csv(csv_path)
 
 
 def run(argv: list[str]) -> int:

@@ -23,7 +23,7 @@ import time
 import numpy as np
 from mealpy import CSO, DE, GWO, PSO, SSA, FloatVar
 
-from pso_mission.planners.base import check_path, problem_from_scenario
+from pso_mission.planners.base import check_path
 from pso_mission.planners.swarm import _bounds, _cost, _decode, _Setup
 from pso_mission.errors import InfeasibleError
 from pso_mission.scenario import scenario_from_dict
@@ -39,7 +39,7 @@ ALGORITHMS = {
 
 def main() -> int:
     job = json.load(sys.stdin)
-    problem = problem_from_scenario(scenario_from_dict(job["scenario"]))
+    problem = scenario_from_dict(job["scenario"]).problem
     setup = _Setup.of(problem)
     k = int(job["n_waypoints"])
     lo, hi = _bounds(setup, k)

@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 
-from .. import channel as ch
 from ..scenario import load_scenario
 from .common import parse_xyz
 
@@ -22,28 +21,29 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
+    problem = scenario.problem
     at = np.array(parse_xyz(args.at, "--at"))
-    q = ch.link_quality(at, np.array(scenario.user_enu), scenario.channel, scenario.altitude_m)
-    served = bool(scenario.region.satisfied(at)[0])
+    q = problem.link(at)
+    served = bool(problem.service_region.satisfied(at)[0])
     out = {
         "scenario": scenario.name,
         "at_enu": at.tolist(),
-        "user_enu": list(scenario.user_enu),
+        "user_enu": list(problem.user_enu),
         "distance_m": float(q.distance_m[0]),
         "elevation_deg": float(q.elevation_deg[0]),
         "plos": float(q.plos[0]),
         "rate_mbps": float(q.rate_mbps[0]),
         "rate_fraction": float(q.rate_fraction[0]),
-        "requirement": scenario.requirement.to_dict(),
+        "requirement": problem.requirement.to_dict(),
         "meets_requirement": served,
     }
     if args.json:
         print(json.dumps(out))
         return 0
-    print(f"{scenario.name}: UAV at ({at[0]:g}, {at[1]:g}, {at[2]:g}) m, user at {tuple(scenario.user_enu)}")
+    print(f"{scenario.name}: UAV at ({at[0]:g}, {at[1]:g}, {at[2]:g}) m, user at {tuple(problem.user_enu)}")
     print(f"  distance        {out['distance_m']:.4f} m")
     print(f"  elevation       {out['elevation_deg']:.3f} deg")
     print(f"  P_LoS           {out['plos']:.4f}")
     print(f"  rate            {out['rate_mbps']:.3f} Mbit/s ({100 * out['rate_fraction']:.2f} % of the rate at B)")
-    print(f"  requirement     {scenario.requirement.describe()}: {'met' if served else 'NOT met'}")
+    print(f"  requirement     {problem.requirement.describe()}: {'met' if served else 'NOT met'}")
     return 0

@@ -19,6 +19,7 @@ from ..errors import InfeasibleError, InputError
 from ..files import write_mission
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..mission import GeoPoint
+from ..contract import Plan, PlanResult
 from ..missionbuild import MissionOptions, build_mission, mission_metadata
 from ..multi import ServeProblem, common_hover_point, plan_fleet, plan_tour, read_users, users_from_records
 from ..multi.fleet import OBJECTIVES, SEPARATIONS
@@ -88,7 +89,8 @@ def _serve_problem(args: argparse.Namespace):
     if not records:
         raise InputError("no users: give --user LAT,LON (repeatable) or --users FILE.csv|FILE.geojson")
     first = f"{records[0].lat_deg!r},{records[0].lon_deg!r}"
-    single, home = _real_problem(argparse.Namespace(**{**vars(args), "user": first}))
+    single = _real_problem(argparse.Namespace(**{**vars(args), "user": first}))
+    home = single.origin
     users = users_from_records(records, home)
     far = [u.name for u in users if math.hypot(*u.position_enu[:2]) > 100_000]
     if far:
@@ -133,7 +135,8 @@ def _uav_path(out: str, index: int, n: int) -> str:
 
 def _mission(args, single, origin, path, holds_s, mission_options, hold_s, users_meta, **extra):
     options = replace(mission_options, speed_m_s=single.speed_m_s, hold_s=hold_s)
-    metadata = mission_metadata(single, origin, path, planner="multi", seed=args.seed, users=users_meta, **extra)
+    result = PlanResult(np.asarray(path, dtype=float), "multi", True, "several users", seed=args.seed)
+    metadata = mission_metadata(Plan(single, result), users=users_meta, **extra)
     return build_mission(path, origin, options, world=single.world, metadata=metadata, holds_s=holds_s)
 
 

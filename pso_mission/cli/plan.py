@@ -10,24 +10,24 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from .. import channel as ch
-from ..atomic import check_writable
+from ..contract import PlanProblem
 from ..endpoint import Requirement
 from ..errors import InputError, VehicleError
-from ..files import write_mission
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..geojson import load_obstacles
-from ..mission import Autopilot, GeoPoint, MavCmd
-from ..missionbuild import MissionOptions, build_mission, mission_metadata
-from ..planners import DEFAULT_PLANNER, PlanProblem, plan, planner_names, problem_from_scenario
-from ..report import build_report, write_report
+from ..mission import Autopilot, MavCmd
+from ..missionbuild import MissionOptions
+from ..pipeline import plan_mission
+from ..planners import DEFAULT_PLANNER, planner_names
 from ..scenario import Scenario, load_scenario
-from ..trajectory import Trajectory, TrajectoryOptions, build_trajectory
+from ..trajectory import Trajectory, TrajectoryOptions
 from ..world import Clearance, World
 from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
 from . import multi as multi_cli
@@ -116,7 +116,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def _table(scenario: Scenario, report: dict) -> str:
+def _table(scenario: Scenario, report: dict, planner: str) -> str:
     rows = [
         ("energy (J)", report["energy_j"], "{:.2f}"),
         ("distance (m)", report["distance_m"], "{:.2f}"),
@@ -127,7 +127,7 @@ def _table(scenario: Scenario, report: dict) -> str:
     ]
     table5 = scenario.extra.get("paper_table5", {})
     paper_cols = [k for k in table5 if k != "columns"]
-    header = f"{'':20}{'this run (' + report['planner'] + ')':>22}" + "".join(f"{'paper ' + c:>22}" for c in paper_cols)
+    header = f"{'':20}{'this run (' + planner + ')':>22}" + "".join(f"{'paper ' + c:>22}" for c in paper_cols)
     lines = [header]
     for index, (label, value, fmt) in enumerate(rows):
         line = f"{label:20}{fmt.format(value):>22}"
@@ -173,7 +173,38 @@ def _check_combination(args: argparse.Namespace) -> None:
             raise InputError(f"{flag} shapes the mission file: add --out FILE.plan or --out FILE.waypoints")
 
 
-def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
+#: Library field names and the flags of ``--home/--user`` that set them (errors name the flag).
+REAL_FLAGS = {
+    "requirement.min_plos": "--min-plos",
+    "requirement.min_rate_fraction": "--min-rate-fraction",
+    "requirement.min_rate_mbps": "--min-rate-mbps",
+    "start_enu": "--home",
+    "user_enu": "--user",
+    "altitude_m": "--altitude",
+    "altitude_limits_m": "--altitude",
+    "climb_limit_deg": "--climb-limit",
+    "serving_margin_m": "--serving-margin",
+    "speed_m_s": "--speed",
+    "origin": "--home",
+}
+#: Flags that shape the mission and the planning run, in both modes.
+RUN_FLAGS = {
+    "mission.autopilot": "--autopilot",
+    "mission.hold_s": "--hold-s",
+    "mission.then": "--then",
+    "mission.spline": "--spline",
+    "mission.max_fence_items": "--fence-max-items",
+    "time_limit_s": "--time-limit",
+}
+
+
+def flag_message(text: str, flags: dict[str, str]) -> str:
+    """``text`` with each library field name it mentions replaced by the flag that sets it."""
+    pattern = re.compile(r"(?<![\w.-])(" + "|".join(re.escape(k) for k in sorted(flags, key=len, reverse=True)) + r")(?![\w.])")
+    return pattern.sub(lambda m: flags[m.group(1)], text)
+
+
+def _real_problem(args: argparse.Namespace) -> PlanProblem:
     """The PlanProblem of ``--home/--user``: origin = home, user on home's ground level."""
     if not args.home:
         from ..vehicle import quiet_mavsdk, read_home  # only the vehicle link imports mavsdk
@@ -195,45 +226,28 @@ def _real_problem(args: argparse.Namespace) -> tuple[PlanProblem, GeoPoint]:
     user_xy = geodetic_to_enu(np.array([[user.lat_deg, user.lon_deg, home.alt_m]]), home)[0, :2]
     if float(np.hypot(*user_xy)) > 100_000:
         raise InputError(f"--user is {np.hypot(*user_xy) / 1000:.0f} km from --home: more than 100 km, check the coordinates")
-    obstacles = load_obstacles(args.obstacles, home) if args.obstacles else ()
-    clearance_m = DEFAULT_CLEARANCE_M if args.clearance is None else args.clearance
-    world = World(tuple(obstacles), Clearance(clearance_m, clearance_m))
-    bare = World(world.obstacles)
-    user_enu = (float(user_xy[0]), float(user_xy[1]), 0.0)
-    inside = bare.blocking_obstacles(np.zeros((1, 3)))
-    if inside:
-        raise InputError(f"--home is inside obstacle {_name(world, inside[0])}: take off from open ground")
-    near = world.blocking_obstacles(np.zeros((1, 3)))
-    if near:
-        raise InputError(f"--home is within the {clearance_m:g} m clearance of obstacle {_name(world, near[0])}: move it or lower --clearance")
-    inside = bare.blocking_obstacles(np.array([user_enu]))
-    if inside:
-        raise InputError(f"--user is inside obstacle {_name(world, inside[0])}: give the user's position on open ground")
     takeoff = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
     altitude = DEFAULT_ALTITUDE_M if args.altitude is None else args.altitude
     if altitude > MAX_ALTITUDE_M:
         raise InputError(f"--altitude {altitude:g} m is above {MAX_ALTITUDE_M:g} m: give metres above the user, e.g. 60")
     if takeoff > altitude:
         raise InputError(f"--takeoff-alt {takeoff:g} m is above the serving altitude {altitude:g} m: lower it")
-    problem = PlanProblem(
-        world=world,
+    clearance_m = DEFAULT_CLEARANCE_M if args.clearance is None else args.clearance
+    fields = dict(
         start_enu=(0.0, 0.0, takeoff),
-        user_enu=user_enu,
+        user_enu=(float(user_xy[0]), float(user_xy[1]), 0.0),
         channel=ch.preset(args.channel or DEFAULT_CHANNEL),
         requirement=_requirement(args) or DEFAULT_REQUIREMENT,
         altitude_m=altitude,
         speed_m_s=DEFAULT_SPEED_M_S if args.speed is None else args.speed,
         climb_limit_deg=DEFAULT_CLIMB_LIMIT_DEG if args.climb_limit is None else args.climb_limit,
         serving_margin_m=DEFAULT_SERVING_MARGIN_M if args.serving_margin is None else args.serving_margin,
+        origin=home,
     )
-    if problem.climb_limit_deg > 90:
-        raise InputError(f"--climb-limit {problem.climb_limit_deg:g} must be at most 90 degrees")
-    return problem, home
-
-
-def _name(world: World, index: int) -> str:
-    name = world.obstacles[index].name
-    return f"{index} ({name})" if name else str(index)
+    # Every field is checked (climb limit included) before the obstacles are loaded.
+    PlanProblem(world=World(), **fields)
+    obstacles = load_obstacles(args.obstacles, home) if args.obstacles else ()
+    return PlanProblem(world=World(tuple(obstacles), Clearance(clearance_m, clearance_m)), **fields)
 
 
 def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -> str:
@@ -270,10 +284,15 @@ def run(args: argparse.Namespace) -> int:
     if multi_cli.wanted(args):  # several users, a tour or a fleet: pso_mission.cli.multi
         return multi_cli.run(args)
     args.user = args.user[0] if args.user else None
+    flags = dict(RUN_FLAGS) if args.scenario else {**REAL_FLAGS, **RUN_FLAGS}
+    try:
+        return _run(args)
+    except InputError as exc:
+        raise type(exc)(flag_message(str(exc), flags), field=exc.field) from exc
+
+
+def _run(args: argparse.Namespace) -> int:
     _check_combination(args)
-    for path in (args.report, args.out):
-        if path:
-            check_writable(path)
     if args.out and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
         raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner)")
     mission_options = None
@@ -284,48 +303,29 @@ def run(args: argparse.Namespace) -> int:
         )
     if args.scenario:
         scenario = load_scenario(args.scenario)
-        problem, origin, name = problem_from_scenario(scenario), scenario.origin, scenario.name
+        problem, name = scenario.problem, scenario.name
         takeoff_m = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
     else:
-        scenario = None
-        problem, origin = _real_problem(args)
-        name = None
+        scenario, name = None, None
+        problem = _real_problem(args)
         takeoff_m = problem.start_enu[2]
     if args.time_limit is not None:
         problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
-    result = plan(problem, args.planner, rng=args.seed)
-    trajectory = None
-    mission = None
-    if args.out:
-        options = TrajectoryOptions(
-            tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m, climb_limit_deg=problem.climb_limit_deg
-        )
-        trajectory = build_trajectory(result.path_enu, problem.world, options)
-        metadata = mission_metadata(
-            problem, origin, trajectory.path_enu, planner=result.planner, seed=args.seed, scenario=name
-        )
-        mission_options = replace(mission_options, speed_m_s=problem.speed_m_s)
-        mission = build_mission(trajectory.path_enu, origin, mission_options, world=problem.world, metadata=metadata)
-    extra = None
-    if trajectory is not None:
-        extra = {"trajectory_method": trajectory.method, "takeoff_alt_m": trajectory.takeoff_alt_m,
-                 "max_deviation_m": trajectory.max_deviation_m, "mission_file": str(args.out),
-                 "autopilot": mission.autopilot.value, "mission_items": len(mission.items)}
-    report = build_report(
-        problem, result, origin, scenario=name, path_enu=None if trajectory is None else trajectory.path_enu, extra=extra
+    outcome = plan_mission(
+        problem, planner=args.planner, seed=args.seed, mission=mission_options,
+        trajectory=TrajectoryOptions(tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m), name=name,
+        mission_path=args.out, report_path=args.report,
     )
-    if args.out:
-        write_mission(args.out, mission)
-    if args.report:
-        write_report(args.report, report)
+    result, mission, report = outcome.plan.result, outcome.mission, outcome.report.figures
     if scenario is not None:
         print(
             f"{scenario.name}: {len(result.path_enu)} nodes, planner {result.planner}, seed {args.seed}, "
-            f"requirement {scenario.requirement.describe()}, planned in {result.planning_time_s:.2f} s"
+            f"requirement {problem.requirement.describe()}, planned in {result.planning_time_s:.2f} s"
         )
-        print(_table(scenario, report))
+        print(_table(scenario, report, result.planner))
     else:
+        origin = problem.origin
         print(_defaults_line(problem, takeoff_m, tolerance_m))
         end = report["endpoint_enu"]
         user = np.asarray(problem.user_enu)
@@ -340,7 +340,7 @@ def run(args: argparse.Namespace) -> int:
             f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s"
         )
     if mission is not None:
-        print(_mission_summary(mission, trajectory, args.out))
+        print(_mission_summary(mission, outcome.plan.trajectory, args.out))
     if args.report:
         print(f"report written to {args.report}")
     return 0

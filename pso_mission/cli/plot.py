@@ -72,6 +72,9 @@ def _is_multi(path: Path) -> bool:
 def run(args: argparse.Namespace) -> int:
     from .. import plot
     from ..atomic import check_writable
+    from ..endpoint import Requirement
+    from ..flightlog import read_csv
+    from ..report import read_report
 
     plot.require_matplotlib()
     source = Path(args.input)
@@ -90,16 +93,16 @@ def run(args: argparse.Namespace) -> int:
 
         figure = tour_figure(read_json_file(source, "report"))
     elif kind == "report":
-        figure = plot.report_figure(plot.load_report(source))
+        figure = plot.report_figure(read_report(source))
     elif kind == "sweep":
         from ..sweep import read_rows_csv
 
         rows = read_rows_csv(source)
         figure = plot.sweep_figure(rows, title=args.title or str(rows[0].get("scenario") or source.stem))
     else:
-        log = plot.load_flight_log(source)
-        report = plot.load_report(args.report) if args.report else None
-        requirement = plot.parse_requirement(args.requirement) if args.requirement else None
+        log = read_csv(source)
+        report = read_report(args.report) if args.report else None
+        requirement = Requirement.parse(args.requirement) if args.requirement else None
         figure = plot.flight_figure(log, report=report, requirement=requirement)
     plot.save_figure(figure, out, dpi=args.dpi)
     print(f"{kind} figure written to {out}")

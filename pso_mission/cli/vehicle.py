@@ -77,7 +77,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the serving point counts as reached within this 3D distance, metres (default 2)")
     p.add_argument(
         "--scenario", metavar="NAME|FILE",
-        help="scenario whose obstacles decide the logged ray_blocked column (default: the mission's metadata 'scenario', if any)",
+        help="scenario whose user, requirement and obstacles judge the logged samples (default: the mission's plan)",
     )
     p.set_defaults(func=run_fly)
 
@@ -161,9 +161,9 @@ def _count(n: int, noun: str) -> str:
 class _Progress:
     """The live progress line on stderr: rewritten in place on a terminal, every few seconds otherwise."""
 
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream = stream
-        self.tty = stream.isatty()
+    def __init__(self, stream=None) -> None:
+        self.stream = stream or sys.stderr  # looked up now: tests replace sys.stderr
+        self.tty = self.stream.isatty()
         self._last = -1e9
 
     def show(self, time_s: float, text: str) -> None:
@@ -195,18 +195,14 @@ def run_fly(args: argparse.Namespace) -> int:
     connection = connection_from_args(args)
     options = _options(args)
     mission = read_mission_file(args.file)
-    user = parse_lat_lon(args.user, "--user") if args.user else flightlog.user_from_metadata(mission.metadata)
-    if user is None:
-        raise InputError("no user position: give --user LAT,LON or use a mission file that records it")
-    if args.user and mission.metadata.get("user"):
-        user = GeoPoint(user.lat_deg, user.lon_deg, float(mission.metadata["user"].get("alt_m", 0.0)))
-    elif args.user:
+    problem = _flight_problem(args, mission)
+    user = parse_lat_lon(args.user, "--user") if args.user else None
+    if problem is None and user is None:
+        raise InputError("no user position: give --user LAT,LON or use a mission file planned by pso-mission")
+    if problem is not None and user is not None:
+        problem = flightlog.problem_for_user(problem, user)
+    elif user is not None:
         user = GeoPoint(user.lat_deg, user.lon_deg, mission.home.alt_m)
-    requirement = flightlog.requirement_from_metadata(mission.metadata)
-    link_model = flightlog.link_model_from_metadata(mission.metadata)
-    if link_model is None:
-        print("pso-mission: warning: channel model not available; P_LoS and rate not computed", file=sys.stderr)
-    origin, ray_check = _obstacles(args.scenario or mission.metadata.get("scenario"))
     announce(connection)
     progress = _Progress()
     scale = args.time_scale
@@ -222,9 +218,7 @@ def run_fly(args: argparse.Namespace) -> int:
                     "altitudes are relative to the vehicle's home",
                     file=sys.stderr,
                 )
-            logger = flightlog.FlightLogger(
-                user, home, link=link_model, requirement=requirement, ray_blocked=ray_check, origin=origin
-            )
+            logger = flightlog.FlightLogger(home, problem=problem, user=user)
             state["logger"], state["home"] = logger, home
 
             def on_sample(sample, togo_m: float) -> None:
@@ -250,7 +244,7 @@ def run_fly(args: argparse.Namespace) -> int:
         progress.end()
         logger = state.get("logger")
         if args.log and logger is not None:
-            flightlog.write_csv(args.log, logger.rows)
+            logger.write_csv(args.log)
     logger = state["logger"]
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
@@ -269,18 +263,16 @@ def _horizontal_m(a: GeoPoint, b: GeoPoint) -> float:
     return math.hypot(float(e), float(n))
 
 
-def _obstacles(spec):
-    """(origin, ray check) from a scenario name, file or dict; (None, None) without one."""
-    if not spec:
-        return None, None
-    try:
-        from pso_mission import scenario as scenarios
-    except ImportError:
-        raise InputError("obstacle checks need the scenario module, which this installation lacks") from None
-    from pso_mission.flightlog import world_ray_check
+def _flight_problem(args: argparse.Namespace, mission: Mission):
+    """The problem the flight is judged by: ``--scenario``'s, else the mission's plan contract (or None)."""
+    from pso_mission.contract import plan_from_metadata
 
-    loaded = scenarios.scenario_from_dict(spec) if isinstance(spec, dict) else scenarios.load_scenario(str(spec))
-    return loaded.origin, world_ray_check(loaded.world)
+    if args.scenario:
+        from pso_mission.scenario import load_scenario
+
+        return load_scenario(args.scenario).problem
+    plan = plan_from_metadata(mission.metadata)
+    return None if plan is None else plan.problem
 
 
 def _print_summary(summary, outcome, say=print) -> None:

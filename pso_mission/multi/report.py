@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from ..contract import obstacle_to_dict
 from ..energy import path_metrics
 from ..mission import GeoPoint
 from .fleet import FleetPlan
@@ -33,8 +34,6 @@ def is_multi_report(data: Any) -> bool:
 
 
 def _base(problem: ServeProblem, origin: GeoPoint, mode: str) -> dict[str, Any]:
-    from ..scenario import _obstacle_to_dict
-
     world = problem.world
     return {
         "format": REPORT_FORMAT,
@@ -48,7 +47,7 @@ def _base(problem: ServeProblem, origin: GeoPoint, mode: str) -> dict[str, Any]:
         "altitude_m": problem.altitude_m,
         "serving_margin_m": problem.serving_margin_m,
         "clearance_m": {"horizontal": world.clearance.horizontal_m, "vertical": world.clearance.vertical_m},
-        "obstacles": [_obstacle_to_dict(o) for o in world.obstacles],
+        "obstacles": [obstacle_to_dict(o) for o in world.obstacles],
         "area_m": None if world.area_m is None else [list(a) for a in world.area_m],
         "speed_m_s": problem.speed_m_s,
         "then": problem.then,

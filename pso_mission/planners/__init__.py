@@ -22,13 +22,12 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ..errors import InputError
-from .base import PlanProblem, PlanResult, check_path, problem_from_scenario
+from .base import PlanProblem, PlanResult, check_path
 from .paper import direct_planner, paper_planner
 from .swarm import swarm_planner
 
 __all__ = [
-    "DEFAULT_PLANNER", "PLANNERS", "PlanProblem", "PlanResult", "plan", "planner_names", "problem_from_scenario",
-    "register",
+    "DEFAULT_PLANNER", "PLANNERS", "PlanProblem", "PlanResult", "plan", "planner_names", "register",
 ]
 
 PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], PlanResult]
