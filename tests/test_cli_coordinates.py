@@ -17,6 +17,7 @@ import pytest
 
 from independent import collisions
 from pso_mission.cli import build_parser, main
+from pso_mission.contract import Plan
 from pso_mission.geojson import load_obstacles
 from pso_mission.mission import GeoPoint
 from pso_mission.world import Clearance, World
@@ -115,12 +116,12 @@ def test_plan_anywhere_with_negative_coordinates_typed_after_a_space(place, caps
     code = main(argv)
     out, err = capsys.readouterr()
     assert code == 0, err
-    data = json.loads(report.read_text())
-    path = np.array(data["path_enu"])
+    plan = Plan.from_dict(json.loads(report.read_text())["plan"])
+    path = plan.path_enu
     # The user as typed, located independently (pymap3d straight from the typed numbers).
     e, n, _ = pymap3d.geodetic2enu(float(lat), lon, home.alt_m, home.lat_deg, home.lon_deg, home.alt_m)
-    assert np.allclose(data["user_enu"][:2], [e, n], atol=0.05)
-    assert np.allclose(data["user_enu"][:2], user_enu, atol=0.05)
+    assert np.allclose(plan.problem.user_enu[:2], [e, n], atol=0.05)
+    assert np.allclose(plan.problem.user_enu[:2], user_enu, atol=0.05)
     world = World.of(load_obstacles(geojson, home), Clearance(5, 5))
     assert len(world.obstacles) == 1
     assert collisions(world, path) == []

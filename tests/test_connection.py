@@ -17,7 +17,7 @@ import time
 import tty
 
 import pytest
-from vehicle_support import free_udp_port, line_mission, sim_running, SimThread
+from vehicle_support import free_udp_port, line_mission, plan_metadata, sim_running, SimThread
 
 import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
@@ -214,8 +214,8 @@ def test_missing_serial_device_is_one_line_naming_the_fix(capsys, monkeypatch):
     ["fly", "m.plan"],
 ])
 def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys, monkeypatch):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1, metadata={
-        "user": {"lat_deg": 47.3979, "lon_deg": 8.5457, "alt_m": 488.0}}))
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1, metadata=plan_metadata(
+        {"lat_deg": 47.3979, "lon_deg": 8.5457, "alt_m": 488.0})))
     port = free_udp_port()
     start = time.monotonic()
     code = main([*argv, "--connect", f"udp:127.0.0.1:{port}", "--connect-timeout", "2"])

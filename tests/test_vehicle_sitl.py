@@ -18,7 +18,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from vehicle_support import free_udp_port, line_mission
+from vehicle_support import free_udp_port, line_mission, plan_metadata
 
 import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
@@ -48,7 +48,8 @@ def stop(proc: subprocess.Popen) -> None:
 def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> None:
     user = {"lat_deg": home.lat_deg + 8e-4, "lon_deg": home.lon_deg, "alt_m": home.alt_m}
     # 15.3 m: not a whole number of centimetres in float32, as real plans are not.
-    base = line_mission(3, spacing_deg=2e-4, alt_m=15.3, speed_m_s=5.0, home=home, metadata={"user": user})
+    base = line_mission(3, spacing_deg=2e-4, alt_m=15.3, speed_m_s=5.0, home=home,
+                        metadata=plan_metadata(user, home=home))
     # An exclusion circle well clear of the path (60 m east), and an inclusion polygon around everything.
     fence = (
         FenceZone(inclusion=False, center_deg=(home.lat_deg + 3e-4, home.lon_deg + 6.6e-4), radius_m=10.0),
