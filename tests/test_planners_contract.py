@@ -2,6 +2,7 @@
 
 import ast
 import inspect
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 
 import pso_mission.planners as planners
 from pso_mission.errors import PlanningTimeout
-from pso_mission.planners import DEFAULT_PLANNER, plan, problem_from_scenario
+from pso_mission.planners import DEFAULT_PLANNER, plan
 from pso_mission.planners import pso
 from pso_mission.scenario import load_scenario
 from pso_mission.world import Clearance
@@ -20,7 +21,7 @@ from independent import collisions
 
 def _problem(name="paper-1", clearance=0.0, **overrides):
     scenario = load_scenario(name)
-    return problem_from_scenario(scenario, world=scenario.world.with_clearance(Clearance(clearance, clearance)), **overrides)
+    return replace(scenario.problem, world=scenario.problem.world.with_clearance(Clearance(clearance, clearance)), **overrides)
 
 
 def test_one_random_source_int_seed_recorded_generator_not():
