@@ -27,9 +27,9 @@ def run(capsys, *argv):
 
 
 def _world(report):
-    from pso_mission.scenario import _obstacle
+    from pso_mission.contract import obstacle_from_dict
 
-    obstacles = tuple(_obstacle(i, o) for i, o in enumerate(report["obstacles"]))
+    obstacles = tuple(obstacle_from_dict(o) for o in report["obstacles"])
     c = report["clearance_m"]
     return World(obstacles, Clearance(c["horizontal"], c["vertical"]))
 
