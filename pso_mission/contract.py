@@ -276,7 +276,7 @@ class PlanProblem:
             raise FileFormatError(f"{reader.name('energy')} must be an object")
         unknown = sorted(set(energy_spec) - {f.name for f in fields(EnergyParams)})
         if unknown:
-            raise FileFormatError(f"{reader.name('energy.' + unknown[0])} is not an energy parameter")
+            raise FileFormatError(f"{reader.name(unknown[0], parent="energy")} is not an energy parameter")
         defaults = EnergyParams()
         energy = EnergyParams(**{
             f.name: reader.number(energy_spec, f.name, getattr(defaults, f.name), minimum=0.0, parent="energy")
@@ -532,6 +532,8 @@ class _Reader:
         self.where = where
 
     def name(self, key: str, parent: str = "") -> str:
+        """The dotted path of ``key``; a key that is not plain text is quoted (errors stay one line)."""
+        key = key if key.isprintable() and not any(c.isspace() for c in key) else repr(key)
         return ".".join(part for part in (self.where, parent, key) if part)
 
     def number(self, data: Mapping, key: str, default: float | None = None, *, minimum: float | None = None,
@@ -592,7 +594,7 @@ class _Reader:
         unknown = sorted(set(spec) - known)
         if unknown:
             raise FileFormatError(
-                f"{self.name('channel.' + unknown[0])} is not a channel parameter: valid are {', '.join(sorted(known))}"
+                f"{self.name(unknown[0], parent="channel")} is not a channel parameter: valid are {', '.join(sorted(known))}"
             )
         values = {key: self.number(spec, key, parent="channel") for key in spec}
         return self.wrap(lambda v: base.with_(**v), values)
