@@ -276,7 +276,7 @@ class PlanProblem:
             raise FileFormatError(f"{reader.name('energy')} must be an object")
         unknown = sorted(set(energy_spec) - {f.name for f in fields(EnergyParams)})
         if unknown:
-            raise FileFormatError(f"{reader.name(unknown[0], parent="energy")} is not an energy parameter")
+            raise FileFormatError(f"{reader.name(unknown[0], parent='energy')} is not an energy parameter")
         defaults = EnergyParams()
         energy = EnergyParams(**{
             f.name: reader.number(energy_spec, f.name, getattr(defaults, f.name), minimum=0.0, parent="energy")
@@ -594,7 +594,7 @@ class _Reader:
         unknown = sorted(set(spec) - known)
         if unknown:
             raise FileFormatError(
-                f"{self.name(unknown[0], parent="channel")} is not a channel parameter: valid are {', '.join(sorted(known))}"
+                f"{self.name(unknown[0], parent='channel')} is not a channel parameter: valid are {', '.join(sorted(known))}"
             )
         values = {key: self.number(spec, key, parent="channel") for key in spec}
         return self.wrap(lambda v: base.with_(**v), values)

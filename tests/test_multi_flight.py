@@ -3,7 +3,6 @@ served at its requirement for its whole hold, measured from the flight log per u
 
 from __future__ import annotations
 
-import csv
 import json
 
 import numpy as np
@@ -12,6 +11,7 @@ from vehicle_support import HOME, sim_running
 
 from independent import collisions
 from pso_mission.cli import main
+from pso_mission.flightlog import read_csv
 from pso_mission.multi.flightservice import flown_service
 from pso_mission.world import World
 
@@ -21,9 +21,7 @@ USERS = [(HOME.lat_deg + 1.6e-3, HOME.lon_deg + 0.4e-3), (HOME.lat_deg + 0.6e-3,
 
 
 def _columns(path):
-    with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    return {k: np.array([float(r[k]) for r in rows]) for k in ("time_s", "lat_deg", "lon_deg", "alt_rel_m")}
+    return read_csv(path).columns  # the flight log's own reader
 
 
 @pytest.mark.parametrize("then", ["rtl"])

@@ -22,9 +22,9 @@ UAV_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
 
 
 def _obstacles(report: Mapping[str, Any]):
-    from ..scenario import _obstacle
+    from ..contract import obstacle_from_dict
 
-    return [_obstacle(i, o) for i, o in enumerate(report.get("obstacles") or [])]
+    return [obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(report.get("obstacles") or [])]
 
 
 def _region(report: Mapping[str, Any], user: Mapping[str, Any]) -> ServingRegion:
