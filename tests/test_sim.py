@@ -208,3 +208,21 @@ def test_a_stray_datagram_does_not_cut_the_ground_station_off():
 def test_sim_refuses_a_system_id_outside_mavlinks_range():
     with pytest.raises(InputError, match="system id"):
         SimVehicle(SimConfig(system_id=0))
+
+
+def test_sim_command_takes_a_system_id():
+    port = free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255)
+    codes = []
+    thread = threading.Thread(
+        target=lambda: codes.append(main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--system-id", "7",
+                                          "--duration", "4"])),
+        daemon=True,
+    )
+    thread.start()
+    try:
+        msg = listener.recv_match(type="HEARTBEAT", blocking=True, timeout=4.0)
+    finally:
+        thread.join(10.0)
+        listener.close()
+    assert codes == [0] and msg is not None and msg.get_srcSystem() == 7

@@ -100,3 +100,33 @@ def test_read_home_gives_the_vehicle_home_for_plan_connect():
     assert got.lat_deg == pytest.approx(home.lat_deg, abs=1e-7)
     assert got.lon_deg == pytest.approx(home.lon_deg, abs=1e-7)
     assert got.alt_m == pytest.approx(home.alt_m, abs=0.01)
+
+
+def _two_sims(port, system_ids):
+    from pso_mission.sim import SimConfig
+    from pso_mission.sim.thread import SimThread
+
+    return [SimThread(SimConfig(connect_url=f"udpout://127.0.0.1:{port}", system_id=n)) for n in system_ids]
+
+
+def test_two_vehicles_with_one_system_id_on_one_link_are_refused_in_one_line(monkeypatch, capsys):
+    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+    port = free_udp_port()
+    first, second = _two_sims(port, (1, 1))
+    with first, second:
+        code = main(["upload", "m.plan", "--connect", f"udpin://127.0.0.1:{port}"])
+        stored = first.stored_mission(), second.stored_mission()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == VehicleError.exit_code
+    assert len(err) == 1 and "two vehicles answer as system 1" in err[0] and "--system-id" in err[0]
+    assert stored == ([], [])  # nothing was sent to either
+
+
+def test_sim_system_id_lets_two_simulators_share_a_link():
+    port = free_udp_port()
+    first, second = _two_sims(port, (1, 2))
+    with first, second:
+        report = upload_mission(f"udpin://127.0.0.1:{port}", line_mission(2), options=FAST)
+        stored = first.stored_mission(), second.stored_mission()
+    # The link talks to the first autopilot it heard; the other keeps nothing.
+    assert sorted(len(s) for s in stored) == [0, len(report.items)]

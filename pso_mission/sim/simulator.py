@@ -131,6 +131,12 @@ class SimVehicle:
         self._tasks.clear()
         if self._reader is not None:
             self._reader.join(timeout=2.0)
+        # A cancelled task's MAVSDK call may still run in the loop's executor thread: let it
+        # finish before the instance is destroyed under it (it outlived the sim otherwise).
+        try:
+            await asyncio.wait_for(asyncio.get_running_loop().shutdown_default_executor(), 5.0)
+        except (asyncio.TimeoutError, RuntimeError):
+            pass
         if self._mavsdk is not None:
             self._mavsdk.destroy()
             self._mavsdk = None

@@ -27,6 +27,7 @@ from .convert import from_mavsdk as _from_mavsdk
 from .convert import to_mavsdk as _to_mavsdk
 from .items import adapt_items, fence_items
 from .mavsdk_setup import set_message_timeout
+from .udp_ground import GroundUdp, udp_address
 from pso_mission.autopilot import model_for
 
 __all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "VehicleLink"]
@@ -127,6 +128,20 @@ class TransferCounts:
     waits_s: float = 0.0
 
 
+#: How long after a vehicle's first heartbeat the link listens for a second one with its id.
+DUPLICATE_WINDOW_S = 1.2
+
+
+def _refuse_duplicates(udp: GroundUdp, sysid: int, url: str) -> None:
+    heard = udp.addresses(sysid)
+    if len(heard) > 1:
+        where = " and ".join(f"{h}:{p}" for h, p in heard)
+        raise VehicleError(
+            f"two vehicles answer as system {sysid} on {url} (from {where}): stop the one you do not mean "
+            "(a forgotten 'pso-mission sim'?) or give it another system id (pso-mission sim --system-id N)"
+        )
+
+
 class VehicleLink:
     """A MAVSDK connection to one autopilot. Use :meth:`connect`; close with ``async with``."""
 
@@ -145,6 +160,8 @@ class VehicleLink:
         self._action = ActionAsync(system)
         self._state: dict[str, object] = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
         self._watchers: list[asyncio.Future] = []
+        self._udp: GroundUdp | None = None
+        self.system_id = 0
 
     @classmethod
     async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
@@ -163,14 +180,29 @@ class VehicleLink:
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         if options.message_timeout_s is not None:
             set_message_timeout(mavsdk, options.message_timeout_s)
+        udp: GroundUdp | None = None
         try:
             try:
-                await mavsdk.add_any_connection(url)
+                if udp_address(url) is not None:
+                    # Our own socket, so that we see who sends what (two vehicles as one system id).
+                    core = mavsdk._mavsdk
+                    udp = GroundUdp(url, core.pass_received_raw_bytes)
+                    core.subscribe_raw_bytes_to_be_sent(udp.send)
+                    await mavsdk.add_any_connection("raw://")
+                else:
+                    await mavsdk.add_any_connection(url)
             except Exception as exc:
                 raise VehicleError(open_error_message(conn, exc)) from exc
             system = await first_autopilot(mavsdk, conn, options.connect_timeout_s, on_waiting=options.on_waiting)
             if system is None:
                 raise VehicleError(no_heartbeat_message(conn, options.connect_timeout_s))
+            sysid = int(await system.get_system_id())
+            if udp is not None:
+                # A second vehicle with the same id heartbeats within a second of the first.
+                first = udp.first_heartbeat_s(sysid)
+                if first is not None:
+                    await asyncio.sleep(max(0.0, first + DUPLICATE_WINDOW_S - time.monotonic()))
+                _refuse_duplicates(udp, sysid, url)
             kind = await system.autopilot_type()
             autopilot = {
                 MavsdkAutopilot.PX4: Autopilot.PX4,
@@ -181,10 +213,13 @@ class VehicleLink:
                 if 2.0 * retry_s > MAVSDK_MESSAGE_TIMEOUT_S:
                     set_message_timeout(mavsdk, 2.0 * retry_s)
             link = cls(mavsdk, system, autopilot, url, options)
+            link._udp, link.system_id = udp, sysid
             link._start_watchers()
             await link._request_rates()
             return link
         except BaseException:
+            if udp is not None:
+                udp.close()  # before MAVSDK goes: its reader feeds MAVSDK
             mavsdk.destroy()
             raise
 
@@ -207,7 +242,14 @@ class VehicleLink:
         for task in self._watchers:
             task.cancel()
         await asyncio.gather(*self._watchers, return_exceptions=True)
+        if self._udp is not None:
+            self._udp.close()  # before MAVSDK goes: its reader feeds MAVSDK
         self._mavsdk.destroy()
+
+    def check_single_vehicle(self) -> None:
+        """Raise :class:`VehicleError` if a second vehicle answers with this one's system id."""
+        if self._udp is not None:
+            _refuse_duplicates(self._udp, self.system_id, self.url)
 
     async def __aenter__(self) -> "VehicleLink":
         return self
@@ -224,6 +266,7 @@ class VehicleLink:
         from mavsdk.plugins.mission_raw import MissionRawError
 
         timeout_s = self.options.transfer_timeout_s
+        self.check_single_vehicle()
         try:
             return True, await asyncio.wait_for(make_call(), timeout_s)
         except asyncio.TimeoutError:
