@@ -166,3 +166,26 @@ def test_origin_moves_nothing_local():
     moved = replace(problem, origin=GeoPoint(-33.86, 151.21, 5.0))  # southern hemisphere, east
     assert PlanProblem.from_dict(moved.to_dict()) == moved
     assert moved.region == problem.region
+
+
+def test_the_trajectory_dict_holds_every_field_of_the_trajectory(full_plan):
+    """A field added to Trajectory must be added to the contract (and its schema version) too."""
+    from dataclasses import fields
+
+    from pso_mission.trajectory import Trajectory
+
+    assert set(full_plan.to_dict()["trajectory"]) == {f.name for f in fields(Trajectory)}
+    assert set(full_plan.to_dict()["problem"]) - {"origin"} >= {
+        f.name for f in fields(PlanProblem) if f.name not in ("world", "origin")}
+
+
+def test_fly_refuses_a_mission_of_another_schema_version_in_one_line(tmp_path, capsys):
+    mission_file = tmp_path / "m.plan"
+    assert main(["plan", "--home", "-33.8568,151.2153,5", "--user", "-33.8555,151.2170", "--out", str(mission_file)]) == 0
+    data = json.loads(mission_file.read_text())
+    data["pso_mission"]["metadata"]["plan"]["schema_version"] = SCHEMA_VERSION + 1
+    mission_file.write_text(json.dumps(data))
+    capsys.readouterr()
+    code = main(["fly", str(mission_file), "--connect", "udpin://127.0.0.1:9"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "schema_version" in err and len(err.splitlines()) == 1
