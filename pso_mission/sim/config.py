@@ -24,16 +24,16 @@ class SimConfig:
     PX4 SITL does) or ``udpin://HOST:PORT`` (listen; reply to whoever spoke last).
     Speeds in m/s of simulated time; ``speedup`` scales simulated time to wall time.
     ``reject_seq``: answer the upload of that item with MISSION_ACK ``MAV_MISSION_INVALID``.
+    ``system_id``: the MAVLink system id (several simulators on one ground link need different ones).
+    ``mission_timeout_s``/``mission_retry_s``: how long an upload may stall before the
+    vehicle gives it up, and how soon it re-requests an item (default: the autopilot
+    model's, PX4 5 s / 0.25 s, ArduPilot 8 s / 1 s; tests shorten them).
 
     The vehicle flies within the navigation limits of the autopilot it imitates
     (:func:`pso_mission.flighttime.autopilot_defaults`, or ``limits``): climb and descent
     speeds, acceleration, jerk while speeding up, braking, slowing at waypoints to turn
     within the acceptance radius. A field left None takes the autopilot's value;
     ``accel_m_s2 = jerk_m_s3 = inf`` gives the old instantaneous speed changes.
-    ``system_id``: the MAVLink system id (several simulators on one ground link need different ones).
-    ``mission_timeout_s``/``mission_retry_s``: how long an upload may stall before the
-    vehicle gives it up, and how soon it re-requests an item (default: the autopilot
-    model's, PX4 5 s / 0.25 s, ArduPilot 8 s / 1 s; tests shorten them).
     """
 
     connect_url: str = DEFAULT_SIM_URL
@@ -56,7 +56,6 @@ class SimConfig:
     message_timeout_s: float | None = None
     mission_timeout_s: float | None = None
     mission_retry_s: float | None = None
-
 
     def flight_limits(self) -> FlightLimits:
         """The navigation limits the simulated vehicle flies with (see the class docstring).

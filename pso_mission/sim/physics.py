@@ -93,6 +93,7 @@ class SimState:
     #: where the current leg began, and corners computed for it (keyed by item)
     leg_start_enu: tuple[float, float, float] | None = None
     corners: dict = field(default_factory=dict)
+    loiter_since_s: float | None = None
     #: the geodetic position last written from ``pos_enu`` (a change means someone moved the vehicle)
     written: tuple[float, float, float] | None = None
 
@@ -133,7 +134,6 @@ def _sync_out(s: SimState, cfg: SimConfig, pos: np.ndarray) -> None:
     s.pos_enu = (float(pos[0]), float(pos[1]), float(pos[2]))
     s.lat_deg, s.lon_deg, s.alt_rel_m = float(lat), float(lon), float(alt)
     s.written = (s.lat_deg, s.lon_deg, s.alt_rel_m)
-    loiter_since_s: float | None = None
 
 
 def step(s: SimState, cfg: SimConfig, dt_s: float) -> int:
