@@ -39,7 +39,7 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -53,6 +53,7 @@ __all__ = [
     "load_obstacles_for_flight",
     "obstacles_from_geojson",
     "flight_area_m",
+    "planning_area_m",
     "ObstacleSet",
     "LEVEL_HEIGHT_M",
     "MAX_GEOJSON_BYTES",
@@ -464,6 +465,21 @@ def flight_area_m(user_xy_m: tuple[float, float], start_xy_m: tuple[float, float
     return ((min(sx, ux) - margin_m, max(sx, ux) + margin_m), (min(sy, uy) - margin_m, max(sy, uy) + margin_m))
 
 
+def planning_area_m(home: GeoPoint, points: Sequence[GeoPoint], margin_m: float | None = None):
+    """``(area_m, margin_m)`` of a flight from ``home`` (the local origin) to ``points`` (users, other homes).
+
+    The box around home and the points grown by ``margin_m`` (default: the larger of
+    :data:`AREA_MARGIN_M` and the farthest point's distance from home).
+    """
+    geo = np.array([[p.lat_deg, p.lon_deg, home.alt_m] for p in points], dtype=float).reshape(-1, 3)
+    xy = np.vstack([np.zeros((1, 2)), geodetic_to_enu(geo, home)[:, :2]])
+    if margin_m is None:
+        margin_m = max(AREA_MARGIN_M, float(np.hypot(xy[:, 0], xy[:, 1]).max()))
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    area = flight_area_m((float(hi[0]), float(hi[1])), (float(lo[0]), float(lo[1])), margin_m=margin_m)
+    return area, float(margin_m)
+
+
 @dataclass(frozen=True)
 class ObstacleSet:
     """The obstacles of a file related to one flight.
@@ -522,15 +538,15 @@ def _format_distance(distance_m: float) -> str:
 
 
 def load_obstacles_for_flight(
-    path: str | Path, home: GeoPoint, user: GeoPoint, *, margin_m: float | None = None
+    path: str | Path, home: GeoPoint, user: GeoPoint, *, also: Sequence[GeoPoint] = (), margin_m: float | None = None
 ) -> ObstacleSet:
     """The obstacles of a GeoJSON file that can matter for a flight from ``home`` to ``user``.
 
-    Local metres around ``home``. Keeps the obstacles whose footprint reaches into
-    :func:`flight_area_m`; when the file has obstacles but none does, raises a
-    one-line :class:`FileFormatError` with the distance to the nearest and the likely
-    cause (swapped ``[lat, lon]``, found by trying the swap; the wrong file or place;
-    metres instead of degrees).
+    Local metres around ``home``. Keeps the obstacles whose footprint reaches into the
+    planning area (:func:`planning_area_m` of home, ``user`` and ``also``); when the
+    file has obstacles but none does, raises a one-line :class:`FileFormatError` with
+    the distance to the nearest and the likely cause (swapped ``[lat, lon]``, found by
+    trying the swap; the wrong file or place; metres instead of degrees).
     """
     source, data = _read(path)
     try:
@@ -538,9 +554,7 @@ def load_obstacles_for_flight(
     except FileFormatError as exc:
         raise FileFormatError(f"obstacle file {source.name}: {exc}") from None
     user_xy = geodetic_to_enu(np.array([[user.lat_deg, user.lon_deg, home.alt_m]]), home)[0, :2]
-    if margin_m is None:
-        margin_m = max(AREA_MARGIN_M, float(np.hypot(*user_xy)))
-    area = flight_area_m((float(user_xy[0]), float(user_xy[1])), margin_m=margin_m)
+    area, margin_m = planning_area_m(home, [user, *also], margin_m)
     ring_xy = _local_xy(geom.ring_lonlat, home)
     centre_xy = _local_xy(geom.centre_lonlat, home)
     bounds = _bounds(geom, ring_xy, centre_xy)

@@ -569,10 +569,16 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
     """
     planners = list(dict.fromkeys(str(r["planner"]) for r in rows))
     users = list(dict.fromkeys((float(r["user_x_m"]), float(r["user_y_m"])) for r in rows))
-    n_bad = sum(1 for r in rows if r["status"] != "ok")
+    n_inside = sum(1 for r in rows if r["status"] == "user_inside_obstacle")
+    n_bad = sum(1 for r in rows if r["status"] != "ok") - n_inside
     fig = _new_figure(max(10, 0.55 * len(users) * max(len(planners), 1) + 4), 8)
     axes = fig.subplots(2, 2, sharex=True).ravel()
-    note = f" ({n_bad} of {len(rows)} runs infeasible or skipped: not shown)" if n_bad else ""
+    notes = []
+    if n_bad:
+        notes.append(f"{n_bad} of {len(rows)} runs without a path (×)")
+    if n_inside:
+        notes.append(f"{n_inside} of {len(rows)} with the user inside an obstacle (■), not planned")
+    note = f" ({'; '.join(notes)})" if notes else ""
     runs: dict[tuple, int] = {}
     for r in rows:
         key = (str(r["planner"]), float(r["user_x_m"]), float(r["user_y_m"]))
@@ -601,10 +607,17 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
                 offset = (k - (len(planners) - 1) / 2) * width
                 ax.bar(x + offset, np.nan_to_num(mean), width * 0.95, yerr=spread, color=color,
                        label=name, capsize=2, error_kw={"linewidth": 0.8})
-                missing = np.flatnonzero(np.isnan(mean))
+                inside_here = np.array([any(r["planner"] == name and r["status"] == "user_inside_obstacle"
+                                            and (float(r["user_x_m"]), float(r["user_y_m"])) == user for r in rows)
+                                        for user in users], dtype=bool)
+                missing = np.flatnonzero(np.isnan(mean) & ~inside_here)
                 if len(missing):  # at the foot of the axes whatever its limits
                     ax.plot(x[missing] + offset, np.full(len(missing), 0.03), "x", color=color, markersize=8,
                             markeredgewidth=2, transform=ax.get_xaxis_transform(), clip_on=False)
+                blocked = np.flatnonzero(np.isnan(mean) & inside_here)
+                if len(blocked):
+                    ax.plot(x[blocked] + offset, np.full(len(blocked), 0.03), "s", color=color, markersize=7,
+                            transform=ax.get_xaxis_transform(), clip_on=False)
             else:
                 ax.errorbar(x, mean, yerr=spread, color=color, marker="o", markersize=3, linewidth=1, capsize=2, label=name)
         ax.set_ylabel(label)
@@ -620,7 +633,7 @@ def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
         ax.set_xticklabels([f"({ux:.0f}, {uy:.0f})" for ux, uy in users], rotation=45 if len(users) > 4 else 0,
                            ha="right" if len(users) > 4 else "center", fontsize=8)
         ax.set_xlabel("user location (x, y) (m)")
-    axes[0].legend(title="planner (× = no path)", fontsize=9)
+    axes[0].legend(title="planner (× = no path, ■ = user inside obstacle)", fontsize=9)
     return fig
 
 

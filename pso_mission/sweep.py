@@ -7,7 +7,9 @@ the root seed with :meth:`numpy.random.SeedSequence.spawn`, so the rows are iden
 whatever the number of workers or the order in which jobs finish. All planners at one
 (location, seed index) share that seed: a paired comparison.
 
-A user location inside an obstacle (or outside the area) is skipped, and a location
+A user location inside an obstacle (or outside the area) is not planned and says so
+(status ``user_inside_obstacle``, ``user_outside_area``: distinct from ``infeasible``,
+no path), and a location
 where planning fails is recorded with the error message, without stopping the sweep.
 """
 
@@ -31,6 +33,7 @@ from .scenario import Scenario
 from .world import Clearance
 
 __all__ = [
+    "STATUS_TEXT",
     "SweepJob",
     "CSV_COLUMNS",
     "MAX_JOBS",
@@ -48,7 +51,16 @@ __all__ = [
 #: A sweep larger than this is almost certainly a typo in ``--grid``.
 MAX_JOBS = 100_000
 
-#: Row keys, in CSV column order. ``status`` is ok, skipped, infeasible or invalid.
+#: What each ``status`` of a row means, in the words the summary, the CSV reader and the figure use.
+STATUS_TEXT = {
+    "ok": "ok",
+    "infeasible": "no path",
+    "user_inside_obstacle": "user inside obstacle",
+    "user_outside_area": "user outside the area",
+    "invalid": "invalid problem",
+}
+
+#: Row keys, in CSV column order. ``status`` is one of :data:`STATUS_TEXT`.
 CSV_COLUMNS = (
     "scenario",
     "planner",
@@ -202,9 +214,9 @@ def run_job(scenario: Scenario, job: SweepJob) -> dict[str, Any]:
     world = scenario.problem.world.with_clearance(Clearance())
     if world.points_blocked(user)[0]:
         hits = world.blocking_obstacles(user)
-        return _row(scenario, job, "skipped", f"the user stands inside obstacle(s) {hits}")
+        return _row(scenario, job, "user_inside_obstacle", f"the user stands inside obstacle(s) {hits}: not planned")
     if not world.points_in_area(user)[0]:
-        return _row(scenario, job, "skipped", "the user stands outside the planning area")
+        return _row(scenario, job, "user_outside_area", "the user stands outside the planning area: not planned")
     problem = replace(scenario.problem, user_enu=tuple(job.user_enu))
     try:
         result = plan(problem, job.planner, rng=job.seed)

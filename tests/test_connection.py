@@ -211,7 +211,7 @@ def test_missing_serial_device_is_one_line_naming_the_fix(capsys, monkeypatch):
 
 @pytest.mark.parametrize("argv", [
     ["upload", "m.plan"],
-    ["fly", "m.plan"],
+    ["fly", "m.plan", "--user", "47.3979,8.5457"],
 ])
 def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys, monkeypatch):
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1, metadata=plan_metadata(

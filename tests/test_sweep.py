@@ -132,7 +132,7 @@ def test_user_inside_an_obstacle_is_skipped_with_reason(scenario):
     geom, _ = footprints(scenario.problem.world)[0]
     assert shapely.contains_xy(geom, *inside[0])  # independent check that it is inside
     rows = sweep.run_sweep(scenario, sweep.make_jobs(scenario, inside, ["paper"]), workers=1)
-    assert rows[0]["status"] == "skipped" and "[0]" in rows[0]["message"]
+    assert rows[0]["status"] == "user_inside_obstacle" and "[0]" in rows[0]["message"]
     assert math.isnan(rows[0]["distance_m"])
 
 
@@ -146,7 +146,7 @@ def test_outside_area_and_planner_failure_are_recorded(scenario):
         rows = sweep.run_sweep(scenario, jobs, workers=1)
     finally:
         PLANNERS.pop("test-fails")
-    assert rows[0]["status"] == "skipped" and "outside" in rows[0]["message"]
+    assert rows[0]["status"] == "user_outside_area" and "outside" in rows[0]["message"]
     assert rows[1]["status"] == "infeasible" and rows[1]["message"] == "no way through"
 
 
@@ -179,7 +179,7 @@ def test_cli_sweep_2x2_writes_csv_and_figure(capsys, tmp_path):
     assert len(rows) == 2 * 2 * 2
     assert {r["planner"] for r in rows} == {"paper", "direct"}
     assert {(float(r["user_x_m"]), float(r["user_y_m"])) for r in rows} == {(1500, 1500), (1950, 1500), (1500, 1950), (1950, 1950)}
-    assert all(r["status"] in ("ok", "skipped", "infeasible") and (r["status"] == "ok" or r["message"]) for r in rows)
+    assert all(r["status"] in ("ok", "user_inside_obstacle", "user_outside_area", "infeasible") and (r["status"] == "ok" or r["message"]) for r in rows)
     assert (tmp_path / "sw.png").read_bytes()[:4] == b"\x89PNG"
     assert "distance (m)" in out and "rows written" in out
 
@@ -236,4 +236,4 @@ def test_user_within_the_clearance_margin_is_not_skipped(scenario):
     # 10 m east of obstacle 0's east face (x = 425): inside the UAV's margin, outside the building
     jobs = sweep.make_jobs(wide, np.array([[435.0, 575.0]]), ["direct"])
     row = sweep.run_job(wide, jobs[0])
-    assert row["status"] != "skipped", row["message"]
+    assert row["status"] not in ("user_inside_obstacle", "user_outside_area"), row["message"]

@@ -8,14 +8,26 @@ import json
 import numpy as np
 
 from ..scenario import load_scenario
-from .common import parse_xyz
+from .common import add_json_argument, parse_xyz
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("link", help="P_LoS and rate for a UAV at a local point of a scenario")
-    p.add_argument("--scenario", required=True, help="built-in name (paper-1) or scenario .json file")
+    p = sub.add_parser(
+        "link", help="P_LoS and rate for a UAV at a local point of a scenario",
+        description=(
+            "The link a UAV at one point would give the scenario's ground user: distance, elevation, line-of-sight "
+            "probability, rate and its fraction of the rate at B (above the user), and whether the scenario's "
+            "requirement is met there. Coordinates are the scenario's local metres (x east, y north, z up; "
+            "negative values allowed).\n\n"
+            "examples:\n"
+            "  pso-mission link --scenario paper-1 --at 1700,1700,800\n"
+            "  pso-mission link --scenario my-site.json --at -100,50,60 --json"
+        ),
+    )
+    p.add_argument("--scenario", required=True, metavar="NAME|FILE",
+                   help="built-in scenario name (paper-1, paper-2, paper-3) or scenario .json file")
     p.add_argument("--at", required=True, metavar="X,Y,Z", help="UAV position, local metres (x east, y north, z up)")
-    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_json_argument(p, "the link figures")
     p.set_defaults(func=run)
 
 

@@ -89,7 +89,11 @@ def _serve_problem(args: argparse.Namespace):
     if not records:
         raise InputError("no users: give --user LAT,LON (repeatable) or --users FILE.csv|FILE.geojson")
     first = f"{records[0].lat_deg!r},{records[0].lon_deg!r}"
-    single = _real_problem(argparse.Namespace(**{**vars(args), "user": first}))
+    # Every user and UAV home lies in the planning area (obstacles are kept, and paths stay, inside it).
+    area_points = [(r.lat_deg, r.lon_deg) for r in records]
+    homes = [parse_lat_lon(h, "--uav-home", with_alt=True) for h in (args.uav_home or ())]
+    area_points += [(h.lat_deg, h.lon_deg) for h in homes]
+    single = _real_problem(argparse.Namespace(**{**vars(args), "user": first, "area_points": area_points}))
     home = single.origin
     users = users_from_records(records, home)
     far = [u.name for u in users if math.hypot(*u.position_enu[:2]) > 100_000]

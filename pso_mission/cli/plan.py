@@ -21,8 +21,8 @@ from ..contract import PlanProblem
 from ..endpoint import Requirement
 from ..errors import InputError, VehicleError
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
-from ..geojson import load_obstacles
-from ..mission import Autopilot, MavCmd
+from ..geojson import load_obstacles_for_flight, planning_area_m
+from ..mission import Autopilot, GeoPoint, MavCmd
 from ..missionbuild import MissionOptions
 from ..pipeline import plan_mission
 from ..planners import DEFAULT_PLANNER, planner_names
@@ -31,7 +31,11 @@ from ..trajectory import Trajectory, TrajectoryOptions
 from ..world import Clearance, World
 from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
 from . import multi as multi_cli
-from .common import CONNECT_FORMS_HELP, announce, connection_from_args, link_options, non_negative_float, positive_float, positive_int
+from ..atomic import is_stdout
+from .common import (
+    CONNECT_FORMS_HELP, Output, add_json_argument, announce, connection_from_args, link_options, non_negative_float,
+    positive_float, positive_int,
+)
 
 # Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
 DEFAULT_ALTITUDE_M = 60.0  # serving altitude above the user; EU/US limits are 120 m
@@ -75,7 +79,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     source.add_argument("--home", metavar="LAT,LON[,ALT]",
                         help="take-off position, decimal degrees; ALT metres above mean sea level (default: 0, said so)")
     source.add_argument("--connect", metavar="URL",
-                        help=f"take home from this vehicle or SITL instead of --home (default with --user alone: "
+                        help=f"where the vehicle or SITL is, to take home from it instead of --home (default with --user alone: "
                              f"{DEFAULT_CONNECT_URL}); {CONNECT_FORMS_HELP}")
     p.add_argument("--baud", type=positive_int, metavar="N", help=f"baud rate of a serial --connect (default {DEFAULT_BAUD})")
     p.add_argument("--connect-timeout", type=positive_float, default=DEFAULT_PLAN_CONNECT_TIMEOUT_S, metavar="S",
@@ -94,23 +98,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--climb-limit", type=positive_float, metavar="DEG", help=f"steepest climb (default {DEFAULT_CLIMB_LIMIT_DEG:g} deg)")
     p.add_argument("--serving-margin", type=non_negative_float, metavar="M",
                    help=f"keep the endpoint this far inside the serving region (default {DEFAULT_SERVING_MARGIN_M:g} m)")
-    p.add_argument("--channel", metavar="PRESET", help=f"channel preset: {', '.join(ch.PRESETS)} (default {DEFAULT_CHANNEL})")
+    p.add_argument("--channel", metavar="PRESET", choices=sorted(ch.PRESETS),
+                   help="channel preset: default (mu_LoS 3 dB, mu_NLoS 23 dB as linear factors, 1 W) or paper "
+                        f"(3 and 23 used as linear factors, 60.4 W: reproduces the paper's Table 2) (default '{DEFAULT_CHANNEL}')")
     p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(planner_names())} (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
-    p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON)")
+    p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON; '-': stdout)")
+    add_json_argument(p, "the plan's summary")
     p.add_argument("--time-limit", type=positive_float, metavar="S", help="stop planning after S seconds (default: no limit)")
     m = p.add_argument_group("mission (with --out)")
-    m.add_argument("--out", metavar="FILE.plan|FILE.waypoints", help="write the mission; the format follows the extension")
+    m.add_argument("--out", metavar="FILE.plan|FILE.waypoints",
+                   help="write the mission; the format follows the extension ('-': the .plan JSON on stdout)")
     m.add_argument("--autopilot", choices=[a.value for a in Autopilot],
-                   help="whose rules to follow (default: ardupilot for .waypoints, px4 for .plan)")
+                   help="whose mission rules to follow: ardupilot (seq 0 is home, splines allowed), px4 (DO_CHANGE_SPEED "
+                        "and RTL in frame 2, no splines) or generic (plain MAVLink, for other autopilots) "
+                        "(default: ardupilot for .waypoints, px4 for .plan)")
     m.add_argument("--hold-s", type=positive_float, metavar="S", help="hold S seconds at the serving point (default: hold until told)")
-    m.add_argument("--then", choices=["rtl", "land"], help="after the hold: return to launch or land (needs --hold-s)")
+    m.add_argument("--then", choices=["rtl", "land"],
+                   help="after the hold: rtl (return to launch) or land (land where it holds) (needs --hold-s)")
     m.add_argument("--spline", action="store_true", help="NAV_SPLINE_WAYPOINT instead of NAV_WAYPOINT (ArduPilot only)")
     m.add_argument("--fence", action="store_true", help="add geofence exclusion zones around the obstacles")
     m.add_argument("--fence-max-items", type=int, metavar="N",
                    help="fence storage of the vehicle: keep the zones nearest the path within N items "
                         "(default 60 on ArduPilot, 64 on PX4)")
-    m.add_argument("--tolerance", type=positive_float, metavar="M", help=f"largest waypoint deviation from the spline (default {DEFAULT_TOLERANCE_M:g} m)")
+    m.add_argument("--tolerance", type=positive_float, metavar="M",
+                   help=f"largest deviation of the waypoints' polyline from the smoothed path (default {DEFAULT_TOLERANCE_M:g} m)")
     m.add_argument("--takeoff-alt", type=positive_float, metavar="M", help=f"vertical take-off height (default {DEFAULT_TAKEOFF_ALT_M:g} m)")
     multi_cli.add_arguments(p)
     p.set_defaults(func=run)
@@ -213,13 +225,17 @@ def _real_problem(args: argparse.Namespace) -> PlanProblem:
         quiet_mavsdk("ERROR")
         announce(connection)
         try:
-            home = read_home(connection, options=link_options(args))
+            vehicle_home = read_home(connection, options=link_options(args))
         except VehicleError as exc:
             if args.connect:
                 raise
             raise VehicleError(f"{exc}; or plan without a vehicle: --home LAT,LON[,ALT]") from None
+        # The vehicle reports float32 metres (488.0000305...): centimetres are what it knows.
+        home = GeoPoint(vehicle_home.lat_deg, vehicle_home.lon_deg, round(vehicle_home.alt_m, 2))
+        args.home_source, args.home_alt_given = f"vehicle at {connection.url}", True
     else:
         home = parse_lat_lon(args.home, "--home", with_alt=True)
+        args.home_source, args.home_alt_given = "--home", len(str(args.home).split(",")) == 3
     user = parse_lat_lon(args.user, "--user")
     if (home.lat_deg, home.lon_deg) == (user.lat_deg, user.lon_deg):
         raise InputError("--user is the same position as --home: the UAV is already there")
@@ -246,8 +262,16 @@ def _real_problem(args: argparse.Namespace) -> PlanProblem:
     )
     # Every field is checked (climb limit included) before the obstacles are loaded.
     PlanProblem(world=World(), **fields)
-    obstacles = load_obstacles(args.obstacles, home) if args.obstacles else ()
-    return PlanProblem(world=World(tuple(obstacles), Clearance(clearance_m, clearance_m)), **fields)
+    # The planning area holds home and every user (several with `plan --user A --user B`, cli/multi.py);
+    # only obstacles reaching it are kept, and the planners stay inside it, so none is missed.
+    also = [GeoPoint(lat, lon, home.alt_m) for lat, lon in getattr(args, "area_points", None) or ()]
+    area, _ = planning_area_m(home, [user, *also])
+    args.obstacle_set = None
+    obstacles: tuple = ()
+    if args.obstacles:
+        args.obstacle_set = load_obstacles_for_flight(args.obstacles, home, user, also=also)
+        obstacles = args.obstacle_set.obstacles
+    return PlanProblem(world=World(tuple(obstacles), Clearance(clearance_m, clearance_m), area), **fields)
 
 
 def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -> str:
@@ -260,24 +284,68 @@ def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -
     )
 
 
-def _mission_summary(mission, trajectory: Trajectory, out: str) -> str:
-    counts = {}
-    for item in mission.items:
-        counts[item.command] = counts.get(item.command, 0) + 1
-    waypoints = counts.get(MavCmd.NAV_WAYPOINT, 0) + counts.get(MavCmd.NAV_SPLINE_WAYPOINT, 0)
+def _count(n: int, noun: str, plural: str | None = None) -> str:
+    """``1 waypoint``, ``3 waypoints``."""
+    return f"{n} {noun if n == 1 else (plural or noun + 's')}"
+
+
+#: What the one distance of a plan counts (printed and in ``--json``).
+DISTANCE_INCLUDES = "vertical take-off, climb and path to the serving point; the hold not included"
+SCENARIO_DISTANCE_INCLUDES = "path from the scenario's start to the serving point, as the paper's Table 5 counts it"
+
+
+def _mission_facts(mission, trajectory: Trajectory, out: str | None) -> dict:
+    waypoints = sum(i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_SPLINE_WAYPOINT) for i in mission.items)
     hold = next(i for i in mission.items if i.command in (MavCmd.NAV_LOITER_UNLIM, MavCmd.NAV_LOITER_TIME))
+    return {
+        "file": out, "autopilot": mission.autopilot.value, "items": len(mission.items), "waypoints": waypoints,
+        "hold": hold.command.name, "hold_lat_deg": hold.lat_deg, "hold_lon_deg": hold.lon_deg,
+        "hold_alt_rel_m": round(float(hold.z), 2), "fence_zones": len(mission.fence),
+        "takeoff_alt_m": trajectory.takeoff_alt_m, "path_method": trajectory.method,
+        "max_deviation_m": round(float(trajectory.max_deviation_m), 3),
+    }
+
+
+def _mission_summary(facts: dict) -> str:
+    fence = f", {_count(facts['fence_zones'], 'fence zone')}" if facts["fence_zones"] else ""
+    where = "stdout" if is_stdout(facts["file"]) else facts["file"]
     return (
-        f"mission: {len(mission.items)} items for {mission.autopilot.value} (take-off to {trajectory.takeoff_alt_m:.1f} m, "
-        f"{waypoints} waypoints, {hold.command.name} at {hold.lat_deg:.7f},{hold.lon_deg:.7f} {hold.z:.1f} m"
-        f"{', ' + str(len(mission.fence)) + ' fence zones' if mission.fence else ''}); "
-        f"path {trajectory.method}, max deviation {trajectory.max_deviation_m:.2f} m; written to {out}"
+        f"mission: {_count(facts['items'], 'item')} for {facts['autopilot']} (take-off to {facts['takeoff_alt_m']:.1f} m, "
+        f"{_count(facts['waypoints'], 'waypoint')}, {facts['hold']} at {facts['hold_lat_deg']:.7f},{facts['hold_lon_deg']:.7f} "
+        f"{facts['hold_alt_rel_m']:.1f} m above home{fence}); path {facts['path_method']}, max deviation "
+        f"{facts['max_deviation_m']:.2f} m; written to {where}"
     )
 
 
 def _autopilot(args: argparse.Namespace) -> Autopilot:
     if args.autopilot:
         return Autopilot(args.autopilot)
-    return Autopilot.ARDUPILOT if Path(args.out).suffix.lower() == ".waypoints" else Autopilot.PX4
+    if args.out and not is_stdout(args.out) and Path(args.out).suffix.lower() == ".waypoints":
+        return Autopilot.ARDUPILOT
+    return Autopilot.PX4
+
+
+#: Decimals kept in ``--json`` by key suffix: 1e-8 deg is a millimetre, altitudes to the
+#: centimetre; the report file keeps every digit.
+_DECIMALS = (("_deg", 8), ("alt_m", 2), ("alt_rel_m", 2), ("_enu", 3), ("_m", 3), ("_s", 3), ("_j", 2))
+
+
+def _round_for_people(data: dict) -> None:
+    for key, value in list(data.items()):
+        if isinstance(value, dict):
+            _round_for_people(value)
+            continue
+        digits = next((d for suffix, d in _DECIMALS if key.endswith(suffix)), None)
+        if digits is None:
+            continue
+        if isinstance(value, float):
+            data[key] = round(value, digits)
+        elif isinstance(value, list) and all(isinstance(v, (int, float)) for v in value):
+            data[key] = [round(float(v), digits) for v in value]
+
+
+def _geo(origin: GeoPoint) -> dict:
+    return {"lat_deg": origin.lat_deg, "lon_deg": origin.lon_deg, "alt_m": origin.alt_m}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -293,10 +361,13 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     _check_combination(args)
-    if args.out and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
-        raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner)")
+    output = Output(json_mode=args.json, stdout_files=[("--report", args.report), ("--out", args.out)])
+    if args.out and not is_stdout(args.out) and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
+        raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner), or be - (stdout)")
     mission_options = None
-    if args.out:
+    if args.out or not args.scenario:
+        # Without --out the mission is built all the same (not written): the flight's one distance
+        # is the same with or without a mission file.
         mission_options = MissionOptions(
             autopilot=_autopilot(args), hold_s=args.hold_s, then=args.then, spline=args.spline, fence=args.fence,
             max_fence_items=args.fence_max_items,
@@ -318,29 +389,81 @@ def _run(args: argparse.Namespace) -> int:
         mission_path=args.out, report_path=args.report,
     )
     result, mission, report = outcome.plan.result, outcome.mission, outcome.report.figures
+    origin = problem.origin
+    end = np.asarray(report["endpoint_enu"], dtype=float)
+    data: dict = {
+        "command": "plan", "mode": "scenario" if scenario is not None else "flight", "scenario": name,
+        "planner": result.planner, "seed": args.seed, "planning_time_s": round(float(result.planning_time_s), 3),
+        "requirement": problem.requirement.to_dict(),
+        "user_enu": list(problem.user_enu), "endpoint_enu": end.tolist(), "point_b_enu": report["point_b_enu"],
+        "plos": report["plos_endpoint"], "rate_mbps": report["rate_mbps_endpoint"],
+        "rate_fraction": report["rate_fraction_endpoint"],
+    }
+    if origin is not None:
+        user_geo = enu_to_geodetic(np.asarray(problem.user_enu), origin)[0]
+        lat, lon, alt = enu_to_geodetic(end, origin)[0]
+        data["user"] = {"lat_deg": float(user_geo[0]), "lon_deg": float(user_geo[1]), "alt_m": float(user_geo[2])}
+        data["serving_point"] = {"lat_deg": float(lat), "lon_deg": float(lon), "alt_rel_m": float(end[2]), "alt_m": float(alt)}
     if scenario is not None:
-        print(
-            f"{scenario.name}: {len(result.path_enu)} nodes, planner {result.planner}, seed {args.seed}, "
+        path_metrics = problem.metrics(result.path_enu)  # the paper's figures: from the start, whatever is written
+        data.update(distance_m=path_metrics.distance_m, time_s=path_metrics.time_s, energy_j=path_metrics.energy_j,
+                    distance_includes=SCENARIO_DISTANCE_INCLUDES,
+                    home={**_geo(origin), "alt_given": True, "source": "scenario"} if origin is not None else None,
+                    obstacles=None)
+        output.say(
+            f"{scenario.name}: {_count(len(result.path_enu), 'node')}, planner {result.planner}, seed {args.seed}, "
             f"requirement {problem.requirement.describe()}, planned in {result.planning_time_s:.2f} s"
         )
-        print(_table(scenario, report, result.planner))
+        output.say(_table(scenario, {**report, "distance_m": path_metrics.distance_m, "time_s": path_metrics.time_s,
+                                     "energy_j": path_metrics.energy_j}, result.planner))
     else:
-        origin = problem.origin
-        print(_defaults_line(problem, takeoff_m, tolerance_m))
-        end = report["endpoint_enu"]
+        data.update(distance_m=report["distance_m"], time_s=report["time_s"], energy_j=report["energy_j"],
+                    distance_includes=DISTANCE_INCLUDES,
+                    home={**_geo(origin), "alt_given": args.home_alt_given,
+                          "source": "--home" if args.home_source == "--home" else "vehicle"})
+        loaded = args.obstacle_set
+        data["obstacles"] = None if loaded is None else {
+            "file": str(args.obstacles), "within_area": len(loaded.obstacles), "ignored": loaded.n_ignored,
+            "area_m": [list(axis) for axis in loaded.area_m]}
+        c = problem.world.clearance
+        data["settings"] = {
+            "altitude_m": problem.altitude_m, "clearance_m": c.horizontal_m, "speed_m_s": problem.speed_m_s,
+            "climb_limit_deg": problem.climb_limit_deg, "takeoff_alt_m": takeoff_m, "tolerance_m": tolerance_m,
+            "serving_margin_m": problem.serving_margin_m,
+        }
+        output.say(_defaults_line(problem, takeoff_m, tolerance_m))
+        if args.home_source == "--home" and not args.home_alt_given:
+            output.say("home altitude: not given, taken as 0 m above mean sea level (mission altitudes are relative to "
+                       "home, so only the AMSL figures depend on it; give --home LAT,LON,ALT)")
+        elif args.home_source != "--home":
+            output.say(f"home: {origin.lat_deg:.7f},{origin.lon_deg:.7f} at {origin.alt_m:.2f} m AMSL, from the "
+                       f"{args.home_source}")
+        if loaded is not None:
+            output.say(f"obstacles: {loaded.describe()} ({Path(args.obstacles).name})")
         user = np.asarray(problem.user_enu)
-        print(
+        output.say(
             f"planned with {result.planner} (seed {args.seed}) in {result.planning_time_s:.2f} s: "
-            f"{len(problem.world.obstacles)} obstacles, user {math.hypot(*user[:2]):.0f} m from home"
+            f"{_count(len(problem.world.obstacles), 'obstacle')}, user {math.hypot(*user[:2]):.0f} m from home"
         )
-        lat, lon, _ = enu_to_geodetic(np.asarray(end), origin)[0]
-        print(
-            f"serving point {lat:.7f},{lon:.7f} at {end[2]:.0f} m: P_LoS {report['plos_endpoint']:.3f}, "
-            f"rate {report['rate_mbps_endpoint']:.2f} Mbit/s ({100 * report['rate_fraction_endpoint']:.1f} % of B); "
-            f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s"
+        sp = data["serving_point"]
+        output.say(
+            f"serving point {sp['lat_deg']:.7f},{sp['lon_deg']:.7f} at {end[2]:.1f} m above home: "
+            f"P_LoS {report['plos_endpoint']:.3f}, rate {report['rate_mbps_endpoint']:.2f} Mbit/s "
+            f"({100 * report['rate_fraction_endpoint']:.1f} % of B)"
         )
-    if mission is not None:
-        print(_mission_summary(mission, outcome.plan.trajectory, args.out))
+        output.say(f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s, {report['energy_j']:.0f} J: "
+                   f"{DISTANCE_INCLUDES}")
+    data["mission"] = None
+    if mission is not None and args.out:
+        data["mission"] = _mission_facts(mission, outcome.plan.trajectory, args.out)
+        output.say(_mission_summary(data["mission"]))
+        if scenario is not None:
+            flown = outcome.plan.trajectory
+            output.say(f"the mission flies {problem.metrics(flown.path_enu).distance_m:.0f} m: the path plus the "
+                       f"take-off from the ground to the start")
+    data["report_file"] = args.report
+    _round_for_people(data)
     if args.report:
-        print(f"report written to {args.report}")
+        output.say(f"report written to {'stdout' if is_stdout(args.report) else args.report}")
+    output.emit(data)
     return 0

@@ -28,7 +28,11 @@ def register(sub: argparse._SubParsersAction) -> None:
             "REPORT.json (pso-mission plan --report): top view, 3D view, altitude profile, P_LoS and rate "
             "along the path. FLIGHT.csv (pso-mission fly): rate and P_LoS against time with the requirement, "
             "and the track on the map. SWEEP.csv (pso-mission sweep): energy, distance, time and rate "
-            "against user location. Needs matplotlib: pip install \"pso-mission[plot]\"."
+            "against user location. Needs matplotlib: pip install \"pso-mission[plot]\".\n\n"
+            "examples:\n"
+            "  pso-mission plot plan.json\n"
+            "  pso-mission plot flight.csv --report plan.json --out flight.svg\n"
+            "  pso-mission plot sweep-paper-2.csv --title 'paper scenario II'"
         ),
     )
     p.add_argument("input", metavar="REPORT.json|FLIGHT.csv|SWEEP.csv", help="what to draw")
@@ -37,7 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--requirement",
         metavar="KIND=VALUE",
-        help="flight log only: requirement line, e.g. min_plos=0.83 (default: the log's '# requirement:' header)",
+        help="flight log only: the requirement line, e.g. min_plos=0.83, min_rate_fraction=0.9 or min_rate_mbps=15 "
+             "(default: the log's '# requirement:' header, which 'pso-mission fly' writes, else the --report plan's)",
     )
     p.add_argument("--title", help="sweep only: figure title (default: the scenario name)")
     p.add_argument("--dpi", type=positive_int, default=110, help="PNG resolution, dots per inch (default 110)")

@@ -15,8 +15,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         description=(
             "Plans from the scenario's start to users placed on a grid, with each planner and seed, "
             "across the machine's cores (or a Dask cluster). Writes PREFIX.csv (one row per run; "
-            "infeasible or skipped runs keep their reason) and PREFIX.png (energy, distance, time and "
-            "rate against user location)."
+            "runs without a path, and user locations inside an obstacle (not planned), keep their reason) and PREFIX.png (energy, distance, time and "
+            "rate against user location).\n\n"
+            "examples:\n"
+            "  pso-mission sweep --scenario paper-2\n"
+            "  pso-mission sweep --scenario paper-3 --grid 1000:1900:4,1000:1900:4 --planner paper,swarm --seeds 5 "
+            "--out sweep3 --format svg"
         ),
     )
     p.add_argument("--scenario", required=True, metavar="NAME|FILE", help="built-in name (paper-2) or scenario .json")
@@ -31,20 +35,31 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--jobs", type=int, metavar="N", help="worker processes (default: every core; 1: no pool)")
     p.add_argument("--dask", metavar="ADDRESS", help="run on the Dask scheduler at ADDRESS (tcp://HOST:PORT); needs pso-mission[dask]")
     p.add_argument("--out", metavar="PREFIX", help="write PREFIX.csv and the figure (default: sweep-SCENARIO)")
-    p.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="figure format (default png)")
+    p.add_argument("--format", choices=("png", "svg", "pdf"), default="png", help="figure format: png (bitmap), svg or pdf (vector) (default png)")
     p.add_argument("--no-figure", action="store_true", help="write the CSV only (no matplotlib needed)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
 
 def _summary(rows: list[dict], planners: list[str]) -> str:
-    """Per-planner means over the user locations every planner served (a paired comparison)."""
+    """Per-planner means over the user locations every planner served (a paired comparison).
+
+    Runs that were not planned because the user stands inside an obstacle are counted
+    apart from those with no path.
+    """
+    from ..sweep import STATUS_TEXT
+
     by_point: dict[tuple, dict[str, list[dict]]] = {}
     for row in rows:
         by_point.setdefault((row["user_x_m"], row["user_y_m"]), {}).setdefault(row["planner"], []).append(row)
     common = [p for p, runs in by_point.items() if all(any(r["status"] == "ok" for r in runs.get(n, [])) for n in planners)]
-    lines = [f"{len(common)} of {len(by_point)} user locations served by every planner; means over those:"]
-    lines.append(f"{'planner':12}{'ok runs':>9}{'no path':>9}{'distance (m)':>14}{'energy (J)':>12}{'time (s)':>10}{'rate (Mbit/s)':>15}")
+    inside = {(r["user_x_m"], r["user_y_m"]) for r in rows if r["status"] == "user_inside_obstacle"}
+    head = f"{len(common)} of {len(by_point)} user locations served by every planner"
+    if inside:
+        head += f" ({len(inside)} with the user inside an obstacle, not planned)"
+    lines = [head + "; means over those:"]
+    lines.append(f"{'planner':12}{'ok runs':>9}{'no path':>9}{'user inside obstacle':>22}{'distance (m)':>14}"
+                 f"{'energy (J)':>12}{'time (s)':>10}{'rate (Mbit/s)':>15}")
     for name in planners:
         mine = [r for r in rows if r["planner"] == name]
         ok = [r for r in mine if r["status"] == "ok" and (r["user_x_m"], r["user_y_m"]) in set(common)]
@@ -52,13 +67,16 @@ def _summary(rows: list[dict], planners: list[str]) -> str:
         def mean(key: str) -> str:
             return f"{sum(r[key] for r in ok) / len(ok):.2f}" if ok else "-"
 
-        failed = sum(r["status"] != "ok" for r in mine)
-        n_ok = len(mine) - failed
-        lines.append(f"{name:12}{n_ok:>9}{failed:>9}{mean('distance_m'):>14}{mean('energy_j'):>12}{mean('time_s'):>10}{mean('rate_mbps'):>15}")
+        n_ok = sum(r["status"] == "ok" for r in mine)
+        n_inside = sum(r["status"] == "user_inside_obstacle" for r in mine)
+        no_path = len(mine) - n_ok - n_inside
+        lines.append(f"{name:12}{n_ok:>9}{no_path:>9}{n_inside:>22}{mean('distance_m'):>14}{mean('energy_j'):>12}"
+                     f"{mean('time_s'):>10}{mean('rate_mbps'):>15}")
     reasons: dict[str, int] = {}
     for row in rows:
         if row["status"] != "ok":
-            reasons[f"{row['status']}: {row['message']}"] = reasons.get(f"{row['status']}: {row['message']}", 0) + 1
+            key = f"{STATUS_TEXT.get(row['status'], row['status'])}: {row['message']}"
+            reasons[key] = reasons.get(key, 0) + 1
     for reason, count in sorted(reasons.items(), key=lambda kv: -kv[1])[:5]:
         lines.append(f"  {count} x {reason}")
     return "\n".join(lines)
