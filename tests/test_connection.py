@@ -209,10 +209,26 @@ def test_missing_serial_device_is_one_line_naming_the_fix(capsys, monkeypatch):
     assert "/dev/ttyACM-not-there does not exist" in err and "plug" in err
 
 
-@pytest.mark.parametrize("argv", [
-    ["upload", "m.plan"],
-    ["fly", "m.plan", "--user", "47.3979,8.5457"],
-])
+def _vehicle_commands():
+    """Every command with the shared vehicle-link options (present and future), with a minimal argv."""
+    import argparse
+
+    from pso_mission.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    found = []
+    for name, parser in sorted(sub.choices.items()):
+        options = {o for a in parser._actions for o in a.option_strings}
+        if "--connect-timeout" not in options or name in ("plan", "sim"):
+            continue
+        argv = [name] + ["m.plan" for a in parser._actions if not a.option_strings and a.nargs in (None, 1)]
+        if "--user" in options:
+            argv += ["--user", "47.3979,8.5457"]
+        found.append(argv)
+    return found
+
+
+@pytest.mark.parametrize("argv", _vehicle_commands(), ids=lambda argv: argv[0])
 def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys, monkeypatch):
     monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1, metadata=plan_metadata(
         {"lat_deg": 47.3979, "lon_deg": 8.5457, "alt_m": 488.0})))
