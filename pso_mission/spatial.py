@@ -77,11 +77,14 @@ class GridIndex:
         np.add.at(start, flat + 1, 1)
         return GridIndex(boxes, cell_m, origin, (nx, ny), np.cumsum(start), item[order])
 
-    def query_segments(self, start_xy: np.ndarray, end_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def query_segments(
+        self, start_xy: np.ndarray, end_xy: np.ndarray, unique: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Candidate (segment index, box index) pairs, each pair once, sorted by segment.
 
         start_xy, end_xy: (m, 2). Returns two (k,) int arrays. A superset of the
-        pairs whose segment meets the box; the caller does the exact test.
+        pairs whose segment meets the box; the caller does the exact test. With
+        ``unique=False`` a pair may repeat (cheaper, for callers that only OR the tests).
         """
         a = np.asarray(start_xy, dtype=float).reshape(-1, 2)
         b = np.asarray(end_xy, dtype=float).reshape(-1, 2)
@@ -105,5 +108,7 @@ class GridIndex:
         pair_seg = np.repeat(seg_of, counts)
         offset = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
         pair_box = self.cell_items[np.repeat(self.cell_start[cell_of], counts) + offset]
+        if not unique:
+            return pair_seg, pair_box
         pairs = np.unique(pair_seg * len(self.boxes) + pair_box)
         return pairs // len(self.boxes), pairs % len(self.boxes)

@@ -268,14 +268,40 @@ class World:
     def _pieces(self) -> _Pieces:
         if "pieces" not in self._cache:
             polys, internal, tops, owners = [], [], [], []
-            for i, obstacle in enumerate(self.obstacles):
-                if isinstance(obstacle, Prism):
-                    polygon = np.asarray(obstacle.vertices_m, dtype=float)
+            prisms = [i for i, o in enumerate(self.obstacles) if isinstance(o, Prism)]
+            by_count: dict[int, list[int]] = {}
+            for i in prisms:
+                by_count.setdefault(len(self.obstacles[i].vertices_m), []).append(i)
+            for n_v, ids in by_count.items():
+                # Convex footprints (most buildings) are their own piece: vectorised per vertex count.
+                verts = np.array([self.obstacles[i].vertices_m for i in ids], dtype=float).reshape(len(ids), n_v, 2)
+                area = 0.5 * np.sum(verts[..., 0] * np.roll(verts[..., 1], -1, axis=1)
+                                    - np.roll(verts[..., 0], -1, axis=1) * verts[..., 1], axis=1)
+                verts = np.where((area < 0)[:, None, None], verts[:, ::-1], verts)
+                edges = np.roll(verts, -1, axis=1) - verts
+                nxt = np.roll(edges, -1, axis=1)
+                turn = _cross(edges[..., 0], edges[..., 1], nxt[..., 0], nxt[..., 1])
+                distinct = np.all(np.any(np.abs(edges) > 0, axis=2), axis=1)
+                convex = np.all(turn >= -1e-12, axis=1) & distinct & (n_v >= 3)
+                for k, i in enumerate(ids):
+                    height = self.obstacles[i].height_m + self.clearance.vertical_m
+                    if convex[k]:
+                        polys.append(verts[k])
+                        internal.append(np.zeros(n_v, dtype=bool))
+                        tops.append(height)
+                        owners.append(i)
+                        continue
+                    polygon = np.asarray(self.obstacles[i].vertices_m, dtype=float)
                     for piece in _convex_pieces(polygon):
                         polys.append(piece)
                         internal.append(_internal_edges(piece, polygon))
-                        tops.append(obstacle.height_m + self.clearance.vertical_m)
+                        tops.append(height)
                         owners.append(i)
+            order = np.argsort(owners, kind="stable")  # pieces in obstacle order
+            polys = [polys[k] for k in order]
+            internal = [internal[k] for k in order]
+            tops = [tops[k] for k in order]
+            owners = [owners[k] for k in order]
             n_vertices = max((len(p) for p in polys), default=3)
             padded = np.zeros((len(polys), n_vertices, 2))
             padded_internal = np.zeros((len(polys), n_vertices), dtype=bool)

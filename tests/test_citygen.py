@@ -28,3 +28,25 @@ def test_keep_clear_discs_and_area_respected():
         nearest = np.maximum(np.maximum(box[:, 0] - x, x - box[:, 2]), 0) ** 2 + np.maximum(np.maximum(box[:, 1] - y, y - box[:, 3]), 0) ** 2
         # bounding boxes may reach into the disc only by their corner slack
         assert np.all(np.sqrt(nearest) >= r * 0.29)
+
+
+def test_dense_district_valid_disjoint_clear_and_as_tall_as_asked():
+    import shapely
+    from shapely.geometry import Polygon
+
+    from pso_mission.citygen import dense_district
+
+    keep = [(30.0, 30.0, 40.0), (570.0, 570.0, 40.0)]
+    world = dense_district(np.random.default_rng(3), 100, 600.0, keep_clear_m=keep)
+    again = dense_district(np.random.default_rng(3), 100, 600.0, keep_clear_m=keep)
+    assert world.obstacles == again.obstacles
+    polys = [Polygon(o.vertices_m) for o in world.obstacles]
+    assert all(p.is_valid and p.area > 0 for p in polys)  # what Prism's validation would check
+    tree = shapely.STRtree(polys)
+    left, right = tree.query(polys, predicate="intersects")
+    assert np.all(left == right)  # no two buildings touch
+    assert all(0.0 <= v <= 600.0 for o in world.obstacles for xy in o.vertices_m for v in xy)
+    for x, y, r in keep:
+        assert not any(p.distance(shapely.Point(x, y)) < r for p in polys)
+    heights = np.array([o.height_m for o in world.obstacles])
+    assert np.all((heights >= 15.0) & (heights <= 140.0))

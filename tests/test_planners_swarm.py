@@ -111,3 +111,30 @@ def test_endpoint_stays_in_the_area_when_the_disc_crosses_its_edge():
     assert problem.region.satisfied(path[-1:])[0]
     ref = reference_solution(problem)
     assert result.metrics(problem).distance_m <= ref.upper_m * 1.005
+
+
+def test_dense_district_plan_feasible_by_shapely_and_no_longer_than_a_grid_route():
+    """A dense map takes the local-graph branch; its path is checked independently."""
+    from pso_mission import channel as ch
+    from pso_mission.citygen import dense_district
+    from pso_mission.endpoint import Requirement
+
+    start, user = (20.0, 20.0, 10.0), (880.0, 860.0, 0.0)
+    world = dense_district(np.random.default_rng(5), 400, 900.0, keep_clear_m=[(20, 20, 20), (880, 860, 20)],
+                           clearance=Clearance(5.0, 5.0))
+    problem = PlanProblem(world=world, start_enu=start, user_enu=user, channel=ch.preset("default"),
+                          requirement=Requirement("min_plos", 0.75), altitude_m=60.0, climb_limit_deg=30.0,
+                          serving_margin_m=3.0)
+    result = plan(problem, "swarm", rng=0, options={"max_graph_nodes": 40})
+    assert result.info["graph_exact"] is False
+    path = result.path_enu
+    assert collisions(world, path) == []
+    assert problem.region.satisfied(path[-1:])[0]
+    seg = np.diff(path, axis=0)
+    assert np.all(np.abs(seg[:, 2]) <= np.hypot(seg[:, 0], seg[:, 1]) * math.tan(math.radians(30.0)) + 1e-6)
+    # Never longer than the exactly feasible coarse grid route on the same map.
+    from pso_mission.planners.swarm import _grid_route, _Setup
+
+    grid = _grid_route(_Setup.of(problem))
+    if grid is not None:
+        assert result.metrics(problem).distance_m <= float(np.linalg.norm(np.diff(grid, axis=0), axis=1).sum())

@@ -52,6 +52,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
 from ..energy import batch_energy_j
 from ..errors import InfeasibleError, InputError, PlanningTimeout
 from . import pso, visgraph
@@ -73,6 +76,7 @@ DEFAULTS: dict[str, Any] = {
     "swarm_with_seed": False,
     "n_circle": 32,
     "max_thresholds": 8,
+    "max_graph_nodes": 800,
 }
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
@@ -319,6 +323,7 @@ class _Seeds:
     lower_m: float  # a proven lower bound on the shortest path's length (-inf: none)
     exact: bool  # paths[0] is the shortest path (up to the polygon tolerance)
     info: dict
+    dense: bool = False  # routes from the local graph of a dense map (pulled straight already)
 
 
 def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _Seeds:
@@ -340,13 +345,15 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     info: dict[str, Any] = {}
     if setup.flat:
         allowed = polys.top_m > z_end
-        route = visgraph.shortest_route(blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
-        info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds)
+        route, exact = _route(setup, opt, blockers, radius, allowed)
+        info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
         if route.path_xy is None:
             return _Seeds([], -math.inf, False, info)
         path = np.column_stack([route.path_xy, np.full(len(route.path_xy), start[2])])
         if not _feasible(setup, path):
             return _Seeds([], -math.inf, False, info)
+        if not exact:
+            return _Seeds([path], -math.inf, False, info, dense=True)
         inner = visgraph.obstacle_polygons(problem.world, outer=False, n_circle=n_circle)
         inner_blockers = visgraph.Blockers(inner)
         low = visgraph.shortest_route(
@@ -356,20 +363,37 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
         return _Seeds([path], low.length_m, True, info)
     z_hi = setup.z_range_m[1]
     threshold = z_hi
-    paths, tried = [], 0
+    forced = np.zeros(len(polys), dtype=bool)  # low obstacles the climb limit cannot clear
+    paths, tried, lower, hint = [], 0, -math.inf, None
     # The first route is computed whatever the deadline: an anytime plan needs one.
     while (tried == 0 or time.perf_counter() < deadline) and tried < int(opt["max_thresholds"]):
         tried += 1
-        avoid = polys.top_m > threshold
-        route = visgraph.shortest_route(blockers, start[:2], setup.b_xy, radius, setup.area, allowed=avoid)
+        avoid = (polys.top_m > threshold) | forced
+        route, exact = _route(setup, opt, blockers, radius, avoid, hint)
         if route.path_xy is None:
             break
-        s_prof, z_prof, crossed = visgraph.skyline_profile(blockers, ~avoid, route.path_xy, start[2], z_end)
+        hint = route.active
+        if tried == 1:
+            if exact:
+                lower = _lower_bound_3d(setup, opt, float(np.max(setup.radius_m(setup.alt_grid_m))), route.active)
+            info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
+        s_prof, z_prof, crossed, s_in, s_out = visgraph.skyline_profile(blockers, ~avoid, route.path_xy, start[2], z_end)
         slopes = np.abs(np.diff(z_prof)) / np.maximum(np.diff(s_prof), 1e-12)
-        if not np.any(slopes > setup.tan_climb):
+        if not np.any(slopes > setup.tan_climb * (1 - 1e-9)):
             path = visgraph.lift(route.path_xy, s_prof, z_prof)
             if _feasible(setup, path):
                 paths.append(path)
+                if not exact:
+                    break  # a dense map: one good route, not a search over thresholds
+        elif math.isfinite(setup.tan_climb):
+            # Obstacles above the climb cone from the start or the descent cone into the
+            # end cannot be flown over on this route: go round them and try again.
+            total = float(s_prof[-1])
+            cone = np.minimum(start[2] + s_in * setup.tan_climb, z_end + (total - s_out) * setup.tan_climb)
+            steep = crossed[polys.top_m[crossed] >= cone]
+            if len(steep) and not np.all(forced[steep]):
+                forced[steep] = True
+                continue
         if len(crossed) == 0:
             break
         # Every lower threshold avoids more obstacles, so its horizontal length is at
@@ -381,7 +405,86 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
         threshold = float(np.max(polys.top_m[crossed])) - 1e-9
     info.update(graph_thresholds=tried)
     paths.sort(key=lambda p: float(setup.energy_j(p)))
-    return _Seeds(paths, -math.inf, False, info)
+    return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
+
+
+def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None):
+    """The exact lazy route, or on a dense map (too many obstacles near the route) the
+    local-graph route pulled straight; (route, exact?)."""
+    start = setup.start
+    route = visgraph.shortest_route(
+        blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=hint,
+        max_nodes=int(opt["max_graph_nodes"]),
+    )
+    if route.complete:
+        return route, True
+    # Dense map: the local graph among octagons (corners cut at 22.5 degrees) is enough.
+    coarse = visgraph.obstacle_polygons(setup.problem.world, outer=True, n_circle=8)
+    coarse_blockers = visgraph.Blockers(coarse)  # same polygon order as ``blockers``
+    local = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
+    if local.path_xy is None:
+        return local, False
+    flat = _shortcut_2d(coarse_blockers, allowed, local.path_xy)
+    length = float(np.hypot(*np.diff(flat, axis=0).T).sum())
+    return visgraph.Route(length, flat, local.n_active, local.n_rounds, None, complete=False), False
+
+
+def _shortcut_2d(blockers, allowed: np.ndarray, path_xy: np.ndarray, reach: int = 8, rounds: int = 3) -> np.ndarray:
+    """The shortest chain of free legs between vertices of a 2D route, ``(k, 2) -> (k', 2)``.
+
+    Every pair (i, j) with j - i <= ``reach`` is tested at once (exact), then the
+    shortest path over those legs (a DAG) is taken; repeated ``rounds`` times, so legs
+    can skip up to reach**rounds vertices.
+    """
+    path = np.asarray(path_xy, dtype=float)
+    for _ in range(rounds):
+        n = len(path)
+        if n < 3:
+            break
+        i, d = np.meshgrid(np.arange(n), np.arange(1, reach + 1), indexing="ij")
+        i, j = i.ravel(), (i + d).ravel()
+        keep = j < n
+        i, j = i[keep], j[keep]
+        free = (j == i + 1) | ~blockers.blocked(path[i], path[j], allowed)
+        i, j = i[free], j[free]
+        w = np.maximum(np.hypot(*(path[j] - path[i]).T), 1e-12)
+        graph = csr_matrix((w, (i, j)), shape=(n, n))
+        _, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
+        chain = [n - 1]
+        while chain[-1] != 0:
+            chain.append(int(pred[chain[-1]]))
+        shorter = path[chain[::-1]]
+        if len(shorter) == n:
+            break
+        path = shorter
+    return path
+
+
+def _lower_bound_3d(setup: _Setup, opt: Mapping[str, Any], radius: float, hint: np.ndarray | None) -> float:
+    """A proven lower bound on any path's length inside the waypoint altitude range.
+
+    No path flies above ``z_hi``, so its ground track avoids every obstacle taller than
+    that: at least the 2D shortest route among their inscribed polygons, L. It climbs
+    and descends at least V = (z_hi - z_start) + (z_hi - z_end) only if it reaches
+    z_hi, so we use V = |z_end - z_start|, and with a climb limit its ground track is at
+    least V / tan(limit): LB = hypot(max(L, V / tan), V).
+    """
+    problem = setup.problem
+    inner = visgraph.obstacle_polygons(problem.world, outer=False, n_circle=int(opt["n_circle"]))
+    z_hi = setup.z_range_m[1]
+    allowed = inner.top_m > z_hi
+    # The inner polygons are in the same order as the outer ones: the hint carries over.
+    route = visgraph.shortest_route(
+        visgraph.Blockers(inner), setup.start[:2], setup.b_xy, radius, setup.area,
+        allowed=allowed, initial_active=hint if hint is not None and len(hint) == len(inner) else None,
+        max_nodes=int(opt["max_graph_nodes"]),
+    )
+    if not route.complete:
+        return -math.inf
+    vertical = float(np.min(np.abs(np.asarray(setup.end_alt_m) - setup.start[2]))) if not (
+        setup.end_alt_m[0] <= setup.start[2] <= setup.end_alt_m[1]) else 0.0
+    horizontal = max(route.length_m, vertical / setup.tan_climb if math.isfinite(setup.tan_climb) else 0.0)
+    return math.hypot(horizontal, vertical)
 
 
 # -- a coarse grid route, one more candidate for the refinement -----------------------
@@ -669,6 +772,13 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     if length_only and seeds.paths and len(seeds.paths[0]) == 2 and setup.end_alt_m[0] == setup.end_alt_m[1]:
         # A straight leg from the start to the nearest free point of the disc: nothing to refine.
         return PlanResult(seeds.paths[0], "swarm", True, "straight leg into the serving region", info=info)
+    if seeds.dense and seeds.paths and not run_swarm:
+        # A dense map: the local-graph route is pulled straight and checked; the
+        # pattern search would cost seconds per kilometre for a fraction of a metre.
+        best = seeds.paths[0]
+        return PlanResult(best, "swarm", True,
+                          f"local visibility graph of a dense map ({info.get('graph_obstacles')} obstacles near the route), "
+                          "pulled straight", info=info)
     # Anytime: from here on the best checked path so far is always at hand.
     shortened = [_end_early(setup, _shortcut(setup, path)) for path in candidates]
     energies = np.array([float(setup.energy_j(p)) for p in shortened])
@@ -698,6 +808,10 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     stopped = time.perf_counter() > deadline
     info.update(routes_feasible=len(candidates), routes_refined=len(keep), stopped_by_time_limit=stopped)
     how = f"{len(candidates)} routes ({len(seeds.paths)} from the visibility graph), {nit} swarm iterations"
+    if math.isfinite(seeds.lower_m) and seeds.lower_m > 0:
+        gap = (_length_m(best) - seeds.lower_m) / seeds.lower_m
+        info.update(lower_bound_m=seeds.lower_m, gap=gap)
+        how += f"; {100 * gap:.3f} % above the lower bound {seeds.lower_m:.1f} m"
     if stopped:
         return PlanResult(best, "swarm", False, f"time limit reached: the best checked plan so far ({how})",
                           nit=nit, nfev=nfev, info=info)

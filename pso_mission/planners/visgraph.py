@@ -37,7 +37,7 @@ from ..world import World
 __all__ = ["Polygons", "Blockers", "obstacle_polygons", "Route", "shortest_route", "skyline_profile", "lift"]
 
 _OUTSET_M = 1e-6  # circumscribed shapes grow by this: tangent legs stay clear of rounding
-_CHUNK = 200_000  # segment x polygon pairs tested at once (bounds the memory)
+_CHUNK = 50_000  # segment x polygon pairs tested at once (bounds the memory)
 
 
 @dataclass(frozen=True)
@@ -187,7 +187,7 @@ class Blockers:
         seg_out, poly_out = [], []
         step = max(1, _CHUNK // 8)
         for s in range(0, len(a), step):
-            si, pi = self.index.query_segments(a[s : s + step], b[s : s + step])
+            si, pi = self.index.query_segments(a[s : s + step], b[s : s + step], unique=False)
             si = si + s
             if active is not None:
                 keep = active[pi]
@@ -213,7 +213,7 @@ class Blockers:
         out = np.zeros(len(points), dtype=bool)
         if self.index is None or len(points) == 0:
             return out
-        si, pi = self.index.query_segments(points, points)
+        si, pi = self.index.query_segments(points, points, unique=False)
         if active is not None:
             keep = active[pi]
             si, pi = si[keep], pi[keep]
@@ -240,6 +240,7 @@ class Route:
     n_active: int  # obstacles (polygons) the lazy graph ended with
     n_rounds: int  # lazy rounds
     active: np.ndarray | None = None  # (n,) bool: those polygons
+    complete: bool = True  # False: the search gave up (size or round cap), no verdict
 
 
 def _tangent(u, u_prev, u_next, v):
@@ -276,13 +277,16 @@ def shortest_route(
     allowed: np.ndarray | None = None,
     initial_active: np.ndarray | None = None,
     max_rounds: int = 200,
+    max_nodes: int | None = None,
 ) -> Route:
     """Shortest route from ``start_xy`` into the disc (``b_xy``, ``radius_m``) avoiding polygons.
 
     blockers: the polygons with their index; ``allowed`` (n,) bool selects the ones to
     avoid (default all). Lazy: the visibility graph grows only by the polygons that
     some intermediate shortest path enters, starting from ``initial_active``.
-    ``area``: (xmin, xmax, ymin, ymax) or None.
+    ``area``: (xmin, xmax, ymin, ymax) or None. With ``max_nodes``, gives up (a route
+    with ``complete=False`` and no path) once the graph would hold more corners: it
+    costs their square.
     """
     polys = blockers.polys
     start = np.asarray(start_xy, dtype=float)
@@ -394,7 +398,9 @@ def shortest_route(
         if len(hit) == 0:
             return Route(float(goal_cost[goal]), path, int(active.sum()), rounds, active)
         active[hit] = True
-    return Route(math.inf, None, int(active.sum()), rounds, active)
+        if max_nodes is not None and int(polys.count[active].sum()) > max_nodes:
+            return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
+    return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
 
 
 # -- 3D: a 2D route among the obstacles it cannot fly over, a taut climb over the rest --
@@ -407,7 +413,8 @@ def skyline_profile(
 
     over: (n,) bool, the polygons that may be flown over (their ``top_m``). Returns
     (s (j,), z (j,)) breakpoints along the route's arc length (the upper convex hull of
-    the crossings' corners and the two ends), and the crossed polygons' indices.
+    the crossings' corners and the two ends), and the crossings: polygon index (c,),
+    arc length where the route enters (c,) and leaves (c,) it.
     """
     seg = np.diff(route_xy, axis=0)
     seg_len = np.hypot(seg[:, 0], seg[:, 1])
@@ -416,12 +423,14 @@ def skyline_profile(
     polys = blockers.polys
     si, pi = blockers.hits(route_xy[:-1], route_xy[1:], over)
     corners = [np.array([[0.0, z_start], [total, z_end]])]
+    s0 = s1 = np.zeros(0)
     if len(si):
         t0, t1 = _intervals(route_xy[si], route_xy[si + 1], polys.vertices[pi], polys.count[pi])
         t0, t1 = np.clip(t0, 0, 1), np.clip(t1, 0, 1)
         top = polys.top_m[pi] + 1e-6
-        corners.append(np.column_stack([s_at[si] + t0 * seg_len[si], top]))
-        corners.append(np.column_stack([s_at[si] + t1 * seg_len[si], top]))
+        s0, s1 = s_at[si] + t0 * seg_len[si], s_at[si] + t1 * seg_len[si]
+        corners.append(np.column_stack([s0, top]))
+        corners.append(np.column_stack([s1, top]))
     pts = np.unique(np.concatenate(corners), axis=0)  # sorted by s, then z
     hull: list[np.ndarray] = []
     for p in pts:
@@ -429,7 +438,7 @@ def skyline_profile(
             hull.pop()
         hull.append(p)
     h = np.array(hull)
-    return h[:, 0], h[:, 1], np.unique(pi)
+    return h[:, 0], h[:, 1], pi, s0, s1
 
 
 def lift(route_xy: np.ndarray, s_prof: np.ndarray, z_prof: np.ndarray) -> np.ndarray:
@@ -441,3 +450,134 @@ def lift(route_xy: np.ndarray, s_prof: np.ndarray, z_prof: np.ndarray) -> np.nda
     y = np.interp(s_all, s_route, route_xy[:, 1])
     z = np.interp(s_all, s_prof, z_prof)
     return np.column_stack([x, y, z])
+
+
+def local_route(
+    blockers: "Blockers",
+    start_xy: np.ndarray,
+    b_xy: np.ndarray,
+    radius_m: float,
+    area: tuple[float, float, float, float] | None,
+    *,
+    allowed: np.ndarray | None = None,
+    edge_m: float = 150.0,
+    corridor_m: float = 300.0,
+) -> Route:
+    """A short route on the *local* visibility graph: edges no longer than ``edge_m``.
+
+    For dense maps, where the lazy full graph grows with the square of the obstacles
+    near the route. Nodes are the corners of the ``allowed`` polygons within
+    ``corridor_m`` of the straight line from the start to B (corridor culling); the
+    start and the disc targets join nodes within ``edge_m`` too. Every edge is tested
+    exactly, so the route is feasible; it is near-optimal, not exact (a long free leg
+    becomes a chain of shorter ones; the caller pulls it straight). The corridor and
+    the edge length double until a route is found.
+    """
+    from scipy.spatial import cKDTree
+
+    polys = blockers.polys
+    start = np.asarray(start_xy, dtype=float)
+    centre = np.asarray(b_xy, dtype=float)
+    radius = float(radius_m) * (1 - 1e-9)
+    allowed = np.ones(len(polys), bool) if allowed is None else np.asarray(allowed, bool)
+    if radius < 0 or (len(polys) and blockers.inside(start[None], allowed)[0]):
+        return Route(math.inf, None, 0, 0)
+    axis = centre - start
+    axis_len = max(float(np.hypot(*axis)), 1e-9)
+    unit = axis / axis_len
+
+    def off_axis(p):
+        """Distance of points (m, 2) from the segment start -> B."""
+        t = np.clip((p - start) @ unit, 0.0, axis_len)
+        return np.hypot(*(p - start - t[:, None] * unit).T)
+
+    rounds = 0
+    poly_centre = polys.vertices.mean(axis=1)
+    poly_size = np.hypot(polys.bbox[:, 2] - polys.bbox[:, 0], polys.bbox[:, 3] - polys.bbox[:, 1])
+    while rounds < 6:
+        rounds += 1
+        near = allowed & (off_axis(poly_centre) <= corridor_m + poly_size)
+        sub_ids = np.nonzero(near)[0]
+        sub = polys.subset(sub_ids)
+        k = sub.vertices.shape[1]
+        real = np.arange(k)[None, :] < sub.count[:, None]
+        owner_poly, idx_in_poly = np.nonzero(real)
+        vert = sub.vertices[owner_poly, idx_in_poly]
+        cnt = sub.count[owner_poly]
+        prev = sub.vertices[owner_poly, (idx_in_poly - 1) % cnt]
+        nxt = sub.vertices[owner_poly, (idx_in_poly + 1) % cnt]
+        ok = off_axis(vert) <= corridor_m
+        if area is not None:
+            ok &= (vert[:, 0] >= area[0]) & (vert[:, 0] <= area[1]) & (vert[:, 1] >= area[2]) & (vert[:, 1] <= area[3])
+        if np.any(ok):
+            ok[ok] &= ~blockers.inside(vert[ok], allowed)
+        vert, prev, nxt = vert[ok], prev[ok], nxt[ok]
+        nodes = np.vstack([start[None], vert])
+        n = len(nodes)
+        tree = cKDTree(nodes)
+        pairs = tree.query_pairs(edge_m, output_type="ndarray")
+        ii, jj = pairs[:, 0], pairs[:, 1]
+        good = np.ones(len(ii), dtype=bool)
+        vi = ii > 0
+        good[vi] &= _tangent(nodes[ii[vi]], prev[ii[vi] - 1], nxt[ii[vi] - 1], nodes[jj[vi]])
+        vj = jj > 0
+        good[vj] &= _tangent(nodes[jj[vj]], prev[jj[vj] - 1], nxt[jj[vj] - 1], nodes[ii[vj]])
+        ii, jj = ii[good], jj[good]
+        vis = ~blockers.blocked(nodes[ii], nodes[jj], allowed)
+        ii, jj = ii[vis], jj[vis]
+        length = np.hypot(*(nodes[jj] - nodes[ii]).T)
+        # Targets: radial projections of the nodes within edge_m of the disc, circle crossings.
+        offset = nodes - centre
+        dist = np.hypot(*offset.T)
+        inside_disc = dist <= radius
+        close = ~inside_disc & (dist <= radius + edge_m)
+        src = [np.nonzero(close)[0]]
+        dst = [(centre + offset * (radius / np.maximum(dist, 1e-12))[:, None])[close]]
+        near_disc = np.hypot(*(sub.vertices.mean(axis=1) - centre).T) < radius + np.hypot(
+            sub.bbox[:, 2] - sub.bbox[:, 0], sub.bbox[:, 3] - sub.bbox[:, 1])
+        crossings = []
+        if np.any(near_disc):
+            ring_a = sub.vertices[near_disc]
+            ring_b = np.roll(ring_a, -1, axis=1)
+            ring_b[np.arange(len(ring_a)), sub.count[near_disc] - 1] = ring_a[:, 0]
+            crossings.append(_circle_hits(ring_a.reshape(-1, 2), ring_b.reshape(-1, 2), centre, radius))
+        if area is not None:
+            x0, x1, y0, y1 = area
+            box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+            crossings.append(_circle_hits(box[:-1], box[1:], centre, radius))
+        cross = np.concatenate(crossings) if crossings else np.zeros((0, 2))
+        if len(cross):
+            cross = centre + (cross - centre) * (1 - 1e-9)
+            near_nodes = np.nonzero(dist <= radius + edge_m)[0]
+            src.append(np.repeat(near_nodes, len(cross)))
+            dst.append(np.tile(cross, (len(near_nodes), 1)))
+        src, dst = np.concatenate(src), np.concatenate(dst)
+        keep = np.hypot(*(dst - nodes[src]).T) <= 2 * edge_m + 2 * radius
+        if area is not None:
+            keep &= (dst[:, 0] >= area[0]) & (dst[:, 0] <= area[1]) & (dst[:, 1] >= area[2]) & (dst[:, 1] <= area[3])
+        src, dst = src[keep], dst[keep]
+        if len(dst):
+            free = ~blockers.inside(dst, allowed)
+            vsrc = src > 0
+            tan_ok = np.ones(len(src), dtype=bool)
+            tan_ok[vsrc] = _tangent(nodes[src[vsrc]], prev[src[vsrc] - 1], nxt[src[vsrc] - 1], dst[vsrc])
+            src, dst = src[free & tan_ok], dst[free & tan_ok]
+            vis = ~blockers.blocked(nodes[src], dst, allowed)
+            src, dst = src[vis], dst[vis]
+        total = n + len(dst)
+        rows = np.concatenate([ii, jj, src])
+        cols = np.concatenate([jj, ii, n + np.arange(len(dst))])
+        w = np.concatenate([length, length, np.hypot(*(dst - nodes[src]).T)])
+        graph = csr_matrix((np.maximum(w, 1e-12), (rows, cols)), shape=(total, total))
+        dist_s, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
+        goal_cost = np.concatenate([np.where(inside_disc, dist_s[:n], np.inf), dist_s[n:]])
+        goal = int(np.argmin(goal_cost))
+        if np.isfinite(goal_cost[goal]):
+            points = np.vstack([nodes, dst])
+            chain = [goal]
+            while chain[-1] != 0:
+                chain.append(int(pred[chain[-1]]))
+            return Route(float(goal_cost[goal]), points[chain[::-1]], len(sub_ids), rounds)
+        corridor_m *= 2
+        edge_m *= 1.5
+    return Route(math.inf, None, 0, rounds)
