@@ -796,8 +796,8 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     coarse.sort(key=lambda p: float(setup.energy_j(p)))
     if coarse and float(setup.energy_j(coarse[0])) < float(setup.energy_j(best)):
         best = coarse[0]
-    if time.perf_counter() < deadline and (run_swarm or not length_only):
-        # A graph seed is taut already: only turning or climbing energy calls for the fine pull.
+    if time.perf_counter() < deadline and run_swarm:
+        # A graph seed is taut already: the coarse pull above weighs turning and climbing energy.
         fine, used = _refine(setup, best, opt, deadline, int(opt["refine_rounds"]))
         nfev += used
         if _feasible(setup, fine) and float(setup.energy_j(fine)) <= float(setup.energy_j(best)):
