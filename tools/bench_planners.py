@@ -270,7 +270,7 @@ def markdown(summary, per_case, table5, notes):
         lines.append(f"| {s['method']} | {s['suite']} | {s['runs']} | {s['feasible']} | {s['median_gap_pct']:.3f} | "
                      f"{s['worst_gap_pct']:.3f} | {s['median_time_s']:.3f} | {s['median_nfev']:.0f} |")
     lines += ["", "Swarm (default options) per paper case:", "",
-              "| case | reference m | lower bound m | median m | median gap % | worst gap % | feasible |", "|---|---|---|---|---|---|---|"]
+              "| case | reference m | lower bound m | median m | median gap % | worst gap % | feasible | median ms | reference ms |", "|---|---|---|---|---|---|---|---|---|"]
     lines += per_case
     lines += ["", "Paper Table 5 at equal endpoint P_LoS (tau = 0.83, clearance 0):", "",
               "| scenario | paper distance m | lower bound m | swarm median m | verdict |", "|---|---|---|---|---|"]
@@ -289,11 +289,17 @@ def main(argv=None) -> int:
     parser.add_argument("--mealpy-seeds", type=int, default=None, help="seeds per paper case for mealpy (default 3, quick 1)")
     parser.add_argument("--skip-mealpy", action="store_true")
     parser.add_argument("--out", default="bench-results", help="directory for CSV and Markdown")
+    parser.add_argument("--methods", default=None,
+                        help="comma list among swarm,budgets,ompl,paper,pyswarms,mealpy (default all)")
+    parser.add_argument("--suites", default="paper,random", help="comma list among paper,random")
     args = parser.parse_args(argv)
     n_seeds = args.seeds or (3 if args.quick else 20)
     n_maps = args.maps or (10 if args.quick else 50)
     budgets = [float(b) for b in (args.budgets or ("0.5" if args.quick else "0.25,0.5,1")).split(",")]
     mealpy_seeds = args.mealpy_seeds or (1 if args.quick else 3)
+    wanted = set((args.methods or "swarm,budgets,ompl,paper,pyswarms,mealpy").split(","))
+    if "mealpy" not in wanted:
+        args.skip_mealpy = True
     notes = []
     ompl_problem = _ompl_available()
     if ompl_problem:
@@ -306,7 +312,9 @@ def main(argv=None) -> int:
             notes.append(f"mealpy skipped: could not make its environment ({exc})")
     rows = []
     per_case, table5 = [], []
-    cases = [("paper",) + c for c in paper_cases(n_seeds)] + [("random",) + c for c in random_cases(n_maps)]
+    suites = args.suites.split(",")
+    cases = ([("paper",) + c for c in paper_cases(n_seeds)] if "paper" in suites else []) + (
+        [("random",) + c for c in random_cases(n_maps)] if "random" in suites else [])
     for suite, case, scenario, seeds in cases:
         problem = scenario.problem
         t0 = time.perf_counter()
@@ -331,13 +339,16 @@ def main(argv=None) -> int:
         for seed in seeds:
             add("swarm", seed, run_ours(problem, "swarm", seed, {}))
             for b in budgets:
-                add(f"swarm@{b:g}s", seed, run_ours(problem, "swarm", seed, {"time_budget_s": b}))
-                if not ompl_problem:
+                if "budgets" in wanted:
+                    add(f"swarm@{b:g}s", seed, run_ours(problem, "swarm", seed, {"time_budget_s": b}))
+                if not ompl_problem and "ompl" in wanted:
                     add(f"bitstar@{b:g}s", seed, run_ompl(problem, "bitstar", seed, b))
                     add(f"rrtstar@{b:g}s", seed, run_ompl(problem, "rrtstar", seed, b))
-            for name in ("paper", "direct"):
-                add(name, seed, run_ours(problem, name, seed, {}))
-            add("pyswarms", seed, run_pyswarms(problem, seed))
+            if "paper" in wanted:
+                for name in ("paper", "direct"):
+                    add(name, seed, run_ours(problem, name, seed, {}))
+            if "pyswarms" in wanted:
+                add("pyswarms", seed, run_pyswarms(problem, seed))
         if python:
             try:
                 for r in run_mealpy(python, scenario, seeds[:mealpy_seeds]):
@@ -348,11 +359,14 @@ def main(argv=None) -> int:
         dist = np.array([r["distance_m"] for r in ours])
         gaps = np.array([r["gap_pct"] for r in ours])
         feas = sum(r["feasible"] for r in ours)
+        med_t = float(np.median([r["time_s"] for r in ours]))
         print(f"{case}: ref {ref_m:.2f} (lb {ref.lower_m:.2f}, {ref_time:.2f} s) swarm median {np.nanmedian(dist):.2f} "
-              f"gap {np.nanmedian(gaps):.3f}% worst {np.nanmax(gaps):.3f}% feasible {feas}/{len(ours)}", flush=True)
+              f"gap {np.nanmedian(gaps):.3f}% worst {np.nanmax(gaps):.3f}% feasible {feas}/{len(ours)} "
+              f"median {med_t * 1e3:.1f} ms", flush=True)
         if suite == "paper":
             per_case.append(f"| {case} | {ref_m:.2f} | {ref.lower_m:.2f} | {np.nanmedian(dist):.2f} | "
-                            f"{np.nanmedian(gaps):.3f} | {np.nanmax(gaps):.3f} | {feas}/{len(ours)} |")
+                            f"{np.nanmedian(gaps):.3f} | {np.nanmax(gaps):.3f} | {feas}/{len(ours)} | {med_t * 1e3:.1f} | "
+                            f"{ref_time * 1e3:.1f} |")
             table = scenario.extra.get("paper_table5", {})
             if case.endswith("/c0"):
                 for label, values in table.items():

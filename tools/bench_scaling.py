@@ -94,6 +94,29 @@ if method == "ours":
     r = plan(p, rng=0)
     path = r.path_enu
     out.update(success=r.success, gap_to_lower=r.info.get("gap"), exact=r.info.get("graph_exact", True))
+elif method == "lower":
+    # A proven lower bound: the exact lazy visibility graph among inscribed polygons.
+    from pso_mission.planners import visgraph
+    inner = visgraph.obstacle_polygons(world, outer=False, n_circle=8)
+    radius = problem.region.radius_at(alt)
+    r = visgraph.shortest_route(visgraph.Blockers(inner), np.array(start[:2]), np.array(user[:2]), radius,
+                                (0.0, side, 0.0, side), allowed=inner.top_m > alt)
+    out.update(lower_m=r.length_m, graph_obstacles=r.n_active)
+    path = None
+elif method == "long":
+    # A long run: the local graph in a corridor four times as wide, legs twice as long.
+    from pso_mission.planners import visgraph
+    from pso_mission.planners.swarm import _shortcut_2d
+    polys = visgraph.obstacle_polygons(world, outer=True, n_circle=8)
+    blk = visgraph.Blockers(polys)
+    allowed = polys.top_m > alt
+    radius = problem.region.radius_at(alt)
+    r = visgraph.local_route(blk, np.array(start[:2]), np.array(user[:2]), radius, (0.0, side, 0.0, side),
+                             allowed=allowed, edge_m=300.0, corridor_m=1200.0)
+    path = None
+    if r.path_xy is not None:
+        xy = _shortcut_2d(blk, allowed, r.path_xy)
+        path = np.column_stack([xy, np.full(len(xy), alt)])
 elif method == "grid8":
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
@@ -221,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid-m", type=float, default=4.0)
     parser.add_argument("--grid-max", type=int, default=10_000, help="largest count for the grid search")
     parser.add_argument("--skip-ompl", action="store_true")
+    parser.add_argument("--methods", default="ours,limits,grid8,ompl",
+                        help="comma list among ours,limits,grid8,ompl,long,lower (lower: exact lazy graph, slow)")
     args = parser.parse_args(argv)
     counts = [int(c) for c in (args.counts or ("100,1000,10000" if args.quick else "100,300,1000,3000,10000,30000,100000")).split(",")]
     budgets = [float(b) for b in (args.budgets or ("1,4" if args.quick else "1,4,16")).split(",")]
@@ -230,13 +255,22 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for kind in args.kinds.split(","):
         for n in counts:
-            case = [run_case(kind, n, "ours", None, args.grid_m, 600)]
-            case += [run_case(kind, n, "ours", t, args.grid_m, 600) for t in limits]
-            if n <= args.grid_max:
+            methods = args.methods.split(",")
+            case = [run_case(kind, n, "ours", None, args.grid_m, 600)] if "ours" in methods else []
+            if "limits" in methods:
+                case += [run_case(kind, n, "ours", t, args.grid_m, 600) for t in limits]
+            if "long" in methods:
+                case.append(run_case(kind, n, "long", None, args.grid_m, 1800))
+            if "grid8" in methods and n <= args.grid_max:
                 case.append(run_case(kind, n, "grid8", None, args.grid_m, 900))
-            for peer in peers:
-                for b in budgets:
-                    case.append(run_case(kind, n, peer, b, args.grid_m, b * 10 + 120))
+            if "ompl" in methods:
+                for peer in peers:
+                    for b in budgets:
+                        case.append(run_case(kind, n, peer, b, args.grid_m, b * 10 + 120))
+            lower = run_case(kind, n, "lower", None, args.grid_m, 3600) if "lower" in methods else {}
+            if "lower_m" in lower:
+                print(f"{kind:6} {lower['n']:>7} lower bound    {lower['time_s']:8.2f} s  {lower['lower_m']:10.1f} m "
+                      f"(exact lazy graph, {lower['graph_obstacles']} obstacles)", flush=True)
             lengths = [r["length_m"] for r in case if r.get("feasible")]
             best = min(lengths) if lengths else math.nan
             for r in case:
@@ -247,8 +281,10 @@ def main(argv: list[str] | None = None) -> int:
                 if "error" in r:
                     print(f"{kind:6} {n:>7} {label:14} error: {r['error']}", flush=True)
                     continue
-                lower = r.get("gap_to_lower")
-                lower_note = "" if lower is None else f"  (lower bound gap {100 * lower:.3f} %)"
+                gap_lb = r.get("gap_to_lower")
+                if "lower_m" in lower and r.get("feasible"):
+                    gap_lb = (r["length_m"] - lower["lower_m"]) / lower["lower_m"]
+                lower_note = "" if gap_lb is None else f"  (lower bound gap {100 * gap_lb:.3f} %)"
                 print(f"{kind:6} {r['n']:>7} {label:14} {r['time_s']:8.2f} s  "
                       f"{(r['length_m'] or math.nan):10.1f} m  gap {r['gap_pct']:7.3f} %  peak +{r['peak_mib']:.0f} MiB"
                       f"{lower_note}", flush=True)

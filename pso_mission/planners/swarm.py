@@ -345,7 +345,7 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     info: dict[str, Any] = {}
     if setup.flat:
         allowed = polys.top_m > z_end
-        route, exact = _route(setup, opt, blockers, radius, allowed)
+        route, exact = _route(setup, opt, blockers, radius, allowed)  # the one route: whatever the deadline
         info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
         if route.path_xy is None:
             return _Seeds([], -math.inf, False, info)
@@ -369,7 +369,7 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     while (tried == 0 or time.perf_counter() < deadline) and tried < int(opt["max_thresholds"]):
         tried += 1
         avoid = (polys.top_m > threshold) | forced
-        route, exact = _route(setup, opt, blockers, radius, avoid, hint)
+        route, exact = _route(setup, opt, blockers, radius, avoid, hint, deadline=deadline if paths else math.inf)
         if route.path_xy is None:
             break
         hint = route.active
@@ -408,13 +408,14 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
 
 
-def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None):
+def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
+           deadline: float = math.inf):
     """The exact lazy route, or on a dense map (too many obstacles near the route) the
     local-graph route pulled straight; (route, exact?)."""
     start = setup.start
     route = visgraph.shortest_route(
         blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=hint,
-        max_nodes=int(opt["max_graph_nodes"]),
+        max_nodes=int(opt["max_graph_nodes"]), deadline=deadline,
     )
     if route.complete:
         return route, True
@@ -425,8 +426,18 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
     if local.path_xy is None:
         return local, False
     flat = _shortcut_2d(coarse_blockers, allowed, local.path_xy)
-    length = float(np.hypot(*np.diff(flat, axis=0).T).sum())
-    return visgraph.Route(length, flat, local.n_active, local.n_rounds, None, complete=False), False
+    # Second pass: a narrow corridor around that route, with legs twice as long.
+    again = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed,
+                                 edge_m=300.0, corridor_m=80.0, axis_xy=flat)
+    if again.path_xy is not None:
+        better = _shortcut_2d(coarse_blockers, allowed, again.path_xy)
+        if _length_2d(better) < _length_2d(flat):
+            flat = better
+    return visgraph.Route(_length_2d(flat), flat, local.n_active, local.n_rounds, None, complete=False), False
+
+
+def _length_2d(path_xy: np.ndarray) -> float:
+    return float(np.hypot(*np.diff(path_xy, axis=0).T).sum())
 
 
 def _shortcut_2d(blockers, allowed: np.ndarray, path_xy: np.ndarray, reach: int = 8, rounds: int = 3) -> np.ndarray:

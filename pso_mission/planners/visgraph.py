@@ -25,6 +25,7 @@ All geometry is vectorised numpy; the graph search is ``scipy.sparse.csgraph.dij
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -278,6 +279,7 @@ def shortest_route(
     initial_active: np.ndarray | None = None,
     max_rounds: int = 200,
     max_nodes: int | None = None,
+    deadline: float = math.inf,
 ) -> Route:
     """Shortest route from ``start_xy`` into the disc (``b_xy``, ``radius_m``) avoiding polygons.
 
@@ -286,7 +288,7 @@ def shortest_route(
     some intermediate shortest path enters, starting from ``initial_active``.
     ``area``: (xmin, xmax, ymin, ymax) or None. With ``max_nodes``, gives up (a route
     with ``complete=False`` and no path) once the graph would hold more corners: it
-    costs their square.
+    costs their square; also once ``deadline`` (``time.perf_counter()``) has passed.
     """
     polys = blockers.polys
     start = np.asarray(start_xy, dtype=float)
@@ -398,7 +400,7 @@ def shortest_route(
         if len(hit) == 0:
             return Route(float(goal_cost[goal]), path, int(active.sum()), rounds, active)
         active[hit] = True
-        if max_nodes is not None and int(polys.count[active].sum()) > max_nodes:
+        if (max_nodes is not None and int(polys.count[active].sum()) > max_nodes) or time.perf_counter() > deadline:
             return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
     return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
 
@@ -462,12 +464,14 @@ def local_route(
     allowed: np.ndarray | None = None,
     edge_m: float = 150.0,
     corridor_m: float = 300.0,
+    axis_xy: np.ndarray | None = None,
 ) -> Route:
     """A short route on the *local* visibility graph: edges no longer than ``edge_m``.
 
     For dense maps, where the lazy full graph grows with the square of the obstacles
     near the route. Nodes are the corners of the ``allowed`` polygons within
-    ``corridor_m`` of the straight line from the start to B (corridor culling); the
+    ``corridor_m`` of ``axis_xy`` (a polyline ``(k, 2)``, default the straight line from
+    the start to B: corridor culling); the
     start and the disc targets join nodes within ``edge_m`` too. Every edge is tested
     exactly, so the route is feasible; it is near-optimal, not exact (a long free leg
     becomes a chain of shorter ones; the caller pulls it straight). The corridor and
@@ -482,14 +486,19 @@ def local_route(
     allowed = np.ones(len(polys), bool) if allowed is None else np.asarray(allowed, bool)
     if radius < 0 or (len(polys) and blockers.inside(start[None], allowed)[0]):
         return Route(math.inf, None, 0, 0)
-    axis = centre - start
-    axis_len = max(float(np.hypot(*axis)), 1e-9)
-    unit = axis / axis_len
+    line = np.vstack([start, centre]) if axis_xy is None else np.asarray(axis_xy, dtype=float)
+    seg_a, seg_d = line[:-1], np.diff(line, axis=0)
+    seg_len2 = np.maximum(np.einsum("ij,ij->i", seg_d, seg_d), 1e-18)
 
     def off_axis(p):
-        """Distance of points (m, 2) from the segment start -> B."""
-        t = np.clip((p - start) @ unit, 0.0, axis_len)
-        return np.hypot(*(p - start - t[:, None] * unit).T)
+        """Distance of points (m, 2) from the polyline ``line``, in chunks of points."""
+        out = np.empty(len(p))
+        step = max(1, 2_000_000 // max(len(seg_a), 1))
+        for lo in range(0, len(p), step):
+            q = p[lo : lo + step, None, :] - seg_a[None]
+            t = np.clip(np.einsum("mkj,kj->mk", q, seg_d) / seg_len2, 0.0, 1.0)
+            out[lo : lo + step] = np.hypot(*(q - t[..., None] * seg_d).transpose(2, 0, 1)).min(axis=1)
+        return out
 
     rounds = 0
     poly_centre = polys.vertices.mean(axis=1)
