@@ -157,5 +157,19 @@ def test_fly_log_to_stdout(capsys, monkeypatch, tmp_path):
         code, out, err = run(capsys, "fly", "m.plan", "--connect", url, "--user", "47.3990,8.5456", "--log", "-",
                              "--time-scale", "8")
     assert code == 0, err
-    header, *rows = out.strip().splitlines()
+    header, *rows = [line for line in out.strip().splitlines() if not line.startswith("#")]
     assert header.startswith("time_s,") and len(rows) > 5 and "result:" in err and "result:" not in out
+
+
+def test_several_users_json_and_mission_to_stdout(capsys, tmp_path):
+    users = ["--user", USER_ARG, "--user", user_arg(-150, 120), "--serve", "sequential", "--hold-s", "10"]
+    code, out, err = run(capsys, "plan", "--home", HOME_ARG, *users, "--json", "--report", tmp_path / "r.json")
+    assert code == 0, err
+    data = json.loads(out)
+    assert data["command"] == "plan" and data["mode"] == "sequential" and len(data["users"]) == 2
+    assert data == {**json.loads((tmp_path / "r.json").read_text()), "command": "plan", "mode": "sequential",
+                    "report_file": str(tmp_path / "r.json")}
+    code, out, err = run(capsys, "plan", "--home", HOME_ARG, *users, "--out", "-")
+    assert code == 0, err
+    (tmp_path / "m.plan").write_text(out)
+    assert sum(i.command is MavCmd.NAV_LOITER_TIME for i in read_mission(tmp_path / "m.plan").items) == 2

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..atomic import atomic_write_text, check_writable
+from ..atomic import atomic_write_text, check_writable, is_stdout
 from ..errors import InfeasibleError, InputError
 from ..files import write_mission
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
@@ -26,7 +26,7 @@ from ..multi.fleet import OBJECTIVES, SEPARATIONS
 from ..multi.report import fleet_report, hover_report, tour_report
 from ..multi.serve import route_path
 from ..multi.users import parse_user_args
-from .common import positive_float
+from .common import Output, positive_float
 
 __all__ = ["add_arguments", "wanted", "run"]
 
@@ -153,7 +153,7 @@ def _mission_options(args: argparse.Namespace) -> MissionOptions | None:
         if given:
             raise InputError(f"{given[0]} shapes the mission file: add --out FILE.plan or --out FILE.waypoints")
         return None
-    if Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
+    if not is_stdout(args.out) and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
         raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner)")
     # The hold of each user is set per item; a positive placeholder lets --then follow the holds.
     return MissionOptions(autopilot=_autopilot(args), hold_s=args.hold_s or 1.0, then=args.then, spline=args.spline,
@@ -172,45 +172,48 @@ def run(args: argparse.Namespace) -> int:
     mode = "fleet" if args.uavs is not None else (args.serve or "together")
     if args.serve == "together" and args.uavs is not None:
         raise InputError("--uavs serves the users in turn: drop --serve together")
+    output = Output(json_mode=args.json, stdout_files=[("--report", args.report), ("--out", args.out)])
+    if is_stdout(args.out) and (args.uavs or 1) > 1:
+        raise InputError("--out - writes one mission: with --uavs N give a file name (one mission per UAV)")
     for path in (args.report, args.out):
         if path:
             check_writable(path)
     problem, single, origin = _serve_problem(args)
     rng = np.random.default_rng(args.seed)
     users_meta = [u.to_dict() for u in problem.users]
-    print(f"{len(problem.users)} users, requirement {problem.requirement.describe()} unless a user has its own, "
+    output.say(f"{len(problem.users)} users, requirement {problem.requirement.describe()} unless a user has its own, "
           f"altitude {problem.altitude_m:g} m, clearance {problem.world.clearance.horizontal_m:g} m, "
           f"speed {problem.speed_m_s:g} m/s, seed {args.seed}")
     if mode == "together":
         choice = common_hover_point(problem)
-        print(choice.reason)
+        output.say(choice.reason)
         if choice.point_enu is None:
             raise InfeasibleError(choice.reason)
         path, _ = route_path(replace(problem, altitude_m=choice.alt_m), choice.point_enu[None], rng=rng)
         report = hover_report(problem, choice, path, origin)
-        print(f"hover point {_geo(choice.point_enu, origin)} at {choice.alt_m:.1f} m: flight "
+        output.say(f"hover point {_geo(choice.point_enu, origin)} at {choice.alt_m:.1f} m: flight "
               f"{report['distance_m']:.0f} m, {report['time_s']:.0f} s, {report['energy_j']:.0f} J")
-        print(_service_table([_as_service(s) for s in report["services"]], origin))
+        output.say(_service_table([_as_service(s) for s in report["services"]], origin))
         if args.out:
             if args.then and not args.hold_s:
                 raise InputError(f"--then {args.then} never runs after an unlimited hold: give --hold-s SECONDS too")
             mission = _mission(args, single, origin, path, None, mission_options, args.hold_s, users_meta,
                                serve="together")
             write_mission(args.out, mission)
-            print(f"mission: {len(mission.items)} items, written to {args.out}")
+            output.say(f"mission: {len(mission.items)} items, written to {args.out}")
     elif mode == "sequential":
         _need_holds(problem)
         tour = plan_tour(problem, rng=rng)
         report = tour_report(problem, tour, origin)
-        print(f"tour of {len(problem.users)} users ({tour.tour.method}): order "
+        output.say(f"tour of {len(problem.users)} users ({tour.tour.method}): order "
               f"{' -> '.join(problem.users[i].name for i in tour.order)}{' -> home' if problem.then == 'rtl' else ''}; "
               f"{tour.metrics.distance_m:.0f} m, {tour.metrics.energy_j:.0f} J, {tour.total_time_s:.0f} s with the holds")
-        print(_service_table(tour.services, origin))
+        output.say(_service_table(tour.services, origin))
         if args.out:
             mission = _mission(args, single, origin, tour.path_enu, tour.holds_by_path_index, mission_options,
                                float(max(s.hold_s for s in tour.services)), users_meta, serve="sequential")
             write_mission(args.out, mission)
-            print(f"mission: {len(mission.items)} items, {len(tour.services)} holds, written to {args.out}")
+            output.say(f"mission: {len(mission.items)} items, {len(tour.services)} holds, written to {args.out}")
     else:
         _need_holds(problem)
         homes = None
@@ -226,16 +229,16 @@ def run(args: argparse.Namespace) -> int:
         fleet = plan_fleet(problem, args.uavs, rng=rng, objective=args.fleet_objective, separation=args.fleet_separation,
                            separation_m=args.separation or DEFAULT_SEPARATION_M, homes_enu=homes)
         report = fleet_report(problem, fleet, origin)
-        print(f"fleet of {args.uavs} ({fleet.separation} separation, {fleet.separation_m:g} m; objective {fleet.objective}): "
+        output.say(f"fleet of {args.uavs} ({fleet.separation} separation, {fleet.separation_m:g} m; objective {fleet.objective}): "
               f"every user served after {fleet.makespan_s:.0f} s (lower bound {fleet.lower_bound_s:.0f} s), "
               f"{fleet.energy_j:.0f} J in total, closest approach {fleet.min_separation_m:.1f} m")
         for u, plan in enumerate(fleet.plans):
             if plan is None:
-                print(f"UAV {u + 1}: idle")
+                output.say(f"UAV {u + 1}: idle")
                 continue
-            print(f"UAV {u + 1}: altitude {fleet.altitudes_m[u]:g} m, launch +{fleet.launch_delay_s[u]:.0f} s, "
+            output.say(f"UAV {u + 1}: altitude {fleet.altitudes_m[u]:g} m, launch +{fleet.launch_delay_s[u]:.0f} s, "
                   f"{' -> '.join(problem.users[i].name for i in plan.order)}, {plan.metrics.distance_m:.0f} m")
-            print(_service_table(plan.services, origin))
+            output.say(_service_table(plan.services, origin))
         if args.out:
             for u, plan in enumerate(fleet.plans):
                 if plan is None:
@@ -246,12 +249,13 @@ def run(args: argparse.Namespace) -> int:
                                    float(max(s.hold_s for s in plan.services)), users_meta, serve="fleet", uav=u + 1,
                                    launch_delay_s=float(fleet.launch_delay_s[u]))
                 write_mission(target, mission)
-                print(f"UAV {u + 1} mission: {len(mission.items)} items, written to {target}")
+                output.say(f"UAV {u + 1} mission: {len(mission.items)} items, written to {target}")
     if args.report:
         import json
 
         atomic_write_text(args.report, json.dumps(report, indent=1) + "\n")
-        print(f"report written to {args.report}")
+        output.say(f"report written to {'stdout' if is_stdout(args.report) else args.report}")
+    output.emit({"command": "plan", "mode": mode, "report_file": args.report, **report})
     return 0
 
 
