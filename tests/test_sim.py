@@ -87,7 +87,7 @@ def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot
     codes = []
     thread = threading.Thread(
         target=lambda: codes.append(
-            main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "6",
+            main(["sim", "--connect", f"udpout://127.0.0.1:{port}", "--autopilot", autopilot, "--duration", "4",
                   "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}"])
         ),
         daemon=True,
@@ -95,7 +95,7 @@ def test_sim_command_heartbeats_as_the_chosen_autopilot(autopilot, mav_autopilot
     thread.start()
     try:
         seen = {}
-        deadline = time.monotonic() + 6.0
+        deadline = time.monotonic() + 4.0
         while time.monotonic() < deadline and not {"HEARTBEAT", "GLOBAL_POSITION_INT"} <= set(seen):
             msg = listener.recv_match(type=["HEARTBEAT", "GLOBAL_POSITION_INT"], blocking=True, timeout=0.5)
             if msg is not None and msg.get_srcComponent() == 1:

@@ -10,7 +10,6 @@ Gazebo). Each test starts the simulator, flies to the serving point with
 
 from __future__ import annotations
 
-import csv
 import math
 import os
 import signal
@@ -22,6 +21,7 @@ from vehicle_support import free_udp_port, line_mission, plan_metadata
 
 import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
+from pso_mission.flightlog import read_csv
 from pso_mission.mission import FenceZone, GeoPoint, Mission
 
 ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
@@ -68,18 +68,16 @@ def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> No
     ])
     out = capsys.readouterr()
     assert code == 0, out.err
-    with open(log, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) > 20
+    flight = read_csv(log)
+    assert len(flight) > 20
     hold = mission.items[-1]
-    last = rows[-1]
-    assert haversine_m(float(last["lat_deg"]), float(last["lon_deg"]), hold.lat_deg, hold.lon_deg) < 3.5
-    assert abs(float(last["alt_rel_m"]) - hold.z) < 3.0
-    assert max(float(r["alt_rel_m"]) for r in rows) < hold.z + 5.0
+    assert haversine_m(float(flight["lat_deg"][-1]), float(flight["lon_deg"][-1]), hold.lat_deg, hold.lon_deg) < 3.5
+    assert abs(float(flight["alt_rel_m"][-1]) - hold.z) < 3.0
+    assert float(flight["alt_rel_m"].max()) < hold.z + 5.0
 
 
-def _ardupilot(tmp_path, home: GeoPoint):
-    """Start ArduCopter SITL at ``home`` sending to a fresh loopback port; (process, ground URL)."""
+def _ardupilot(tmp_path, home: GeoPoint, port: int | None = None):
+    """Start ArduCopter SITL at ``home`` sending to ``port`` (default a fresh one); (process, ground URL)."""
     binary = Path(ARDUPILOT_BIN).resolve()
     defaults = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
     if not defaults:
@@ -87,7 +85,7 @@ def _ardupilot(tmp_path, home: GeoPoint):
         defaults = str(candidate) if candidate.exists() else None
     if not defaults:
         pytest.skip("no copter.parm found: set PSO_MISSION_ARDUPILOT_DEFAULTS")
-    port = free_udp_port()
+    port = port or free_udp_port()
     cmd = [
         str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
         "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
@@ -126,10 +124,9 @@ def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
         assert code == 0, out.out + out.err
     finally:
         stop(proc)
-    with open(log, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) > 20
-    assert rows[-1]["requirement_met"] in ("1", "True", "true")
+    flight = read_csv(log)
+    assert len(flight) > 20
+    assert bool(flight["requirement_met"][-1])
 
 
 def _px4(tmp_path):
@@ -182,7 +179,109 @@ def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     finally:
         stop(proc)
         console.close()
-    with open(log, newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    assert len(rows) > 20
-    assert rows[-1]["requirement_met"] in ("1", "True", "true")
+    flight = read_csv(log)
+    assert len(flight) > 20
+    assert bool(flight["requirement_met"][-1])
+
+
+# -- issue #12 on real autopilots: verified means verified ---------------------------
+def _sitl_behind(kind, tmp_path, vehicle_port):
+    """Start ``kind`` SITL sending to ``vehicle_port`` (a relay's); the process and a closer."""
+    if kind == "ardupilot":
+        proc, _url = _ardupilot(tmp_path, GeoPoint(47.397742, 8.545594, 488.0), port=vehicle_port)
+        return proc, lambda: stop(proc)
+    proc, console = _px4(tmp_path)
+
+    def close():
+        stop(proc)
+        console.close()
+
+    return proc, close
+
+
+def _wait_ready(url, mission):
+    """Upload ``mission`` until the vehicle takes it (ArduPilot answers NO_SPACE while booting)."""
+    import time
+
+    from pso_mission.errors import VehicleError
+    from pso_mission.vehicle import LinkOptions, upload_mission
+
+    deadline = time.monotonic() + 120
+    while True:
+        try:
+            return upload_mission(url, mission, options=LinkOptions(connect_timeout_s=60.0, retries=10))
+        except VehicleError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(2)
+
+
+SITL_KINDS = [
+    pytest.param("ardupilot", marks=pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN")),
+    pytest.param("px4", marks=pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR")),
+]
+
+
+@pytest.mark.parametrize("kind", SITL_KINDS)
+def test_sitl_lossy_uploads_verify_or_fail_cleanly(kind, tmp_path):
+    """A few uploads at 20 % loss each way; a clean download after each is the judge."""
+    from pso_mission.mission import Autopilot
+    from pso_mission.sim.relay import LossyRelay
+    from pso_mission.sim.trials import sitl_upload_trial
+    from pso_mission.vehicle import LinkOptions
+
+    ground_port = free_udp_port()
+    with LossyRelay(ground_port, 0.0, 0, vehicle_port=14540 if kind == "px4" else 0) as relay:
+        _proc, close = _sitl_behind(kind, tmp_path, relay.vehicle_port)
+        try:
+            url = f"udpin://127.0.0.1:{ground_port}"
+            decoy = line_mission(3, spacing_deg=1e-4, alt_m=12.0)
+            _wait_ready(url, decoy)
+            clean = LinkOptions(connect_timeout_s=60.0, retries=10)
+            trials = [
+                sitl_upload_trial(line_mission(20), decoy, autopilot=Autopilot(kind), relay=relay, drop_fraction=0.2,
+                                  seed=seed, ground_url=url, options=LinkOptions(connect_timeout_s=60.0),
+                                  clean_options=clean)
+                for seed in (1, 2, 3)
+            ]
+        finally:
+            close()
+    assert not any(t.false_success for t in trials), trials
+    assert sum(t.verified for t in trials) >= 2, [t.error for t in trials]
+
+
+@pytest.mark.parametrize("kind", SITL_KINDS)
+def test_sitl_read_back_while_the_vehicle_still_receives_is_retried(kind, tmp_path):
+    """ArduPilot answers DENIED, PX4 ignores it: either way a retry, counted, not an error."""
+    from pso_mission.mission import Autopilot
+    from pso_mission.sim.relay import UP, ScriptedRelay
+    from pso_mission.sim.trials import echoes_exactly
+    from pso_mission.vehicle import LinkOptions, adapt_items, upload_mission
+
+    state = {"stall": False, "counts": 0}
+
+    def script(direction, msg):
+        kind_ = msg.get_type() if msg is not None else None
+        if state["stall"] and direction == UP and kind_ == "MISSION_COUNT":
+            state["counts"] += 1
+        if state["stall"] and state["counts"] == 1 and direction == UP and kind_ == "MISSION_ITEM_INT" and msg.seq >= 3:
+            return 0  # the first upload stalls at item 3
+        return 1
+
+    ground_port = free_udp_port()
+    with ScriptedRelay(ground_port, script, vehicle_port=14540 if kind == "px4" else 0) as relay:
+        _proc, close = _sitl_behind(kind, tmp_path, relay.vehicle_port)
+        try:
+            url = f"udpin://127.0.0.1:{ground_port}"
+            _wait_ready(url, line_mission(3, spacing_deg=1e-4, alt_m=12.0))
+            state["stall"] = True
+            mission = line_mission(8)
+            # Told the vehicle gives a stalled upload up at once, the link reads back while it still receives.
+            # MAVSDK's own 0.5 s message time-out: the ground gives the stalled upload up after
+            # about 2.5 s, well before the vehicle does (PX4 5 s, ArduPilot 8 s).
+            report = upload_mission(url, mission, options=LinkOptions(connect_timeout_s=60.0, retries=6,
+                                                                      vehicle_timeout_s=0.0, message_timeout_s=0.5))
+        finally:
+            close()
+    assert report.download_retries >= 1
+    assert echoes_exactly(adapt_items(mission, Autopilot(kind)), report.read_back, Autopilot(kind))

@@ -130,3 +130,29 @@ def test_sim_system_id_lets_two_simulators_share_a_link():
         stored = first.stored_mission(), second.stored_mission()
     # The link talks to the first autopilot it heard; the other keeps nothing.
     assert sorted(len(s) for s in stored) == [0, len(report.items)]
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
+def test_verify_unchanged_passes_until_someone_else_changes_the_mission(autopilot):
+    mission = line_mission(4)
+    other = line_mission(2, alt_m=30.0)
+
+    async def run(url):
+        async with await VehicleLink.connect(url, FAST) as link:
+            report = await link.upload(mission)
+            again = await link.verify_unchanged(report)  # nothing changed: passes, twice
+            await link.verify_unchanged(report)
+            return report, again
+
+    with sim_running(autopilot=autopilot) as (url, sim):
+        report, again = asyncio.run(run(url))
+        assert len(again) == len(report.items)
+
+        async def changed():
+            async with await VehicleLink.connect(url, FAST) as link:
+                first = await link.upload(mission)
+                await link.upload(other)  # "another ground station" replaces it
+                with pytest.raises(VehicleError, match="changed since it was uploaded"):
+                    await link.verify_unchanged(first)
+
+        asyncio.run(changed())

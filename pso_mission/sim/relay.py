@@ -1,6 +1,7 @@
 """Loopback UDP relays between a vehicle and a ground station, for loss tests and benchmarks.
 
-The vehicle sends to ``vehicle_port``; the relay forwards to the ground station at
+The vehicle sends to ``vehicle_port`` (a free port, or the one given: PX4 SITL sends to
+14540); the relay forwards to the ground station at
 ``ground_port`` from its own socket and carries the replies back to the vehicle.
 :class:`LossyRelay` drops a seeded fraction of datagrams each way; :class:`ScriptedRelay`
 lets a function decide, per MAVLink message, to forward, drop or duplicate it.
@@ -23,9 +24,9 @@ UP, DOWN = "up", "down"
 
 
 class _Relay:
-    def __init__(self, ground_port: int) -> None:
+    def __init__(self, ground_port: int, vehicle_port: int = 0) -> None:
         self._from_vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._from_vehicle.bind(("127.0.0.1", 0))
+        self._from_vehicle.bind(("127.0.0.1", vehicle_port))
         self.vehicle_port = self._from_vehicle.getsockname()[1]
         self._to_ground = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._to_ground.bind(("127.0.0.1", 0))
@@ -80,12 +81,14 @@ class _Relay:
 class LossyRelay(_Relay):
     """Drops ``drop_fraction`` of the datagrams each way, from ``random.Random(seed)``."""
 
-    def __init__(self, ground_port: int, drop_fraction: float, seed: int) -> None:
-        super().__init__(ground_port)
+    def __init__(self, ground_port: int, drop_fraction: float, seed: int, vehicle_port: int = 0) -> None:
+        super().__init__(ground_port, vehicle_port)
         self.drop_fraction = drop_fraction
         self._rng = random.Random(seed)
 
     def _copies(self, direction: str, data: bytes) -> int:
+        if self.drop_fraction <= 0:
+            return 1
         return 0 if self._rng.random() < self.drop_fraction else 1
 
 
@@ -96,8 +99,8 @@ class ScriptedRelay(_Relay):
     (MAVSDK sends one message per datagram).
     """
 
-    def __init__(self, ground_port: int, decide: Callable[[str, object], int]) -> None:
-        super().__init__(ground_port)
+    def __init__(self, ground_port: int, decide: Callable[[str, object], int], vehicle_port: int = 0) -> None:
+        super().__init__(ground_port, vehicle_port)
         self._decide = decide
         self._parsers = {UP: mavlink2.MAVLink(None), DOWN: mavlink2.MAVLink(None)}
         for parser in self._parsers.values():

@@ -21,7 +21,10 @@ from .config import DEFAULT_HOME, SimConfig
 from .relay import LossyRelay
 from .thread import SimThread
 
-__all__ = ["HOME", "UploadTrial", "line_mission", "holds_exactly", "sim_upload_trial", "summarize_trials"]
+__all__ = [
+    "HOME", "UploadTrial", "line_mission", "holds_exactly", "echoes_exactly", "sim_upload_trial", "sitl_upload_trial",
+    "summarize_trials",
+]
 
 #: The built-in vehicle's default home (PX4 SITL's).
 HOME = DEFAULT_HOME
@@ -74,9 +77,12 @@ def holds_exactly(expected: Sequence[MissionItem], stored: Sequence[MissionItem]
 
 def run_trial(
     upload: Callable[[], object], expected: Sequence[MissionItem], truth: Callable[[], Sequence[MissionItem]],
-    autopilot: Autopilot, relay: LossyRelay,
+    autopilot: Autopilot, relay: LossyRelay, judge: Callable[..., bool] = holds_exactly,
 ) -> UploadTrial:
-    """Run ``upload()`` (returns an UploadReport or raises VehicleError), then judge it by ``truth()``."""
+    """Run ``upload()`` (returns an UploadReport or raises VehicleError), then judge it by ``truth()``.
+
+    ``judge(expected, truth, autopilot)`` says whether the vehicle holds what was meant.
+    """
     start = time.monotonic()
     try:
         report = upload()
@@ -88,7 +94,7 @@ def run_trial(
     verified = report is not None
     return UploadTrial(
         verified=verified,
-        false_success=verified and not holds_exactly(expected, stored, autopilot),
+        false_success=verified and not judge(expected, stored, autopilot),
         duration_s=duration_s,
         error=error,
         attempts=getattr(report, "attempts", 0),
@@ -112,6 +118,50 @@ def sim_upload_trial(
                 lambda: upload_mission(f"udpin://127.0.0.1:{ground_port}", mission, options=options),
                 adapt_items(mission, autopilot), sim.stored_mission, autopilot, relay,
             )
+
+
+def echoes_exactly(expected: Sequence[MissionItem], downloaded: Sequence[MissionItem], autopilot: Autopilot) -> bool:
+    """For a real vehicle, whose store we cannot read: a clean download matches the upload."""
+    return not model_for(autopilot).compare(list(expected), list(downloaded))
+
+
+def sitl_upload_trial(
+    mission: Mission, decoy: Mission, *, autopilot: Autopilot, relay: LossyRelay, drop_fraction: float, seed: int,
+    ground_url: str, options, clean_options,
+) -> UploadTrial:
+    """One upload of ``mission`` to a running vehicle behind ``relay``, losing ``drop_fraction`` each way.
+
+    The vehicle first gets ``decoy`` over a clean link (so that a partial or failed upload
+    cannot look like success); afterwards the link is made clean again, the vehicle's
+    receive time-out is waited out, and a clean download is the judge.
+    """
+    import random
+
+    from pso_mission.vehicle import VehicleLink, adapt_items, upload_mission
+
+    relay.drop_fraction = 0.0
+    upload_mission(ground_url, decoy, options=clean_options)
+    relay.drop_fraction = drop_fraction
+    relay._rng = random.Random(seed)
+    for key in relay.counts:
+        relay.counts[key] = 0
+
+    def truth() -> Sequence[MissionItem]:
+        import asyncio
+
+        relay.drop_fraction = 0.0
+        time.sleep(model_for(autopilot).receive_timeout_s + 1.0)
+
+        async def read():
+            async with await VehicleLink.connect(ground_url, clean_options) as link:
+                return await link.download_mission()
+
+        return asyncio.run(read())
+
+    return run_trial(
+        lambda: upload_mission(ground_url, mission, options=options), adapt_items(mission, autopilot), truth,
+        autopilot, relay, judge=echoes_exactly,
+    )
 
 
 def summarize_trials(trials: Sequence[UploadTrial]) -> dict[str, float]:

@@ -162,6 +162,7 @@ class VehicleLink:
         self._watchers: list[asyncio.Future] = []
         self._udp: GroundUdp | None = None
         self.system_id = 0
+        self._timeout_set = MAVSDK_MESSAGE_TIMEOUT_S
 
     @classmethod
     async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
@@ -208,10 +209,6 @@ class VehicleLink:
                 MavsdkAutopilot.PX4: Autopilot.PX4,
                 MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
             }.get(kind, Autopilot.GENERIC)
-            if options.message_timeout_s is None:
-                retry_s = model_for(autopilot).request_retry_s
-                if 2.0 * retry_s > MAVSDK_MESSAGE_TIMEOUT_S:
-                    set_message_timeout(mavsdk, 2.0 * retry_s)
             link = cls(mavsdk, system, autopilot, url, options)
             link._udp, link.system_id = udp, sysid
             link._start_watchers()
@@ -282,10 +279,27 @@ class VehicleLink:
                 raise VehicleError(f"{what} rejected by the vehicle ({name})") from exc
             return False, f"vehicle answered {name}"
 
+    def _message_timeout(self, *, uploading: bool) -> None:
+        """MAVSDK's per-message time-out for the next transfer (unless the options fix one).
+
+        While uploading, MAVSDK waits for the vehicle's next item request and gives up
+        after five silent time-outs; ArduPilot re-requests a lost item only once a second,
+        so with MAVSDK's 0.5 s most uploads over a lossy link would fail. Uploads get twice
+        the vehicle's re-request period; downloads (where MAVSDK itself re-requests) keep 0.5 s.
+        """
+        if self.options.message_timeout_s is not None:
+            return
+        retry_s = model_for(self.autopilot).request_retry_s
+        want = max(MAVSDK_MESSAGE_TIMEOUT_S, 2.0 * retry_s) if uploading else MAVSDK_MESSAGE_TIMEOUT_S
+        if want != self._timeout_set:
+            set_message_timeout(self._mavsdk, want)
+            self._timeout_set = want
+
     async def _download(self, what: str, download, counts: TransferCounts) -> tuple[tuple[MissionItem, ...] | None, str]:
         """Read the vehicle's list back, retrying refusals (DENIED, BUSY) and losses; (items or None, last reason)."""
         opts = self.options
         last = "no attempt"
+        self._message_timeout(uploading=False)
         for attempt in range(1, opts.retries + 1):
             counts.read_backs += 1
             got, value = await self._attempt(
@@ -325,6 +339,7 @@ class VehicleLink:
         last = "no attempt"
         for attempt in range(1, opts.retries + 1):
             counts.uploads += 1
+            self._message_timeout(uploading=True)
             acked, value = await self._attempt(f"{what} upload", lambda: upload(raw), self._mission.cancel_mission_upload)
             if not acked:
                 last = value
