@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 from vehicle_support import free_udp_port, line_mission, sim_running
 
 import pso_mission.cli.plan as cli_plan
-import pso_mission.cli.vehicle as cli_vehicle
+from pso_mission.files import write_mission
 from pso_mission.cli import main
 from pso_mission.files import read_mission
 from pso_mission.geodesy import enu_to_geodetic
@@ -24,6 +25,12 @@ from pso_mission.report import read_report
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 HOME_ARG = "47.397742,8.545594,488"
+
+
+def _write_mission(monkeypatch, tmp_path, mission) -> None:
+    """``mission`` as ./m.plan in a fresh working folder (the commands read a real file)."""
+    write_mission(tmp_path / "m.plan", mission)
+    monkeypatch.chdir(tmp_path)
 
 
 def user_arg(x, y):
@@ -137,7 +144,7 @@ def test_plan_user_alone_plans_from_the_vehicle_on_the_default_connection(capsys
     assert read_mission(tmp_path / "m.plan").home.alt_m == round(read_mission(tmp_path / "m.plan").home.alt_m, 2)
 
 
-def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monkeypatch):
+def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monkeypatch, tmp_path):
     url = f"udpin://127.0.0.1:{free_udp_port()}"
     monkeypatch.setattr(cli_plan, "DEFAULT_CONNECT_URL", url)
     start = time.monotonic()
@@ -152,7 +159,7 @@ def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monk
 
 
 def test_fly_log_to_stdout(capsys, monkeypatch, tmp_path):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(2))
+    _write_mission(monkeypatch, tmp_path, line_mission(2))
     with sim_running(speedup=8.0) as (url, _sim):
         code, out, err = run(capsys, "fly", "m.plan", "--connect", url, "--user", "47.3990,8.5456", "--log", "-",
                              "--time-scale", "8")
@@ -173,3 +180,21 @@ def test_several_users_json_and_mission_to_stdout(capsys, tmp_path):
     assert code == 0, err
     (tmp_path / "m.plan").write_text(out)
     assert sum(i.command is MavCmd.NAV_LOITER_TIME for i in read_mission(tmp_path / "m.plan").items) == 2
+
+
+def test_the_summary_counts_obstacles_kept_and_ignored(capsys, tmp_path):
+    data = json.loads(Path("missions/city/city.geojson").read_text())
+    far = json.loads(json.dumps(data["features"][0]))
+    far["properties"]["name"] = "far away"
+    far["geometry"]["coordinates"] = [[[lon + 0.2, lat] for lon, lat in ring] for ring in far["geometry"]["coordinates"]]
+    data["features"].append(far)  # 15 km east
+    path = tmp_path / "city-and-one-far.geojson"
+    path.write_text(json.dumps(data))
+    code, out, err = run(capsys, "plan", "--home", HOME_ARG, "--user", USER_ARG, "--obstacles", path,
+                         "--report", tmp_path / "r.json")
+    assert code == 0, err
+    assert "obstacles: 41 obstacles within the planning area, 1 outside it ignored (city-and-one-far.geojson)" in out
+    problem = read_report(tmp_path / "r.json").plan.problem
+    assert len(problem.world.obstacles) == 41 and problem.world.area_m is not None
+    (x0, x1), (y0, y1) = problem.world.area_m
+    assert x0 <= 0 <= x1 and y0 <= 0 <= y1 and x1 >= problem.user_enu[0] + 1000 and y1 >= problem.user_enu[1] + 1000

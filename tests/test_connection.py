@@ -19,7 +19,7 @@ import tty
 import pytest
 from vehicle_support import free_udp_port, line_mission, plan_metadata, sim_running, SimThread
 
-import pso_mission.cli.vehicle as cli_vehicle
+from pso_mission.files import write_mission
 from pso_mission.cli import main
 from pso_mission.connection import ACCEPTED_FORMS, DEFAULT_BAUD, parse_connection
 from pso_mission.errors import InputError
@@ -48,6 +48,12 @@ TABLE = [
     ("serial:///dev/ttyUSB0", f"serial:///dev/ttyUSB0:{DEFAULT_BAUD}"),
     ("COM3,57600", "serial://COM3:57600"),
 ]
+
+
+def _write_mission(monkeypatch, tmp_path, mission) -> None:
+    """``mission`` as ./m.plan in a fresh working folder (the commands read a real file)."""
+    write_mission(tmp_path / "m.plan", mission)
+    monkeypatch.chdir(tmp_path)
 
 
 @pytest.mark.parametrize("typed,url", TABLE)
@@ -80,8 +86,8 @@ def test_anything_else_is_one_line_listing_the_accepted_forms(typed, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1 and "udp:HOST:PORT" in err
 
 
-def _upload(capsys, monkeypatch, form, *extra):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(2))
+def _upload(capsys, monkeypatch, tmp_path, form, *extra):
+    _write_mission(monkeypatch, tmp_path, line_mission(2))
     code = main(["upload", "m.plan", "--connect", form, "--timeout", "10", "--json", *extra])
     out, err = capsys.readouterr()
     assert code == 0, err
@@ -90,11 +96,11 @@ def _upload(capsys, monkeypatch, form, *extra):
 
 @pytest.mark.parametrize("template", ["udpin://127.0.0.1:{p}", "udp://:{p}", "udp:127.0.0.1:{p}", "udpin:127.0.0.1:{p}",
                                       "127.0.0.1:{p}", "udpin://0.0.0.0:{p}"])
-def test_listening_forms_reach_the_built_in_vehicle(template, capsys, monkeypatch):
+def test_listening_forms_reach_the_built_in_vehicle(template, capsys, monkeypatch, tmp_path):
     with sim_running() as (url, _sim):
         port = int(url.rsplit(":", 1)[1])
         form = template.format(p=port)
-        data, err = _upload(capsys, monkeypatch, form)
+        data, err = _upload(capsys, monkeypatch, tmp_path, form)
     assert data["connect"] == parse_connection(form).url and data["connect_given"] == form
     assert data["verified"] is True and data["mission_items"] == len(line_mission(2).items)
     if form != data["connect"]:
@@ -102,10 +108,10 @@ def test_listening_forms_reach_the_built_in_vehicle(template, capsys, monkeypatc
 
 
 @pytest.mark.parametrize("template", ["udpout://127.0.0.1:{p}", "udpout:127.0.0.1:{p}"])
-def test_sending_forms_reach_a_listening_built_in_vehicle(template, capsys, monkeypatch):
+def test_sending_forms_reach_a_listening_built_in_vehicle(template, capsys, monkeypatch, tmp_path):
     port = free_udp_port()
     with SimThread(SimConfig(connect_url=f"udpin://127.0.0.1:{port}")):
-        data, _ = _upload(capsys, monkeypatch, template.format(p=port))
+        data, _ = _upload(capsys, monkeypatch, tmp_path, template.format(p=port))
     assert data["connect"] == f"udpout://127.0.0.1:{port}" and data["verified"]
 
 
@@ -169,7 +175,7 @@ class _Bridge:
 
 
 @pytest.mark.parametrize("template", ["tcp:127.0.0.1:{p}", "tcp://127.0.0.1:{p}", "tcpout://127.0.0.1:{p}"])
-def test_tcp_forms_reach_the_built_in_vehicle(template, capsys, monkeypatch):
+def test_tcp_forms_reach_the_built_in_vehicle(template, capsys, monkeypatch, tmp_path):
     listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     listener.bind(("127.0.0.1", 0))
     listener.listen(1)
@@ -178,14 +184,14 @@ def test_tcp_forms_reach_the_built_in_vehicle(template, capsys, monkeypatch):
     bridge.listener = listener
     try:
         with bridge, SimThread(SimConfig(connect_url=f"udpout://127.0.0.1:{bridge.udp_port}")):
-            data, _ = _upload(capsys, monkeypatch, template.format(p=tcp_port))
+            data, _ = _upload(capsys, monkeypatch, tmp_path, template.format(p=tcp_port))
     finally:
         listener.close()
     assert data["connect"] == f"tcpout://127.0.0.1:{tcp_port}" and data["verified"]
 
 
 @pytest.mark.parametrize("form", ["{dev}", "{dev},115200", "serial://{dev}:57600"])
-def test_serial_forms_reach_the_built_in_vehicle(form, capsys, monkeypatch):
+def test_serial_forms_reach_the_built_in_vehicle(form, capsys, monkeypatch, tmp_path):
     master, slave = pty.openpty()
     tty.setraw(slave)
     device = os.ttyname(slave)
@@ -194,15 +200,15 @@ def test_serial_forms_reach_the_built_in_vehicle(form, capsys, monkeypatch):
     typed = form.format(dev=device)
     try:
         with bridge, SimThread(SimConfig(connect_url=f"udpout://127.0.0.1:{bridge.udp_port}")):
-            data, _ = _upload(capsys, monkeypatch, typed)
+            data, _ = _upload(capsys, monkeypatch, tmp_path, typed)
     finally:
         os.close(slave)
         os.close(master)
     assert data["connect"] == parse_connection(typed).url and data["connect"].startswith(f"serial://{device}:")
 
 
-def test_missing_serial_device_is_one_line_naming_the_fix(capsys, monkeypatch):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1))
+def test_missing_serial_device_is_one_line_naming_the_fix(capsys, monkeypatch, tmp_path):
+    _write_mission(monkeypatch, tmp_path, line_mission(1))
     code = main(["upload", "m.plan", "--connect", "/dev/ttyACM-not-there", "--baud", "115200"])
     err = capsys.readouterr().err
     assert code == 4 and len(err.strip().splitlines()) == 1
@@ -229,8 +235,8 @@ def _vehicle_commands():
 
 
 @pytest.mark.parametrize("argv", _vehicle_commands(), ids=lambda argv: argv[0])
-def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys, monkeypatch):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1, metadata=plan_metadata(
+def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys, monkeypatch, tmp_path):
+    _write_mission(monkeypatch, tmp_path, line_mission(1, metadata=plan_metadata(
         {"lat_deg": 47.3979, "lon_deg": 8.5457, "alt_m": 488.0})))
     port = free_udp_port()
     start = time.monotonic()
@@ -246,8 +252,8 @@ def test_vehicle_commands_say_they_wait_and_give_up_naming_the_fix(argv, capsys,
     assert 1.9 < elapsed < 8
 
 
-def test_tcp_time_out_names_the_tcp_fix(capsys, monkeypatch):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(1))
+def test_tcp_time_out_names_the_tcp_fix(capsys, monkeypatch, tmp_path):
+    _write_mission(monkeypatch, tmp_path, line_mission(1))
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
