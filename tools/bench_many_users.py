@@ -250,19 +250,30 @@ def main(argv=None) -> int:
     parser.add_argument("--cities", type=int, default=30, help="seeded cities for part 1 (default 30)")
     parser.add_argument("--peer-cities", type=int, default=10, help="seeded cities for parts 2-5 (default 10)")
     parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
+    parser.add_argument("--parts", default="1,2,3,4,5", help="which parts to run, e.g. 4,5 (default all)")
+    parser.add_argument("--peer-ks", default="7,20,50", help="user counts of part 2 (default 7,20,50)")
+    parser.add_argument("--fleet-cities", type=int, default=5, help="seeded cities per fleet size in part 5 (default 5)")
     args = parser.parse_args(argv)
+    parts = {int(p) for p in args.parts.split(",")}
     n1 = 3 if args.quick else args.cities
     n2 = 2 if args.quick else args.peer_cities
     t0 = time.perf_counter()
-    print("| comparison | case | cities | median gap % | worst gap % | median time s |\n|---|---|---|---|---|---|")
-    part_exact(range(n1), (5, 6, 7) if not args.quick else (5,))
-    part_peers(range(n2), (7, 20, 50) if not args.quick else (7,), args.ortools_s)
-    part_baselines(range(n2), (7, 20) if not args.quick else (5,))
-    print("\n| users | cities | TSPN time s (median) | whole plan s (median) | whole plan s (worst) | energy J (median) |\n"
-          "|---|---|---|---|---|---|")
-    part_scale(range(n2), (20, 50) if not args.quick else (8,))
-    print("\n| fleet | users | cities | makespan / lower bound (median) | worst | plan time s (median) |\n|---|---|---|---|---|---|")
-    part_fleet(range(n2 if args.quick else 5), 20 if not args.quick else 8, (2, 3, 4, 5) if not args.quick else (2,))
+    if parts & {1, 2, 3}:
+        print("| comparison | case | cities | median gap % | worst gap % | median time s |\n|---|---|---|---|---|---|")
+    if 1 in parts:
+        part_exact(range(n1), (5, 6, 7) if not args.quick else (5,))
+    if 2 in parts:
+        part_peers(range(n2), tuple(int(k) for k in args.peer_ks.split(",")) if not args.quick else (7,), args.ortools_s)
+    if 3 in parts:
+        part_baselines(range(n2), (7, 20) if not args.quick else (5,))
+    if 4 in parts:
+        print("\n| users | cities | TSPN time s (median) | whole plan s (median) | whole plan s (worst) | energy J (median) |\n"
+              "|---|---|---|---|---|---|")
+        part_scale(range(n2), (20, 50) if not args.quick else (8,))
+    if 5 in parts:
+        print("\n| fleet | users | cities | makespan / lower bound (median) | worst | plan time s (median) |\n"
+              "|---|---|---|---|---|---|")
+        part_fleet(range(n2 if args.quick else args.fleet_cities), 20 if not args.quick else 8, (2, 3, 4, 5) if not args.quick else (2,))
     print(f"\ntotal {time.perf_counter() - t0:.0f} s")
     return 0
 

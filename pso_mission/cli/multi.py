@@ -58,8 +58,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def wanted(args: argparse.Namespace) -> bool:
     """Whether this run is about several users (or a tour, or a fleet)."""
-    return bool((args.user and len(args.user) > 1) or args.users or args.serve == "sequential"
-                or (args.uavs is not None) or args.uav_home)
+    return bool((args.user and len(args.user) > 1) or args.users or args.serve or args.altitude_range
+                or (args.uavs is not None) or args.uav_home or args.separation is not None)
 
 
 def _records(args: argparse.Namespace):

@@ -165,9 +165,9 @@ def common_hover_point(problem: ServeProblem) -> HoverChoice:
     k = len(problem.users)
     point = _common_at(problem, problem.altitude_m)
     if point is not None:
-        return HoverChoice(point, problem.altitude_m,
-                           f"the serving regions of all {k} users overlap at {problem.altitude_m:g} m: "
-                           "the nearest point of their intersection")
+        what = (f"the serving regions of all {k} users overlap at {problem.altitude_m:g} m: the nearest point of their "
+                "intersection" if k > 1 else f"one user: the nearest point of its serving region at {problem.altitude_m:g} m")
+        return HoverChoice(point, problem.altitude_m, what)
     centres, radii = problem.discs(problem.altitude_m)
     why = _apart(centres, radii, names)
     if problem.altitude_limits_m is None:

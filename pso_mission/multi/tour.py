@@ -24,7 +24,7 @@ Method.
   solved to convergence and polished); the best order wins. That is the exact optimum up to the point solver's
   tolerance (checked against an interior-point SOCP solve in the tests and the bench).
 - **Larger K**: starts from nearest-neighbour orders (over the disc centres, and from
-  ``n_restarts`` random perturbations drawn from ``rng``), then alternates until no
+  ``min(n_restarts, max(2, 160 // K))`` random perturbations drawn from ``rng``), then alternates until no
   move helps: optimise the points; *reinsert* each user at the position where its
   exactly re-optimised point adds least (Or-opt with neighbourhoods, every position at
   once); *2-opt* on the current points.
@@ -417,7 +417,9 @@ def solve_tour(problem: TourProblem, *, rng: np.random.Generator, options: Mappi
     else:
         starts = [_nearest_neighbour(problem, None)]
         scale = float(np.median(problem.radii_m) + 1.0)
-        for _ in range(int(opts["n_restarts"])):
+        # Each restart is a whole local search: fewer of them for many users (8 up to K = 20, 3 at K = 50).
+        restarts = min(int(opts["n_restarts"]), max(2, 160 // k))
+        for _ in range(restarts):
             starts.append(_nearest_neighbour(problem, None, rng.normal(0.0, 2.0 * scale, k)))
         best_len, order, points = math.inf, None, None
         for start_order in starts:
