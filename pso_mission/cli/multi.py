@@ -122,11 +122,12 @@ def _geo(point_enu, origin: GeoPoint) -> str:
     return f"{lat:.7f},{lon:.7f}"
 
 
-def _service_table(services, origin: GeoPoint) -> str:
+def _service_table(services, origin: GeoPoint, offset_s: float = 0.0) -> str:
+    """Per user: serving point, link there, arrival (since the first launch) and hold."""
     lines = [f"{'user':10}{'serving point':>26}{'alt m':>8}{'P_LoS':>8}{'Mbit/s':>9}{'arrive s':>10}{'hold s':>8}"]
     for s in services:
         lines.append(f"{s.name:10}{_geo(s.point_enu, origin):>26}{s.point_enu[2]:>8.1f}{s.plos:>8.3f}{s.rate_mbps:>9.2f}"
-                     f"{s.arrival_s:>10.1f}{s.hold_s:>8.1f}")
+                     f"{s.arrival_s + offset_s:>10.1f}{s.hold_s:>8.1f}")
     return "\n".join(lines)
 
 
@@ -238,7 +239,7 @@ def run(args: argparse.Namespace) -> int:
                 continue
             output.say(f"UAV {u + 1}: altitude {fleet.altitudes_m[u]:g} m, launch +{fleet.launch_delay_s[u]:.0f} s, "
                   f"{' -> '.join(problem.users[i].name for i in plan.order)}, {plan.metrics.distance_m:.0f} m")
-            output.say(_service_table(plan.services, origin))
+            output.say(_service_table(plan.services, origin, float(fleet.launch_delay_s[u])))
         if args.out:
             for u, plan in enumerate(fleet.plans):
                 if plan is None:
