@@ -28,8 +28,9 @@ mission file's metadata (``.plan`` extras, ``.waypoints`` sidecar), so ``fly``,
      "trajectory": {"path_enu": [[x, y, z], ...], "takeoff_alt_m", "method", "max_deviation_m"} | null}
 
 Lengths are metres in the local ENU frame (x east, y north, z up) whose (0, 0, 0) is
-``origin``. One user today (``user_enu``); several users will come as a ``users``
-list in a later schema version, next to ``user_enu``, which stays the first user.
+``origin``. Schema version 2 adds ``problem.users``: ``[]`` for one user, else every
+user as ``{"name", "position_enu", "requirement": {...} | null, "weight", "hold_s": s | null}``
+(the first at ``user_enu``, which stays). Version 1 files (no ``users``) are read too.
 
 The problem's reader also takes the shorthands a person writes in a scenario file: a
 channel preset name (``"paper"``) or ``{"preset": NAME, overrides...}``, and obstacles
@@ -57,6 +58,8 @@ from .world import Clearance, Cylinder, Prism, World, rectangle, square
 __all__ = [
     "FORMAT",
     "SCHEMA_VERSION",
+    "READABLE_SCHEMA_VERSIONS",
+    "GroundUser",
     "PlanProblem",
     "PlanResult",
     "Plan",
@@ -69,9 +72,65 @@ __all__ = [
 ]
 
 FORMAT = "pso-mission-plan"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+#: Versions this tool reads: 1 had no ``users`` (one user at ``user_enu``).
+READABLE_SCHEMA_VERSIONS = (1, 2)
 #: More obstacles than this in one file is a mistake, not a map.
 MAX_OBSTACLES = 100_000
+
+
+@dataclass(frozen=True)
+class GroundUser:
+    """One of several users (``PlanProblem.users``): local position (3,) metres, a name,
+    and optionally its own requirement (None: the problem's), a weight (its share of
+    the service, > 0) and its own hold in seconds (see :mod:`pso_mission.multi`)."""
+
+    position_enu: tuple[float, float, float]
+    name: str
+    requirement: Requirement | None = None
+    weight: float = 1.0
+    hold_s: float | None = None
+
+    def __post_init__(self) -> None:
+        position = tuple(float(v) for v in self.position_enu)
+        if len(position) != 3 or not all(math.isfinite(v) for v in position):
+            raise InputError(f"user {self.name}: position {self.position_enu!r} must be 3 finite numbers (metres)",
+                             field="users.position_enu")
+        object.__setattr__(self, "position_enu", position)
+        if not (math.isfinite(self.weight) and self.weight > 0):
+            raise InputError(f"user {self.name}: weight {self.weight!r} must be a positive number", field="users.weight")
+        if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s > 0):
+            raise InputError(f"user {self.name}: hold_s {self.hold_s!r} must be a positive number of seconds",
+                             field="users.hold_s")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "position_enu": _floats(self.position_enu),
+            "requirement": None if self.requirement is None else self.requirement.to_dict(),
+            "weight": float(self.weight),
+            "hold_s": None if self.hold_s is None else float(self.hold_s),
+        }
+
+    @staticmethod
+    def from_dict(data: Any, where: str = "user") -> "GroundUser":
+        """The inverse of :meth:`to_dict`; raises FileFormatError naming the field."""
+        reader = _Reader(where)
+        if not isinstance(data, Mapping):
+            raise FileFormatError(f"{where} must be a JSON object")
+        unknown = sorted(set(data) - {"name", "position_enu", "requirement", "weight", "hold_s"})
+        if unknown:
+            raise FileFormatError(f"{reader.name(unknown[0])} is not a user field: valid are hold_s, name, "
+                                  "position_enu, requirement, weight")
+        requirement = data.get("requirement")
+        hold = data.get("hold_s")
+        return reader.wrap(lambda _: GroundUser(
+            reader.vector(data, "position_enu", 3),
+            str(data.get("name", "")),
+            None if requirement is None else Requirement.from_dict(requirement),
+            reader.number(data, "weight", 1.0),
+            None if hold is None else reader.number(data, "hold_s"),
+        ), None)
 
 
 @dataclass(frozen=True)
@@ -85,6 +144,9 @@ class PlanProblem:
     region, so that holding within that distance of it still meets the requirement.
     ``origin``: the geodetic position of the local (0, 0, 0); a mission needs it, a
     planner does not (None for problems posed in local metres only).
+    ``users``: several users (:mod:`pso_mission.multi`), every one of them with its
+    optional requirement, weight and hold; the first is at ``user_enu``. Empty for the
+    one-user problem the planners solve.
     """
 
     world: World
@@ -100,8 +162,12 @@ class PlanProblem:
     time_limit_s: float | None = None
     serving_margin_m: float = 0.0
     origin: GeoPoint | None = None
+    users: tuple[GroundUser, ...] = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "users", tuple(self.users))
+        if self.users and tuple(float(v) for v in self.users[0].position_enu) != tuple(float(v) for v in self.user_enu):
+            raise InputError("users[0] must be the user at user_enu (the first user)", field="users")
         for name, n in (("start_enu", 3), ("user_enu", 3)):
             value = tuple(float(v) for v in getattr(self, name))
             if len(value) != n or not all(math.isfinite(v) for v in value):
@@ -238,6 +304,7 @@ class PlanProblem:
             "energy": {f.name: float(getattr(self.energy, f.name)) for f in fields(EnergyParams)},
             "time_limit_s": None if self.time_limit_s is None else float(self.time_limit_s),
             "obstacles": [obstacle_to_dict(o) for o in world.obstacles],
+            "users": [u.to_dict() for u in self.users],
         }
 
     @staticmethod
@@ -288,6 +355,10 @@ class PlanProblem:
         limits = data.get("altitude_limits_m")
         altitude_limits = None if limits is None else reader.vector({"altitude_limits_m": limits}, "altitude_limits_m", 2)
         time_limit = data.get("time_limit_s")
+        users = data.get("users", [])
+        if not isinstance(users, list):
+            raise FileFormatError(f"{reader.name('users')} must be a list")
+        users = tuple(GroundUser.from_dict(u, f"{reader.name('users')}[{i}]") for i, u in enumerate(users))
         return reader.wrap(lambda _: PlanProblem(
             world=world,
             start_enu=reader.vector(data, "start_enu", 3),
@@ -302,12 +373,13 @@ class PlanProblem:
             time_limit_s=None if time_limit is None else reader.number(data, "time_limit_s"),
             serving_margin_m=reader.number(data, "serving_margin_m", 0.0),
             origin=geo,
+            users=users,
         ), None)
 
 
 _PROBLEM_KEYS = frozenset({
     "origin", "area_m", "start_enu", "user_enu", "altitude_m", "altitude_limits_m", "channel", "requirement",
-    "serving_margin_m", "clearance_m", "speed_m_s", "climb_limit_deg", "energy", "time_limit_s", "obstacles",
+    "serving_margin_m", "clearance_m", "speed_m_s", "climb_limit_deg", "energy", "time_limit_s", "obstacles", "users",
 })
 
 
@@ -443,10 +515,10 @@ class Plan:
         if not isinstance(data, Mapping) or data.get("format") != FORMAT:
             raise FileFormatError(f"a plan must be a JSON object with 'format': {FORMAT!r}")
         version = data.get("schema_version")
-        if version != SCHEMA_VERSION:
+        if isinstance(version, bool) or version not in READABLE_SCHEMA_VERSIONS:
             raise FileFormatError(
-                f"plan schema_version {version!r} is not supported: this tool reads version {SCHEMA_VERSION} "
-                "(re-plan with this version of pso-mission)"
+                f"plan schema_version {version!r} is not supported: this tool reads versions "
+                f"{', '.join(map(str, READABLE_SCHEMA_VERSIONS))} (re-plan with this version of pso-mission)"
             )
         trajectory = data.get("trajectory")
         return Plan(

@@ -111,9 +111,11 @@ def test_a_problem_posed_in_local_metres_has_no_origin():
 
 
 def test_user_is_kept_as_one_user_enu():
-    """Several users come later as a ``users`` list beside ``user_enu``; today ``users`` is refused, not ignored."""
+    """Several users come as a ``users`` list beside ``user_enu`` (schema 2, tests/test_multi_contract.py);
+    a one-user problem has none, and a bare position is not a user: refused, not ignored."""
     data = load_scenario("paper-2").problem.to_dict()
-    with pytest.raises(FileFormatError, match="users is not a problem field"):
+    assert data["users"] == []
+    with pytest.raises(FileFormatError, match=r"users\[0\] must be a JSON object"):
         PlanProblem.from_dict(dict(data, users=[data["user_enu"]]))
 
 

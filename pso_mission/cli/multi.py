@@ -114,7 +114,8 @@ def _serve_problem(args: argparse.Namespace):
         climb_limit_deg=single.climb_limit_deg, serving_margin_m=single.serving_margin_m, hold_s=args.hold_s,
         then=args.then, takeoff_alt_m=takeoff,
     )
-    return problem, single, home
+    # The contract carries every user: mission metadata and reports say whom the plan serves.
+    return problem, replace(single, users=users), home
 
 
 def _geo(point_enu, origin: GeoPoint) -> str:
@@ -138,10 +139,10 @@ def _uav_path(out: str, index: int, n: int) -> str:
     return str(p.with_name(f"{p.stem}-uav{index + 1}{p.suffix}"))
 
 
-def _mission(args, single, origin, path, holds_s, mission_options, hold_s, users_meta, **extra):
+def _mission(args, single, origin, path, holds_s, mission_options, hold_s, **extra):
     options = replace(mission_options, speed_m_s=single.speed_m_s, hold_s=hold_s)
     result = PlanResult(np.asarray(path, dtype=float), "multi", True, "several users", seed=args.seed)
-    metadata = mission_metadata(Plan(single, result), users=users_meta, **extra)
+    metadata = mission_metadata(Plan(single, result), **extra)
     return build_mission(path, origin, options, world=single.world, metadata=metadata, holds_s=holds_s)
 
 
@@ -181,7 +182,6 @@ def run(args: argparse.Namespace) -> int:
             check_writable(path)
     problem, single, origin = _serve_problem(args)
     rng = np.random.default_rng(args.seed)
-    users_meta = [u.to_dict() for u in problem.users]
     output.say(f"{len(problem.users)} users, requirement {problem.requirement.describe()} unless a user has its own, "
           f"altitude {problem.altitude_m:g} m, clearance {problem.world.clearance.horizontal_m:g} m, "
           f"speed {problem.speed_m_s:g} m/s, seed {args.seed}")
@@ -198,7 +198,7 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             if args.then and not args.hold_s:
                 raise InputError(f"--then {args.then} never runs after an unlimited hold: give --hold-s SECONDS too")
-            mission = _mission(args, single, origin, path, None, mission_options, args.hold_s, users_meta,
+            mission = _mission(args, single, origin, path, None, mission_options, args.hold_s,
                                serve="together")
             write_mission(args.out, mission)
             output.say(f"mission: {len(mission.items)} items, written to {args.out}")
@@ -212,7 +212,7 @@ def run(args: argparse.Namespace) -> int:
         output.say(_service_table(tour.services, origin))
         if args.out:
             mission = _mission(args, single, origin, tour.path_enu, tour.holds_by_path_index, mission_options,
-                               float(max(s.hold_s for s in tour.services)), users_meta, serve="sequential")
+                               float(max(s.hold_s for s in tour.services)), serve="sequential")
             write_mission(args.out, mission)
             output.say(f"mission: {len(mission.items)} items, {len(tour.services)} holds, written to {args.out}")
     else:
@@ -247,7 +247,7 @@ def run(args: argparse.Namespace) -> int:
                 target = _uav_path(args.out, u, args.uavs)
                 check_writable(target)
                 mission = _mission(args, single, origin, plan.path_enu, plan.holds_by_path_index, mission_options,
-                                   float(max(s.hold_s for s in plan.services)), users_meta, serve="fleet", uav=u + 1,
+                                   float(max(s.hold_s for s in plan.services)), serve="fleet", uav=u + 1,
                                    launch_delay_s=float(fleet.launch_delay_s[u]))
                 write_mission(target, mission)
                 output.say(f"UAV {u + 1} mission: {len(mission.items)} items, written to {target}")

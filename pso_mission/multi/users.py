@@ -17,7 +17,8 @@ weight            no        share of the service, > 0 (default 1): the hold at t
 hold_s            no        this user's hold in seconds, > 0 (overrides the weight)
 ================  ========  ==============================================================
 
-Users stand on the ground level of the home (local z = 0), like ``--user``.
+Users stand on the ground level of the home (local z = 0), like ``--user``. A user in
+local metres is the contract's :class:`~pso_mission.contract.GroundUser`.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
+from ..contract import GroundUser
 from ..endpoint import Requirement, RequirementKind
 from ..errors import FileFormatError, InputError
 from ..geodesy import check_lat_lon, geodetic_to_enu, parse_lat_lon
@@ -50,45 +52,6 @@ class UserRecord:
     requirement: Requirement | None = None
     weight: float = 1.0
     hold_s: float | None = None
-
-
-@dataclass(frozen=True)
-class GroundUser:
-    """A user in local ENU metres (``position_enu``: (3,)), with its optional fields."""
-
-    position_enu: tuple[float, float, float]
-    name: str
-    requirement: Requirement | None = None
-    weight: float = 1.0
-    hold_s: float | None = None
-
-    def __post_init__(self) -> None:
-        if not all(math.isfinite(v) for v in self.position_enu):
-            raise InputError(f"user {self.name}: position {self.position_enu} is not finite")
-        if not (math.isfinite(self.weight) and self.weight > 0):
-            raise InputError(f"user {self.name}: weight {self.weight!r} must be a positive number")
-        if self.hold_s is not None and not (math.isfinite(self.hold_s) and self.hold_s > 0):
-            raise InputError(f"user {self.name}: hold_s {self.hold_s!r} must be a positive number of seconds")
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "name": self.name,
-            "position_enu": [float(v) for v in self.position_enu],
-            "requirement": None if self.requirement is None else self.requirement.to_dict(),
-            "weight": self.weight,
-            "hold_s": self.hold_s,
-        }
-
-    @staticmethod
-    def from_dict(data: Mapping[str, Any]) -> "GroundUser":
-        req = data.get("requirement")
-        return GroundUser(
-            tuple(float(v) for v in data["position_enu"]),
-            str(data.get("name", "")),
-            None if req is None else Requirement.from_dict(req),
-            float(data.get("weight", 1.0)),
-            None if data.get("hold_s") is None else float(data["hold_s"]),
-        )
 
 
 def hold_times_s(users: Iterable[GroundUser], hold_s: float | None) -> np.ndarray:
