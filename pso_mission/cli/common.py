@@ -37,6 +37,7 @@ __all__ = [
     "Output",
     "json_ready",
     "CONNECT_FORMS_HELP",
+    "planners_help",
 ]
 
 
@@ -70,6 +71,21 @@ def _number_type(check, description: str, kind=float):
 positive_float = _number_type(lambda v: v > 0, "a positive number")
 non_negative_float = _number_type(lambda v: v >= 0, "zero or a positive number")
 positive_int = _number_type(lambda v: v > 0, "a positive whole number", int)
+
+
+#: What each planner is, for the help of every command that takes ``--planner``.
+PLANNER_HELP = {
+    "swarm": "whole-path swarm with exact refinement, the best; docs/planner-swarm.md",
+    "paper": "the paper's node-by-node modified PSO",
+    "direct": "the conventional planner the paper compares with: flies to B above the user",
+}
+
+
+def planners_help() -> str:
+    """``swarm (...), paper (...), direct (...)`` for the registered planners."""
+    from ..planners import planner_names
+
+    return ", ".join(f"{name} ({PLANNER_HELP[name]})" if name in PLANNER_HELP else name for name in planner_names())
 
 
 # ----------------------------------------------------------------------------- vehicle link

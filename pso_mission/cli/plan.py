@@ -34,7 +34,7 @@ from . import multi as multi_cli
 from ..atomic import is_stdout
 from .common import (
     CONNECT_FORMS_HELP, Output, add_json_argument, announce, connection_from_args, link_options, non_negative_float,
-    positive_float, positive_int,
+    planners_help, positive_float, positive_int,
 )
 
 # Defaults for ``--home/--user`` (a small multirotor under typical legal limits).
@@ -101,7 +101,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--channel", metavar="PRESET", choices=sorted(ch.PRESETS),
                    help="channel preset: default (mu_LoS 3 dB, mu_NLoS 23 dB as linear factors, 1 W) or paper "
                         f"(3 and 23 used as linear factors, 60.4 W: reproduces the paper's Table 2) (default '{DEFAULT_CHANNEL}')")
-    p.add_argument("--planner", default=DEFAULT_PLANNER, help=f"one of {', '.join(planner_names())} (default {DEFAULT_PLANNER})")
+    p.add_argument("--planner", default=DEFAULT_PLANNER, metavar="NAME",
+                   help=f"one of {planners_help()} (default {DEFAULT_PLANNER})")
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
     p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON; '-': stdout)")
     add_json_argument(p, "the plan's summary")

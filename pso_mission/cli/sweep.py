@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..errors import InputError
+from .common import planners_help
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="XMIN:XMAX:NX,YMIN:YMAX:NY",
         help="user positions, local metres; an axis may be one number (default: 3 x 3 in the area's north-east quarter)",
     )
-    p.add_argument("--planner", metavar="A,B", help="comma list of planners (default: paper and the default planner)")
+    p.add_argument("--planner", metavar="A,B",
+                   help=f"comma list of planners: {planners_help()} (default: paper and the default planner)")
     p.add_argument("--seeds", type=int, default=1, metavar="N", help="runs per user location and planner (default 1)")
     p.add_argument("--seed", type=int, default=0, help="root seed; each run's seed is spawned from it (default 0)")
     p.add_argument("--jobs", type=int, metavar="N", help="worker processes (default: every core; 1: no pool)")
