@@ -69,6 +69,7 @@ __all__ = [
     "speed_change",
     "braking_speed_m_s",
     "corner_speed_m_s",
+    "stop_ahead_speed_m_s",
     "overlap_corner",
     "LegProfile",
     "leg_profile",
@@ -76,6 +77,13 @@ __all__ = [
     "predict_flight",
     "rotor_power_w",
     "format_limits",
+    "predicted_figures",
+    "AIRFRAME_LAG_S_PER_M_S",
+    "predict_from_mission_start",
+    "batch_time_s",
+    "batch_profile_energy_j",
+    "OBJECTIVES",
+    "PREDICTED_AUTOPILOTS",
 ]
 
 CornerRule = str  # "overlap" (ArduCopter's blended S-curves) or "circle" (PX4's tangent circle)
@@ -123,6 +131,13 @@ PX4_DEFAULTS: dict[str, float] = {
     "NAV_ACC_RAD": 2.0,
     "NAV_MC_ALT_RAD": 0.8,
 }
+
+#: Airframe responses measured here (not autopilot parameters): seconds lost per m/s of
+#: speed gained, as the vehicle's velocity lags the autopilot's setpoint. PX4's SIH
+#: quadrotor (v1.16.2) reaches about 85 % of a new cruise speed quickly, then creeps up
+#: over ~15 s; fitted on the bench's "flat" mission alone (tools/bench_flight_time.py).
+#: ArduCopter SITL's quad and the built-in vehicle follow their setpoints (0).
+AIRFRAME_LAG_S_PER_M_S: dict[str, float] = {"ideal": 0.0, "px4-sih": 0.27}
 
 #: The parameters read from a connected vehicle, per autopilot.
 PARAM_NAMES: dict[Autopilot, tuple[str, ...]] = {
@@ -176,6 +191,9 @@ class FlightLimits:
     takeoff_slow_alt_m: float = 0.0
     vertical_jerk_m_s3: float = math.inf
     vertical_acceptance_m: float = 0.0
+    #: the airframe's velocity tracking: seconds lost per m/s of speed gained (0 = it
+    #: follows the autopilot's setpoints exactly); see :data:`AIRFRAME_LAG_S_PER_M_S`
+    lag_s_per_m_s: float = 0.0
     params: tuple[tuple[str, float], ...] = field(default=(), compare=False)
     source: str = field(default="defaults", compare=False)
 
@@ -190,7 +208,7 @@ class FlightLimits:
             value = getattr(self, name)
             if not (value > 0 and not math.isnan(value)):
                 raise InputError(f"flight limit {name}={value!r} must be a positive number")
-        for name in ("acceptance_radius_m", "takeoff_slow_alt_m", "vertical_acceptance_m"):
+        for name in ("acceptance_radius_m", "takeoff_slow_alt_m", "vertical_acceptance_m", "lag_s_per_m_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"flight limit {name}={value!r} must be zero or positive")
@@ -755,8 +773,22 @@ def _corner_speeds(points: np.ndarray, v_legs: np.ndarray, limits: FlightLimits)
     out = np.zeros(max(n - 2, 0))
     for k in range(1, n - 1):
         v = corner_speed_m_s(points[k - 1], points[k], points[k + 1], limits)
+        v = min(v, stop_ahead_speed_m_s(points[k], points[k + 1], limits))
         out[k - 1] = min(v, v_legs[k - 1], v_legs[k])
     return out
+
+
+def stop_ahead_speed_m_s(corner_enu: np.ndarray, next_enu: np.ndarray, limits: FlightLimits) -> float:
+    """PX4 plans each waypoint able to stop at the one after it (``computeXYSpeedFromWaypoints``
+    looks at the current, next and next-but-one points only): the speed at a corner is
+    at most the braking speed over the horizontal distance to the next point. Seen on PX4
+    SITL: a spline with waypoints 8 m apart is flown at 3-4 m/s. ArduCopter: no limit."""
+    if limits.corner_rule != "circle":
+        return math.inf
+    gap = float(np.hypot(*(np.asarray(next_enu, dtype=float)[:2] - np.asarray(corner_enu, dtype=float)[:2])))
+    if gap < 1e-3:
+        return 0.0
+    return braking_speed_m_s(gap, 0.0, limits.accel_m_s2, limits.jerk_m_s3, limits.braking)
 
 
 def predict_flight(
@@ -766,6 +798,8 @@ def predict_flight(
     speed_m_s: float | None = None,
     tolerance_m: float = 2.0,
     vertical_takeoff: bool = True,
+    start_speed_m_s: float = 0.0,
+    airborne: bool = False,
     dt_s: float = 0.02,
 ) -> FlightPrediction:
     """Predict the flight along ``path_enu`` (k, 3) local metres with ``limits``.
@@ -774,6 +808,9 @@ def predict_flight(
     limits' cruise speed), capped at ``max_speed_m_s``. With ``vertical_takeoff`` the
     first leg, if vertical, climbs at the take-off speed (PX4: up to MPC_LAND_ALT1).
     ``tolerance_m``: the serving point counts as reached within this distance.
+    ``start_speed_m_s``: the speed along the first leg at the start (default at rest).
+    ``airborne``: the vehicle starts in the air (PX4's slow take-off does not apply; seen
+    on PX4 SITL: a mission's take-off item started in the air climbs at the climb limit).
     """
     path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
     if not np.all(np.isfinite(path)):
@@ -786,6 +823,9 @@ def predict_flight(
     keep[1:] = np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-6
     points = path[keep]
     # PX4 climbs slowly below MPC_LAND_ALT1: split the take-off there.
+    if airborne:
+        limits = replace(limits, takeoff_slow_alt_m=0.0, takeoff_speed_m_s=limits.climb_speed_m_s,
+                         takeoff_accel_m_s2=limits.accel_up_m_s2)
     if vertical_takeoff and len(points) > 1 and limits.takeoff_slow_alt_m > 0:
         first = points[1] - points[0]
         top = points[0, 2] + limits.takeoff_slow_alt_m
@@ -797,6 +837,7 @@ def predict_flight(
         return FlightPrediction(limits.autopilot, 0.0, speed, 0.0, 0.0, 0.0, 0.0, tolerance_m, np.zeros(0), np.zeros(0), np.zeros(1), pos)
     seg = np.diff(points, axis=0)
     lengths = np.linalg.norm(seg, axis=1)
+    distance_m = float(lengths.sum())
     dirs = seg / lengths[:, None]
     takeoff_legs = 0
     v_legs = np.empty(n - 1)
@@ -825,6 +866,7 @@ def predict_flight(
         else:
             stops[i] = limits.acceptance_radius_m  # PX4 switches this far out (any speed)
     junction = np.zeros(n)
+    junction[0] = min(max(start_speed_m_s, 0.0), v_legs[0])
     if limits.corner_rule == "circle":
         junction[1:-1] = _corner_speeds(points, v_legs, limits)
         junction[1 : takeoff_legs + 1] = np.minimum(junction[1 : takeoff_legs + 1], v_legs[:takeoff_legs])
@@ -858,7 +900,12 @@ def predict_flight(
                 v_legs[i] = kinematic_limit(dirs[i], speed, limits.climb_speed_m_s, limits.descent_speed_m_s)
                 a_legs[i] = kinematic_limit(dirs[i], limits.accel_m_s2, limits.accel_up_m_s2, limits.accel_down_m_s2)
         lengths[i] = length
-        v_start = junction[i] if i == 0 or limits.corner_rule == "overlap" else min(legs[-1].v_end_m_s, v_legs[i])
+        if i == 0:
+            v_start = junction[0]
+        elif limits.corner_rule == "overlap":
+            v_start = 0.0  # ArduCopter: each leg is its own S-curve from rest, blended at the corner
+        else:
+            v_start = min(legs[-1].v_end_m_s, v_legs[i])
         leg = leg_profile(
             length, v_start, junction[i + 1], v_legs[i], a_legs[i], j_legs[i],
             braking=limits.braking, stop_m=stops[i], dt_s=dt_s,
@@ -888,13 +935,19 @@ def predict_flight(
     # reached as ``fly`` sees it: on the last leg (the serving item), within the tolerance
     near = np.flatnonzero((np.linalg.norm(pos - end, axis=1) <= tolerance_m) & (t >= starts[-1]))
     served = float(t[near[0]]) if near.size else total
+    if limits.lag_s_per_m_s > 0:
+        # the airframe's lag: time lost per m/s gained, up to each moment (the track is not shifted)
+        speed = np.linalg.norm(vel, axis=1)
+        gained = np.concatenate([[0.0], np.cumsum(np.clip(np.diff(speed), 0.0, None))])
+        served += limits.lag_s_per_m_s * float(np.interp(served, t, gained))
+        total += limits.lag_s_per_m_s * float(gained[-1])
     power = rotor_power_w(np.hypot(vel[:, 0], vel[:, 1])) + ROTOR_MODEL["weight_n"] * np.maximum(vel[:, 2], 0.0)
     upto = t <= served
     energy = float(np.trapezoid(power[upto], t[upto])) if upto.sum() > 1 else 0.0
     leg_s = np.array([leg.duration_s for leg in legs]) - np.concatenate([[0.0], overlaps[:-1]])
     takeoff_s = float(sum(leg.duration_s for leg in legs[:takeoff_legs]))
     return FlightPrediction(
-        limits.autopilot, float(lengths.sum()), speed, total, served, takeoff_s, energy, tolerance_m,
+        limits.autopilot, distance_m, speed, total, served, takeoff_s, energy, tolerance_m,
         leg_s, junction[1:-1].copy(), t, pos,
     )
 
@@ -902,3 +955,155 @@ def predict_flight(
 def with_speed(limits: FlightLimits, speed_m_s: float) -> FlightLimits:
     """The same limits with another cruise speed."""
     return replace(limits, speed_m_s=speed_m_s)
+
+
+#: The autopilots a report predicts the flight for, with their default parameters.
+PREDICTED_AUTOPILOTS = (Autopilot.ARDUPILOT, Autopilot.PX4)
+
+
+def predicted_figures(path_enu: np.ndarray, speed_m_s: float, limits: FlightLimits | None = None) -> dict:
+    """The report's predicted flight, flat: ``predicted_<autopilot>_<figure>`` per autopilot.
+
+    Next to the paper's figures (``distance_m``, ``energy_j``, ``time_s = distance /
+    speed``), for Table 5 comparisons, these are what the vehicle is predicted to take
+    with the autopilot's default parameters (or ``limits``), at the mission's
+    ``speed_m_s`` (capped by the autopilot): ``flight_time_s`` until it stops at the
+    serving point, ``time_to_serving_s`` until it is within 2 m of it (what ``fly`` calls
+    reached), ``takeoff_s``, and ``energy_profile_j`` along the predicted speed profile to
+    the serving point (:func:`rotor_power_w`, Zeng, Xu and Zhang 2019).
+    """
+    chosen = [limits] if limits is not None else [autopilot_defaults(a) for a in PREDICTED_AUTOPILOTS]
+    out: dict = {}
+    for lim in chosen:
+        p = predict_flight(path_enu, lim, speed_m_s=speed_m_s)
+        name = lim.autopilot.value
+        out[f"predicted_{name}_flight_time_s"] = p.time_s
+        out[f"predicted_{name}_time_to_serving_s"] = p.time_to_serving_s
+        out[f"predicted_{name}_takeoff_s"] = p.takeoff_s
+        out[f"predicted_{name}_energy_profile_j"] = p.energy_j
+    return out
+
+
+def predict_from_mission_start(
+    path_enu: np.ndarray, limits: FlightLimits, *, speed_m_s: float, start_alt_m: float, tolerance_m: float = 2.0,
+    start_climb_m_s: float = 0.0,
+) -> FlightPrediction:
+    """The flight from where ``fly`` starts the mission: ``start_alt_m`` above home, climbing at ``start_climb_m_s``.
+
+    ``fly`` first takes off to a couple of metres (the autopilot's own take-off), then
+    starts the mission: the rest of the planned ``path_enu`` (k, 3) (its first point on
+    the ground at home, its second the top of the vertical take-off) is flown from there.
+    Measuring from the mission start leaves out arming and the autopilot's pre-flight
+    checks, which no model of the path can predict.
+    """
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    if len(path) < 2:
+        return predict_flight(path, limits, speed_m_s=speed_m_s, tolerance_m=tolerance_m)
+    rest = path[1:] if start_alt_m < path[1, 2] else path[2:]
+    start = np.array([[path[0, 0], path[0, 1], path[0, 2] + max(start_alt_m, 0.0)]])
+    climbing = rest[0, 2] > start[0, 2] and np.allclose(rest[0, :2], start[0, :2])
+    return predict_flight(np.vstack([start, rest]), limits, speed_m_s=speed_m_s, tolerance_m=tolerance_m,
+                          start_speed_m_s=max(start_climb_m_s, 0.0) if climbing else 0.0,
+                          airborne=start_alt_m >= 0.5)
+
+
+# --------------------------------------------------------------------- planner cost
+#: What a planner may minimise: the paper's distance-based energy, the predicted flight
+#: time, or the energy along the predicted speed profile.
+OBJECTIVES = ("energy", "time", "profile-energy")
+
+
+def _batch_change_s(dv: np.ndarray, accel: np.ndarray, jerk: float) -> np.ndarray:
+    dv = np.abs(dv)
+    if math.isinf(jerk):
+        return dv / accel
+    long = dv >= accel**2 / jerk
+    return np.where(long, dv / accel + accel / jerk, 2.0 * np.sqrt(dv / jerk))
+
+
+def _finite(values: np.ndarray, fill: float) -> np.ndarray:
+    return np.where(np.isfinite(values), values, fill)
+
+
+def _batch_legs(paths_enu: np.ndarray, limits: FlightLimits, speed_m_s: float):
+    """(lengths, speed limits, per-leg time) of a batch of polylines ``(..., k, 3)``."""
+    paths = np.asarray(paths_enu, dtype=float)
+    seg = np.diff(paths, axis=-2)
+    length = np.linalg.norm(seg, axis=-1)
+    safe = np.maximum(length, 1e-9)
+    d = seg / safe[..., None]
+    xy = np.hypot(d[..., 0], d[..., 1])
+    z = d[..., 2]
+    speed = min(speed_m_s, limits.max_speed_m_s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        v_xy = np.where(xy > 1e-9, speed / xy, np.inf)
+        v_z = np.where(np.abs(z) > 1e-9, np.where(z > 0, limits.climb_speed_m_s, limits.descent_speed_m_s) / np.abs(z), np.inf)
+        a_xy = np.where(xy > 1e-9, limits.accel_m_s2 / xy, np.inf)
+        a_z = np.where(np.abs(z) > 1e-9, np.where(z > 0, limits.accel_up_m_s2, limits.accel_down_m_s2) / np.abs(z), np.inf)
+    # a zero-length leg has no direction: any finite limits (its time is 0)
+    v = _finite(np.minimum(v_xy, v_z), 1.0)
+    a = _finite(np.minimum(a_xy, a_z), 1.0)
+    # corner speeds: the tangent circle at each inner point (both autopilots' rule of thumb)
+    corner = np.zeros(paths.shape[:-2] + (paths.shape[-2],))
+    if paths.shape[-2] > 2:
+        u_in = -seg[..., :-1, :2]
+        u_out = seg[..., 1:, :2]
+        n_in = np.linalg.norm(u_in, axis=-1)
+        n_out = np.linalg.norm(u_out, axis=-1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cos_alpha = np.clip(np.einsum("...i,...i->...", u_in, u_out) / (n_in * n_out), -1.0, 1.0)
+        alpha = np.arccos(np.nan_to_num(cos_alpha, nan=-1.0))
+        tan_half = np.tan(np.minimum(alpha, math.pi - 1e-6) / 2.0)
+        c = np.sqrt(limits.corner_accel_m_s2 * max(limits.acceptance_radius_m, 0.1) * tan_half)
+        c = np.where((n_in > 1e-3) & (n_out > 1e-3), c, 0.0)
+        a_in, a_out = a[..., :-1], a[..., 1:]
+        if limits.corner_rule == "circle":
+            # PX4 keeps the speed at a waypoint low enough to stop at the next one
+            b = 0.0 if math.isinf(limits.jerk_m_s3) else 4.0 * a_out**2 / limits.jerk_m_s3
+            c = np.minimum(c, 0.5 * (-b + np.sqrt(b * b + 8.0 * a_out * n_out)))
+        else:
+            # ArduCopter blends two rest-to-rest S-curves: no faster than either short leg's peak
+            def peak(acc, length):
+                k = 0.0 if math.isinf(limits.jerk_m_s3) else acc**2 / limits.jerk_m_s3
+                return 0.5 * (-k + np.sqrt(k * k + 4.0 * acc * length))
+
+            c = np.minimum(c, np.minimum(peak(a_in, length[..., :-1]), peak(a_out, length[..., 1:])))
+        corner[..., 1:-1] = np.minimum(c, np.minimum(v[..., :-1], v[..., 1:]))
+    jerk = limits.jerk_m_s3
+    lost_in = _batch_change_s(v - corner[..., :-1], a, jerk) * (v - corner[..., :-1]) / (2.0 * v)
+    lost_out = _batch_change_s(v - corner[..., 1:], a, jerk) * (v - corner[..., 1:]) / (2.0 * v)
+    t = np.where(length > 1e-9, length / v + lost_in + lost_out, 0.0)
+    return length, v, t
+
+
+def batch_time_s(paths_enu: np.ndarray, limits: FlightLimits, speed_m_s: float) -> np.ndarray:
+    """Predicted flight time of a batch of polylines ``(..., k, 3) -> (...)``, for planners.
+
+    A fast, vectorised form of :func:`predict_flight`: each leg takes its length at its
+    speed limit plus the time lost in the S-curves from the corner speed before it and to
+    the corner speed after it (corner speeds by the tangent-circle rule, 0 at both ends).
+    For a leg too short to reach its limit that over-estimates (``L/V + V/A >= 2
+    sqrt(L/A)``), so it is an upper bound there; it is monotone in every leg's length.
+
+    >>> l = autopilot_defaults("px4")
+    >>> float(batch_time_s(np.array([[0, 0, 10.], [300, 0, 10.]]), l, 10.0)) > 300 / 10.0
+    True
+    """
+    return _batch_legs(paths_enu, limits, speed_m_s)[2].sum(axis=-1)
+
+
+def batch_profile_energy_j(paths_enu: np.ndarray, limits: FlightLimits, speed_m_s: float) -> np.ndarray:
+    """Energy along the predicted profile of a batch of polylines ``(..., k, 3) -> (...)``, for planners.
+
+    Each leg's time at the power of its cruise speed's horizontal part (:func:`rotor_power_w`),
+    plus the climb's potential energy: hovering while slowing for turns costs, as it does
+    in flight.
+    """
+    paths = np.asarray(paths_enu, dtype=float)
+    length, v, t = _batch_legs(paths, limits, speed_m_s)
+    seg = np.diff(paths, axis=-2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xy_fraction = np.where(length > 1e-9, np.hypot(seg[..., 0], seg[..., 1]) / np.maximum(length, 1e-9), 0.0)
+    power = rotor_power_w(np.where(np.isfinite(v), v, 0.0) * xy_fraction)
+    climb = ROTOR_MODEL["weight_n"] * np.maximum(seg[..., 2], 0.0)
+    return (power * t + climb).sum(axis=-1)

@@ -6,6 +6,9 @@ Layout (version 2)::
      "plan": {...},                      # the plan contract, pso_mission.contract.Plan.to_dict()
      "point_b_enu", "endpoint_enu",      # [x, y, z] metres
      "distance_m", "energy_j", "energy_path_j", "energy_curve_j", "time_s",
+                                         # the paper's figures: E from distance, time = d / v
+     "predicted_<ardupilot|px4>_flight_time_s", "..._time_to_serving_s", "..._takeoff_s",
+     "..._energy_profile_j",             # what the vehicle will take (pso_mission.flighttime)
      "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "rate_mbps_b",
      "serving_radius_m",                 # of the region without margin, at the serving altitude
      "planning_time_s",                  # how long the planner ran (not part of the plan)
@@ -29,6 +32,7 @@ import numpy as np
 from .atomic import atomic_write_text
 from .contract import Plan
 from .errors import FileFormatError
+from .flighttime import predicted_figures
 from .jsonfile import read_json_file
 
 __all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
@@ -72,7 +76,13 @@ def _floats(values: np.ndarray) -> list:
 
 
 def report_figures(plan: Plan) -> dict[str, Any]:
-    """The figures of the path ``plan`` flies: distance, energy, time, link at the endpoint."""
+    """The figures of the path ``plan`` flies: distance, energy, time, link at the endpoint.
+
+    ``distance_m``, ``energy_j`` and ``time_s`` are the paper's (distance-based energy,
+    ``time = distance / speed``, as in its Table 5); ``predicted_*`` are the flight time, time
+    to the serving point and energy along the predicted speed profile on each autopilot
+    with its default parameters (:func:`pso_mission.flighttime.predicted_figures`).
+    """
     problem = plan.problem
     path = plan.path_enu
     metrics = problem.metrics(path)
@@ -91,6 +101,7 @@ def report_figures(plan: Plan) -> dict[str, Any]:
         "rate_fraction_endpoint": float(link.rate_fraction[0]),
         "rate_mbps_b": region.rate_b_mbps,
         "serving_radius_m": region.radius_at(problem.altitude_m),
+        **predicted_figures(path, problem.speed_m_s),
     }
 
 

@@ -82,7 +82,10 @@ def test_prediction_never_beats_the_limits(path, autopilot, speed):
     keep = lengths > 1e-6
     v_legs = [ft.kinematic_limit(d, min(speed, limits.max_speed_m_s), limits.climb_speed_m_s, limits.descent_speed_m_s) for d in seg[keep]]
     lower = float(np.sum(lengths[keep] / np.array(v_legs)))
-    assert p.time_s >= lower * (1 - 1e-6) - 2.0 / min(v_legs)  # the last tolerance metres may remain
+    # the last tolerance metres may remain, and PX4 switches to the next point within its
+    # acceptance radius (a vertical one after the take-off): those metres are cut
+    cut_m = 2.0 + (limits.acceptance_radius_m + limits.vertical_acceptance_m) * max(int(keep.sum()) - 1, 0) * (autopilot == "px4")
+    assert p.time_s >= lower * (1 - 1e-6) - cut_m / min(v_legs)
     assert p.time_s >= p.distance_m / min(speed, limits.max_speed_m_s) * 0 + p.time_to_serving_s - 1e-9
     # the predicted track keeps the speed limits
     vel = np.diff(p.position_enu, axis=0) / np.diff(p.t_s)[:, None]
@@ -95,6 +98,9 @@ def test_prediction_never_beats_the_limits(path, autopilot, speed):
 @settings(max_examples=30, deadline=None)
 @given(paths, st.sampled_from(["ardupilot", "px4"]), st.floats(1.1, 3.0))
 def test_prediction_is_monotone_in_distance(path, autopilot, stretch):
+    from hypothesis import assume
+
+    assume(np.linalg.norm(path[-1] - path[-2]) > 5.0)  # a last leg longer than the 2 m arrival radius
     limits = ft.autopilot_defaults(autopilot)
     longer = path.copy()
     longer[-1] = path[-2] + stretch * (path[-1] - path[-2])
@@ -216,3 +222,80 @@ def test_the_built_in_vehicle_alone_matches_the_trapezoid():
     expected = 200 / 10.0 + 10.0 / 2.0 - math.sqrt(2 * 2.0 / 2.0)  # the last 2 m are the serving tolerance
     assert t == pytest.approx(expected, abs=0.05)
     assert top == pytest.approx(10.0, abs=1e-6)
+
+
+def test_fly_prints_predicted_against_flown_time_to_the_serving_point(tmp_path, capsys):
+    """A planned mission flown on the built-in vehicle through ``pso-mission fly``: the error is small."""
+    import re
+
+    from vehicle_support import sim_running
+
+    from pso_mission.cli import main
+
+    mission_file = tmp_path / "m.plan"
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}", "--user", "47.3995,8.5475",
+                 "--out", str(mission_file)])
+    assert code == 0, capsys.readouterr().err
+    capsys.readouterr()
+    with sim_running(home=HOME, speedup=5.0, position_hz=25.0) as (url, _sim):
+        code = main(["fly", str(mission_file), "--connect", url, "--time-scale", "5"])
+    out = capsys.readouterr()
+    assert code == 0, out.err
+    assert "flight-time model px4 (vehicle): MPC_XY_CRUISE=5 m/s" in out.err  # read from the vehicle, printed
+    line = next(line for line in out.out.splitlines() if line.startswith("to serving point:"))
+    predicted, flown, error = (float(x) for x in re.search(r"predicted ([\d.]+) s, flown ([\d.]+) s .*error ([-+\d.]+) %", line).groups())
+    print(line)
+    assert error == pytest.approx(100 * (predicted - flown) / flown, abs=0.2)
+    assert abs(error) <= 5.0
+
+
+def test_the_report_carries_the_papers_figures_and_the_predicted_flight(tmp_path, capsys):
+    import json
+
+    from pso_mission.cli import main
+
+    report_file = tmp_path / "r.json"
+    assert main(["plan", "--scenario", "paper-1", "--report", str(report_file)]) == 0
+    out = capsys.readouterr().out
+    assert "pred. s ArduCopter" in out and "pred. s PX4" in out
+    report = json.loads(report_file.read_text())
+    assert report["time_s"] == pytest.approx(report["distance_m"] / report["plan"]["problem"]["speed_m_s"])  # the paper's
+    for autopilot in ("ardupilot", "px4"):
+        predicted = {k[len(f"predicted_{autopilot}_"):]: v for k, v in report.items() if k.startswith(f"predicted_{autopilot}_")}
+        limits = ft.autopilot_defaults(autopilot)
+        # never faster than the path at the autopilot's own speed cap
+        assert predicted["time_to_serving_s"] > report["distance_m"] / limits.max_speed_m_s
+        assert predicted["flight_time_s"] >= predicted["time_to_serving_s"] - 1e-9
+        assert predicted["energy_profile_j"] > float(ft.rotor_power_w(np.array([0.0]))[0]) * 0.5 * predicted["time_to_serving_s"]
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_batch_time_agrees_with_the_model_on_a_long_leg_and_ranks_dense_paths_slower(autopilot):
+    limits = ft.autopilot_defaults(autopilot)
+    straight = np.array([[0, 0, 30.0], [600, 0, 30.0]])
+    model = ft.predict_flight(straight, limits, speed_m_s=10.0, vertical_takeoff=False).time_s
+    assert float(ft.batch_time_s(straight, limits, 10.0)) == pytest.approx(model, rel=0.03)
+    # the same line through 60 points 10 m apart: slower on both autopilots, and the cost says so
+    dense = np.column_stack([np.linspace(0, 600, 61), np.zeros(61), np.full(61, 30.0)])
+    bent = dense + np.column_stack([np.zeros(61), 2.0 * (np.arange(61) % 2), np.zeros(61)])
+    assert float(ft.batch_time_s(bent, limits, 10.0)) > float(ft.batch_time_s(straight, limits, 10.0))
+    assert ft.predict_flight(bent, limits, speed_m_s=10.0, vertical_takeoff=False).time_s > model
+    batch = np.stack([straight[[0, 0, 1]], bent[[0, 30, 60]]])
+    assert ft.batch_time_s(batch, limits, 10.0).shape == (2,)
+
+
+def test_swarm_objective_time_plans_a_feasible_path_and_is_checked():
+    from independent import collisions
+
+    from pso_mission.cli import main
+    from pso_mission.errors import InputError as _InputError
+    from pso_mission.planners import plan
+    from pso_mission.scenario import load_scenario
+
+    problem = load_scenario("paper-2").problem
+    result = plan(problem, "swarm", rng=0, options={"objective": "time", "autopilot": "ardupilot", "n_iterations": 5})
+    assert result.success and problem.service_region.satisfied(result.path_enu[-1:])[0]
+    assert collisions(problem.world, result.path_enu) == []
+    with pytest.raises(_InputError, match="objective"):
+        plan(problem, "swarm", rng=0, options={"objective": "speed"})
+    assert main(["plan", "--scenario", "paper-2", "--planner", "paper", "--objective", "time"]) == 2

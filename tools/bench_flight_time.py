@@ -8,8 +8,10 @@ vehicle, the prediction of :mod:`pso_mission.flighttime` with the vehicle's own
 parameters (read over MAVLink), the time flown, and the error; and, as the named peer,
 the paper's time ``distance / speed``.
 
-Times run from lift-off (0.5 m above home) until the vehicle is on the serving item
-within 2 m of the serving point -- what ``pso-mission fly`` calls reached. Real SITL
+Times run from the moment the vehicle enters mission mode (after the take-off to a
+couple of metres that ``fly`` commands first) until it is on the serving item within
+2 m of the serving point -- what ``pso-mission fly`` calls reached; the prediction starts
+there too, at rest at that height. Real SITL
 times are the vehicle's own clock (``GLOBAL_POSITION_INT.time_boot_ms``), so a busy
 machine slowing a lock-stepped simulator changes nothing; the built-in vehicle's are
 wall seconds times its speed-up.
@@ -33,6 +35,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +44,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from pso_mission import flighttime as ft  # noqa: E402
+from pso_mission.contract import plan_from_metadata  # noqa: E402
 from pso_mission.files import read_mission  # noqa: E402
 from pso_mission.mission import Autopilot, GeoPoint  # noqa: E402
 from pso_mission.missionbuild import MissionOptions, build_mission  # noqa: E402
@@ -51,7 +55,6 @@ from pso_mission.world import World  # noqa: E402
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 SPEED_M_S = 10.0
-LIFTOFF_M = 0.5
 TOLERANCE_M = 2.0
 
 #: Planner polylines (local metres) the missions are planned from, as ``plan`` would.
@@ -92,8 +95,8 @@ def _planned(name: str, autopilot: Autopilot, home: GeoPoint):
     if name == "city":
         file = ROOT / "missions" / "city" / ("city-ardupilot.waypoints" if autopilot is Autopilot.ARDUPILOT else "city-px4.plan")
         mission = read_mission(file)
-        path = np.asarray(mission.metadata["path_enu"], dtype=float)
-        return mission, path, float(mission.metadata.get("speed_m_s", SPEED_M_S))
+        plan = plan_from_metadata(mission.metadata)  # the plan contract the file carries
+        return mission, np.asarray(plan.trajectory.path_enu, dtype=float), float(plan.problem.speed_m_s)
     trajectory = build_trajectory(SHAPES[name], World(), TrajectoryOptions())
     path = trajectory.path_enu
     mission = build_mission(path, home, MissionOptions(autopilot=autopilot, speed_m_s=SPEED_M_S))
@@ -178,8 +181,6 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
             home = vehicle_home if home is None else home
             mission, path, speed = planned(name, vehicle.autopilot, vehicle_home)
             limits = await link.flight_limits()
-            prediction = ft.predict_flight(path, limits, speed_m_s=speed, tolerance_m=TOLERANCE_M)
-            predicted_s = prediction.time_to_serving_s - prediction.time_at_altitude_s(LIFTOFF_M)
             items = adapt_items(mission, link.autopilot)
             target_index = serving_index(items)
             target = items[target_index]
@@ -191,19 +192,30 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
             direct = MavlinkDirectAsync(link._system)  # the vehicle's own clock
             t0 = time.monotonic()
 
+            state["mission_mode"] = False
+
+            def in_mission(custom_mode: int) -> bool:
+                if link.autopilot is Autopilot.ARDUPILOT:
+                    return custom_mode == 3  # AUTO
+                return (custom_mode >> 16) & 0xFF == 4 and (custom_mode >> 24) & 0xFF == 4  # AUTO.MISSION
+
             async def watch(message: str) -> None:
                 async for msg in direct.subscribe_message(message):
                     fields = json.loads(msg.fields_json)
                     if message == "MISSION_CURRENT":
                         state["current"] = int(fields.get("seq", 0))
                         continue
+                    if message == "HEARTBEAT":
+                        if msg.component_id == 1 if hasattr(msg, "component_id") else True:
+                            state["mission_mode"] = state["mission_mode"] or in_mission(int(fields.get("custom_mode", 0)))
+                        continue
                     t_s = fields["time_boot_ms"] / 1000.0 if vehicle.vehicle_clock else (time.monotonic() - t0) * vehicle.speedup
                     e, n, u = pymap3d.geodetic2enu(fields["lat"] / 1e7, fields["lon"] / 1e7,
                                                    vehicle_home.alt_m + fields["relative_alt"] / 1000.0,
                                                    vehicle_home.lat_deg, vehicle_home.lon_deg, vehicle_home.alt_m)
-                    track.append((t_s, float(e), float(n), float(u), state["current"]))
+                    track.append((t_s, float(e), float(n), float(u), state["current"] if state["mission_mode"] else -1))
 
-            watchers = [asyncio.ensure_future(watch(m)) for m in ("GLOBAL_POSITION_INT", "MISSION_CURRENT")]
+            watchers = [asyncio.ensure_future(watch(m)) for m in ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "HEARTBEAT")]
             try:
                 outcome = await fly(link, mission, timeout_s=900.0, tolerance_m=TOLERANCE_M, stall_s=120.0)
                 await asyncio.sleep(0.5)
@@ -215,8 +227,23 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
                 raise RuntimeError(f"{name} on {vehicle.label}: {outcome.reason}")
             arr = np.array([row[:4] for row in track])
             current = np.array([row[4] for row in track])
-            lift = np.flatnonzero(arr[:, 3] >= LIFTOFF_M)
-            t_lift = float(np.interp(LIFTOFF_M, arr[lift[0] - 1 : lift[0] + 1, 3], arr[lift[0] - 1 : lift[0] + 1, 0])) if lift[0] > 0 else float(arr[lift[0], 0])
+            # The clock starts when the vehicle enters mission mode (after its own take-off to
+            # a couple of metres, which may wait for the autopilot's checks); it is predicted
+            # from there, at rest, along the rest of the planned path.
+            lift = np.flatnonzero(current >= 0)
+            t_lift = float(arr[lift[0], 0])
+            start_alt_m = float(arr[lift[0], 3])
+            i = lift[0]
+            climb = (arr[i, 3] - arr[i - 1, 3]) / (arr[i, 0] - arr[i - 1, 0]) if i > 0 and arr[i, 0] > arr[i - 1, 0] else 0.0
+            prediction = ft.predict_from_mission_start(path, limits, speed_m_s=speed, start_alt_m=start_alt_m,
+                                                       start_climb_m_s=float(climb), tolerance_m=TOLERANCE_M)
+            predicted_s = prediction.time_to_serving_s
+            # with the airframe's measured response (PX4 SIH), next to the parameters alone
+            airframe = "px4-sih" if vehicle.kind == "px4" else "ideal"
+            lagged = replace(limits, lag_s_per_m_s=ft.AIRFRAME_LAG_S_PER_M_S[airframe])
+            predicted_airframe_s = ft.predict_from_mission_start(
+                path, lagged, speed_m_s=speed, start_alt_m=start_alt_m, start_climb_m_s=float(climb),
+                tolerance_m=TOLERANCE_M).time_to_serving_s
             e, n, u = pymap3d.geodetic2enu(target.lat_deg, target.lon_deg, vehicle_home.alt_m + target.z,
                                            vehicle_home.lat_deg, vehicle_home.lon_deg, vehicle_home.alt_m)
             near = np.linalg.norm(arr[:, 1:4] - np.array([e, n, u], dtype=float), axis=1) <= TOLERANCE_M
@@ -229,11 +256,13 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
                 stem = f"{name}-{vehicle.kind}-{vehicle.autopilot.value}"
                 np.savetxt(log_dir / f"{stem}.csv", np.column_stack([arr, current]), delimiter=",",
                            header="t_s,east_m,north_m,up_m,mission_current", comments="")
-            distance = prediction.distance_m
+            distance = ft.predict_flight(path, limits, speed_m_s=speed).distance_m
             return {
                 "mission": name, "vehicle": vehicle.label, "autopilot": link.autopilot.value,
                 "distance_m": distance, "paper_s": distance / speed, "predicted_s": predicted_s, "flown_s": flown_s,
                 "error_pct": 100.0 * (predicted_s - flown_s) / flown_s,
+                "airframe": airframe, "predicted_airframe_s": predicted_airframe_s,
+                "airframe_error_pct": 100.0 * (predicted_airframe_s - flown_s) / flown_s,
                 "paper_error_pct": 100.0 * (distance / speed - flown_s) / flown_s,
                 "limits": ft.format_limits(limits),
             }
@@ -264,7 +293,8 @@ def main(argv=None) -> int:
         if args.px4_dir:
             vehicles.append(Vehicle("px4", Autopilot.PX4, args.speedup, work, args))
         rows = []
-        print(f"{'mission':9} {'vehicle':22} {'dist m':>7} {'paper s':>8} {'predicted s':>12} {'flown s':>8} {'error %':>8} {'paper err %':>11}", flush=True)
+        print(f"{'mission':9} {'vehicle':22} {'dist m':>7} {'paper s':>8} {'predicted s':>12} {'flown s':>8} {'error %':>8} "
+              f"{'paper err %':>11} {'+airframe s':>11} {'err %':>6}", flush=True)
         for vehicle in vehicles:
             for name in names:
                 try:
@@ -274,12 +304,14 @@ def main(argv=None) -> int:
                     continue
                 rows.append(row)
                 print(f"{row['mission']:9} {row['vehicle']:22} {row['distance_m']:7.0f} {row['paper_s']:8.1f} {row['predicted_s']:12.1f} "
-                      f"{row['flown_s']:8.1f} {row['error_pct']:+8.1f} {row['paper_error_pct']:+11.1f}", flush=True)
+                      f"{row['flown_s']:8.1f} {row['error_pct']:+8.1f} {row['paper_error_pct']:+11.1f} "
+                      f"{row['predicted_airframe_s']:11.1f} {row['airframe_error_pct']:+6.1f}", flush=True)
         for label in dict.fromkeys(r["vehicle"] for r in rows):
             print(f"{label}: {next(r['limits'] for r in rows if r['vehicle'] == label)}")
         if rows:
             worst = max(abs(r["error_pct"]) for r in rows)
-            print(f"worst prediction error {worst:.1f} % over {len(rows)} flights (paper's d/v: "
+            print(f"worst prediction error {worst:.1f} % over {len(rows)} flights (with the airframe response: "
+                  f"{max(abs(r['airframe_error_pct']) for r in rows):.1f} %; paper's d/v: "
                   f"{max(abs(r['paper_error_pct']) for r in rows):.1f} %)")
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")

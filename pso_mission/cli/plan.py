@@ -106,6 +106,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="random seed; the same seed reproduces the plan (default 0)")
     p.add_argument("--report", metavar="FILE.json", help="write the plan report (JSON; '-': stdout)")
     add_json_argument(p, "the plan's summary")
+    p.add_argument("--objective", choices=["energy", "time", "profile-energy"], default="energy",
+                   help="what the swarm planner minimises: energy (the paper's, from distance; default), time "
+                        "(predicted flight time) or profile-energy (energy along the predicted speed profile); "
+                        "predicted with --autopilot's default limits (px4 without it)")
     p.add_argument("--time-limit", type=positive_float, metavar="S", help="stop planning after S seconds (default: no limit)")
     m = p.add_argument_group("mission (with --out)")
     m.add_argument("--out", metavar="FILE.plan|FILE.waypoints",
@@ -138,6 +142,11 @@ def _table(scenario: Scenario, report: dict, planner: str) -> str:
         ("rate / rate at B", report["rate_fraction_endpoint"], "{:.4f}"),
         ("P_LoS at endpoint", report["plos_endpoint"], "{:.4f}"),
     ]
+    # The vehicle's predicted time (issue #17), next to the paper's d / v.
+    for autopilot, label in (("ardupilot", "ArduCopter"), ("px4", "PX4")):
+        predicted = report.get(f"predicted_{autopilot}_time_to_serving_s")
+        if predicted is not None:
+            rows.append((f"pred. s {label}", predicted, "{:.2f}"))
     table5 = scenario.extra.get("paper_table5", {})
     paper_cols = [k for k in table5 if k != "columns"]
     header = f"{'':20}{'this run (' + planner + ')':>22}" + "".join(f"{'paper ' + c:>22}" for c in paper_cols)
@@ -384,8 +393,15 @@ def _run(args: argparse.Namespace) -> int:
     if args.time_limit is not None:
         problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
+    planner_options = None
+    if args.objective != "energy":
+        if args.planner != "swarm":
+            raise InputError(f"--objective {args.objective} is an option of the swarm planner: add --planner swarm or drop --objective")
+        autopilot = args.autopilot if args.autopilot in ("ardupilot", "px4") else (
+            mission_options.autopilot.value if mission_options is not None and mission_options.autopilot.value != "generic" else "px4")
+        planner_options = {"objective": args.objective, "autopilot": autopilot}
     outcome = plan_mission(
-        problem, planner=args.planner, seed=args.seed, mission=mission_options,
+        problem, planner=args.planner, seed=args.seed, mission=mission_options, planner_options=planner_options,
         trajectory=TrajectoryOptions(tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m), name=name,
         mission_path=args.out, report_path=args.report,
     )
@@ -454,6 +470,12 @@ def _run(args: argparse.Namespace) -> int:
         )
         output.say(f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s, {report['energy_j']:.0f} J: "
                    f"{DISTANCE_INCLUDES}")
+        if "predicted_px4_time_to_serving_s" in report:
+            output.say(
+                f"predicted time to the serving point: {report['predicted_ardupilot_time_to_serving_s']:.0f} s on ArduCopter, "
+                f"{report['predicted_px4_time_to_serving_s']:.0f} s on PX4 (default parameters; climb, acceleration and "
+                f"turns included), energy along that profile {report['predicted_px4_energy_profile_j'] / 1000:.1f} kJ"
+            )
     data["mission"] = None
     if mission is not None and args.out:
         data["mission"] = _mission_facts(mission, outcome.plan.trajectory, args.out)

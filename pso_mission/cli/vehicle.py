@@ -220,6 +220,7 @@ def run_fly(args: argparse.Namespace) -> int:
                 )
             logger = flightlog.FlightLogger(home, problem=problem, user=user)
             state["logger"], state["home"] = logger, home
+            state["limits"] = await _flight_limits(link)
 
             def on_sample(sample, togo_m: float) -> None:
                 row = logger.add(sample.time_s * scale, sample.lat_deg, sample.lon_deg, sample.alt_rel_m, sample.mission_current)
@@ -249,11 +250,48 @@ def run_fly(args: argparse.Namespace) -> int:
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
     _print_summary(summary, outcome, output.say)
+    _print_predicted(mission, outcome, state.get("limits"), scale, args.arrival_radius, output.say)
     if not outcome.reached:
         from pso_mission.errors import VehicleError
 
         raise VehicleError(outcome.reason)
     return 0
+
+
+async def _flight_limits(link):
+    """The flight-time model's limits from the vehicle's parameters, printed (issue #17); None if unreadable."""
+    from pso_mission.flighttime import format_limits
+
+    try:
+        limits = await link.flight_limits()
+    except Exception as exc:  # the comparison is a figure, never a reason to fail a flight
+        print(f"pso-mission: warning: could not read the vehicle's navigation parameters ({exc})", file=sys.stderr)
+        return None
+    print(format_limits(limits), file=sys.stderr)
+    return limits
+
+
+def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_m: float, say=print) -> None:
+    """Predicted vs flown time to the serving point, both from the mission start (issue #17)."""
+    from pso_mission.contract import plan_from_metadata
+    from pso_mission.flighttime import predict_from_mission_start
+
+    plan = plan_from_metadata(mission.metadata)
+    if plan is None or limits is None:
+        say("predicted:         n/a (no planned path in the mission file, or no vehicle parameters)")
+        return
+    predicted = predict_from_mission_start(
+        plan.path_enu, limits, speed_m_s=plan.problem.speed_m_s, tolerance_m=tolerance_m,
+        start_alt_m=outcome.mission_start_alt_m or 0.0,
+        start_climb_m_s=(outcome.mission_start_climb_m_s or 0.0) / scale,  # wall m/s -> vehicle m/s
+    ).time_to_serving_s
+    if outcome.served_time_s is None or outcome.mission_start_s is None:
+        say(f"to serving point:  predicted {predicted:.1f} s ({limits.autopilot.value} model), not reached")
+        return
+    flown = (outcome.served_time_s - outcome.mission_start_s) * scale
+    error = 100.0 * (predicted - flown) / flown if flown > 0 else float("nan")
+    say(f"to serving point:  predicted {predicted:.1f} s, flown {flown:.1f} s from the mission start "
+        f"(error {error:+.1f} %; {limits.autopilot.value} model, {limits.source} parameters)")
 
 
 def _horizontal_m(a: GeoPoint, b: GeoPoint) -> float:

@@ -37,6 +37,11 @@ refine_tol_m      0.002    final pattern-search step, metres
 refine_rounds     3        subdivide-and-pull rounds
 grid_seed         True     also refine a coarse 200 x 200 grid route (exactly feasible)
 max_routes        3        routes refined (the cheapest after shortcutting, within 25 %)
+objective         energy   what to minimise: ``energy`` (the paper's, from distance),
+                           ``time`` (predicted flight time) or ``profile-energy``
+                           (energy along the predicted speed profile); issue #17,
+                           :func:`pso_mission.flighttime.batch_time_s`
+autopilot         px4      whose default limits the predicted objectives use
 ================  =======  ==========================================================
 
 Same seed and no binding time budget -> bit-identical path. When a time budget binds,
@@ -77,6 +82,8 @@ DEFAULTS: dict[str, Any] = {
     "n_circle": 32,
     "max_thresholds": 8,
     "max_graph_nodes": 800,
+    "objective": "energy",
+    "autopilot": "px4",
 }
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
@@ -91,6 +98,12 @@ def _options(options: Mapping[str, Any]) -> dict[str, Any]:
     for key in ("n_particles", "n_swarms", "n_iterations", "n_waypoints", "refine_rounds"):
         if not (isinstance(merged[key], (int, np.integer)) and merged[key] >= (0 if key == "n_iterations" else 1)):
             raise InputError(f"swarm option {key}={merged[key]!r} must be a positive integer")
+    from ..flighttime import OBJECTIVES
+
+    if merged["objective"] not in OBJECTIVES:
+        raise InputError(f"swarm option objective={merged['objective']!r} is unknown: use one of {', '.join(OBJECTIVES)}")
+    if merged["autopilot"] not in ("ardupilot", "px4"):
+        raise InputError(f"swarm option autopilot={merged['autopilot']!r} is unknown: use ardupilot or px4")
     if merged["n_particles"] < merged["n_swarms"]:
         raise InputError("swarm option n_particles must be at least n_swarms")
     return merged
@@ -110,9 +123,11 @@ class _Setup:
     area: tuple[float, float, float, float]  # xmin, xmax, ymin, ymax
     tan_climb: float  # inf without a climb limit
     flat: bool  # fixed altitude equal to the start's: plan in 2D
+    objective: str = "energy"  # what energy_j minimises (see the options)
+    limits: Any = None  # the flight-time model's limits for the predicted objectives
 
     @staticmethod
-    def of(problem: PlanProblem) -> "_Setup":
+    def of(problem: PlanProblem, objective: str = "energy", autopilot: str = "px4") -> "_Setup":
         start = problem.start
         lo, hi = problem.altitude_range_m
         grid = np.array([lo]) if hi <= lo else np.linspace(lo, hi, 33)
@@ -125,9 +140,14 @@ class _Setup:
             area = (x0, x1, y0, y1)
         tan_climb = math.inf if problem.climb_limit_deg >= 90 else math.tan(math.radians(problem.climb_limit_deg))
         flat = hi <= lo and abs(start[2] - lo) < 1e-9
+        limits = None
+        if objective != "energy":
+            from ..flighttime import autopilot_defaults
+
+            limits = autopilot_defaults(autopilot)
         return _Setup(
             problem, start, problem.user[:2].copy(), (lo, hi), grid, radius,
-            (min(start[2], lo), max(start[2], hi)), area, tan_climb, flat,
+            (min(start[2], lo), max(start[2], hi)), area, tan_climb, flat, objective, limits,
         )
 
     def radius_m(self, alt_m: np.ndarray) -> np.ndarray:
@@ -174,6 +194,15 @@ class _Setup:
         return ok
 
     def energy_j(self, paths: np.ndarray) -> np.ndarray:
+        """The cost minimised: the paper's energy, or the predicted time / profile energy (option ``objective``)."""
+        if self.objective == "time":
+            from ..flighttime import batch_time_s
+
+            return batch_time_s(paths, self.limits, self.problem.speed_m_s)
+        if self.objective == "profile-energy":
+            from ..flighttime import batch_profile_energy_j
+
+            return batch_profile_energy_j(paths, self.limits, self.problem.speed_m_s)
         return batch_energy_j(paths, self.problem.energy)
 
 
@@ -742,13 +771,13 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     t0 = time.perf_counter()
     budget = opt["time_budget_s"] if opt["time_budget_s"] is not None else problem.time_limit_s
     deadline = t0 + float(budget) if budget is not None else math.inf
-    setup = _Setup.of(problem)
+    setup = _Setup.of(problem, opt["objective"], opt["autopilot"])
     if problem.region.satisfied(problem.start[None])[0]:
         return PlanResult(problem.start[None].copy(), "swarm", True, "the start already meets the requirement")
     seeds = _graph_seeds(setup, opt, deadline) if opt["graph_seed"] else _Seeds([], -math.inf, False, {})
     info: dict[str, Any] = {"graph_routes": len(seeds.paths), **seeds.info}
     energy = problem.energy
-    length_only = energy.e1_j == 0 and energy.e2_j_per_m == 0
+    length_only = energy.e1_j == 0 and energy.e2_j_per_m == 0 and setup.objective == "energy"
     if seeds.exact and length_only and setup.end_alt_m[0] == setup.end_alt_m[1]:
         # Energy is proportional to length: the shortest path is the optimum.
         best = seeds.paths[0]

@@ -23,7 +23,14 @@ from dataclasses import dataclass, field
 import numpy as np
 import pymap3d
 
-from pso_mission.flighttime import FlightLimits, braking_speed_m_s, corner_speed_m_s, kinematic_limit, overlap_corner
+from pso_mission.flighttime import (
+    FlightLimits,
+    braking_speed_m_s,
+    corner_speed_m_s,
+    kinematic_limit,
+    overlap_corner,
+    stop_ahead_speed_m_s,
+)
 from pso_mission.mission import Autopilot, MavCmd
 
 from .config import SimConfig
@@ -309,7 +316,7 @@ def _fly(s: SimState, limits: FlightLimits, pos: np.ndarray, target: np.ndarray,
         if corner is not None:
             end_speed, before_m = min(corner[0], v_max), corner[1]
         elif after is not None:
-            end_speed = min(corner_speed_m_s(pos, target, after, limits), v_max)
+            end_speed = min(corner_speed_m_s(pos, target, after, limits), stop_ahead_speed_m_s(target, after, limits), v_max)
         brake = braking_speed_m_s(max(dist - before_m, 0.0), end_speed, accel, jerk, limits.braking)
         want = u * min(v_max, brake)
     dv = want - vel

@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Sequence
 
 from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
@@ -26,6 +26,11 @@ class FlightOutcome:
     served_time_s: float | None
     upload: UploadReport
     serving_index: int
+    #: the first sample after the mission started: its time and height above home (issue #17:
+    #: the flight time to the serving point is measured, and predicted, from there)
+    mission_start_s: float | None = None
+    mission_start_alt_m: float | None = None
+    mission_start_climb_m_s: float | None = None  # wall-clock m/s, from the samples around the start
 
 
 def _item_enu(item: MissionItem, origin: GeoPoint) -> tuple[float, float, float]:
@@ -91,6 +96,7 @@ async def fly(
     home = await link.home()
     target_enu = _item_enu(target, home)
     started = False
+    first: dict = {"sample": None, "before": None}
     off_since: float | None = None
     progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
 
@@ -103,7 +109,10 @@ async def fly(
             if on_sample is not None:
                 on_sample(sample, togo)
             if not started:
+                first["before"] = sample
                 continue
+            if first["sample"] is None:
+                first["sample"] = sample
             e, n, u = pymap3d.geodetic2enu(
                 sample.lat_deg, sample.lon_deg, home.alt_m + sample.alt_rel_m, home.lat_deg, home.lon_deg, home.alt_m
             )
@@ -141,11 +150,19 @@ async def fly(
         await link.arm_and_takeoff()
         await link.start_mission()
         started = True
-        return await asyncio.wait_for(asyncio.shield(watcher), max(1.0, deadline - time.monotonic()))
+        outcome = await asyncio.wait_for(asyncio.shield(watcher), max(1.0, deadline - time.monotonic()))
     except asyncio.TimeoutError:
-        return FlightOutcome(
+        outcome = FlightOutcome(
             False, f"the serving point was not reached within {timeout_s:g} s", None, report, target_index
         )
     finally:
         watcher.cancel()
         await asyncio.gather(watcher, return_exceptions=True)
+    start = first["sample"]
+    if start is None:
+        return outcome
+    before = first["before"]
+    climb = None
+    if before is not None and start.time_s > before.time_s:
+        climb = (start.alt_rel_m - before.alt_rel_m) / (start.time_s - before.time_s)
+    return replace(outcome, mission_start_s=start.time_s, mission_start_alt_m=start.alt_rel_m, mission_start_climb_m_s=climb)

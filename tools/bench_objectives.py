@@ -1,0 +1,69 @@
+"""What the planner's objective changes (issue #17): the paper's energy vs predicted time.
+
+Plans the paper's scenarios I-III and the shipped city with the swarm planner twice --
+``objective=energy`` (the paper's distance-based energy, the default) and
+``objective=time`` (predicted flight time on the autopilot's default limits) -- builds the
+trajectory a mission would fly, and prints for each: distance, the paper's energy and
+time (d / v), and the predicted time to the serving point on ArduCopter and PX4.
+
+    python tools/bench_objectives.py [--autopilot px4|ardupilot] [--seeds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from pso_mission import flighttime as ft  # noqa: E402
+from pso_mission.geojson import load_obstacles  # noqa: E402
+from pso_mission.planners import plan  # noqa: E402
+from pso_mission.scenario import load_scenario  # noqa: E402
+from pso_mission.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
+
+
+def _city_problem():
+    """The city example's problem, as ``plan --home ... --user ... --obstacles city.geojson`` builds it."""
+    from pso_mission.mission import Autopilot, GeoPoint, Mission  # noqa: F401
+    from pso_mission.contract import plan_from_metadata
+    from pso_mission.files import read_mission
+
+    mission = read_mission(ROOT / "missions" / "city" / "city-px4.plan")
+    return plan_from_metadata(mission.metadata).problem
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"], help="limits of the time objective")
+    p.add_argument("--seeds", type=int, default=1, help="seeds per case (default 1)")
+    args = p.parse_args(argv)
+    cases = [(name, load_scenario(name).problem) for name in ("paper-1", "paper-2", "paper-3")]
+    cases.append(("city", _city_problem()))
+    limits = {a: ft.autopilot_defaults(a) for a in ("ardupilot", "px4")}
+    print(f"{'case':8} {'objective':9} {'seed':>4} {'dist m':>8} {'paper E J':>10} {'paper t s':>9} "
+          f"{'ArduCopter s':>12} {'PX4 s':>7} {'plan s':>7}")
+    for name, problem in cases:
+        for seed in range(args.seeds):
+            for objective in ("energy", "time"):
+                t0 = time.perf_counter()
+                result = plan(problem, "swarm", rng=seed, options={"objective": objective, "autopilot": args.autopilot})
+                planning_s = time.perf_counter() - t0
+                flown = build_trajectory(result.path_enu, problem.world,
+                                         TrajectoryOptions(climb_limit_deg=problem.climb_limit_deg)).path_enu
+                metrics = problem.metrics(flown)
+                predicted = {a: ft.predict_flight(flown, lim, speed_m_s=problem.speed_m_s).time_to_serving_s
+                             for a, lim in limits.items()}
+                print(f"{name:8} {objective:9} {seed:4d} {metrics.distance_m:8.1f} {metrics.energy_j:10.1f} "
+                      f"{metrics.time_s:9.2f} {predicted['ardupilot']:12.1f} {predicted['px4']:7.1f} {planning_s:7.2f}",
+                      flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
