@@ -156,3 +156,19 @@ def test_verify_unchanged_passes_until_someone_else_changes_the_mission(autopilo
                     await link.verify_unchanged(first)
 
         asyncio.run(changed())
+
+
+def test_heartbeat_sources_reads_every_message_of_a_datagram_in_both_framings():
+    from pymavlink.dialects.v10 import common as v1
+    from pymavlink.dialects.v20 import common as v2
+
+    from pso_mission.vehicle.udp_ground import heartbeat_sources
+
+    def heartbeat(module, sysid):
+        return module.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3).pack(module.MAVLink(None, srcSystem=sysid, srcComponent=1))
+
+    position = v2.MAVLink_global_position_int_message(1, 2, 3, 4, 5, 6, 7, 8, 9).pack(v2.MAVLink(None, srcSystem=3))
+    # PX4 packs several messages in one datagram; the second heartbeat must not hide behind the first.
+    assert heartbeat_sources(position + heartbeat(v2, 7) + position + heartbeat(v2, 9)) == [7, 9]
+    assert heartbeat_sources(heartbeat(v1, 5) + heartbeat(v2, 7)) == [5, 7]
+    assert heartbeat_sources(position) == [] and heartbeat_sources(b"\x00garbage") == []

@@ -190,6 +190,7 @@ class VehicleLink:
                     udp = GroundUdp(url, core.pass_received_raw_bytes)
                     core.subscribe_raw_bytes_to_be_sent(udp.send)
                     await mavsdk.add_any_connection("raw://")
+                    udp.start()
                 else:
                     await mavsdk.add_any_connection(url)
             except Exception as exc:

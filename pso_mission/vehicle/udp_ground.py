@@ -16,7 +16,13 @@ from typing import Callable
 
 __all__ = ["GroundUdp", "heartbeat_sources", "udp_address"]
 
-_V2, _V1 = 0xFD, 0xFE
+from pymavlink.dialects.v20 import common as _mavlink
+
+_V2, _V1 = _mavlink.PROTOCOL_MARKER_V2, _mavlink.PROTOCOL_MARKER_V1
+_HEARTBEAT = _mavlink.MAVLINK_MSG_ID_HEARTBEAT
+# Frame sizes around the payload: header and checksum (and a signature when signed).
+_V2_OVERHEAD = _mavlink.HEADER_LEN_V2 + 2
+_V1_OVERHEAD = _mavlink.HEADER_LEN_V1 + 2
 
 
 def udp_address(url: str) -> tuple[str, str, int] | None:
@@ -33,7 +39,7 @@ def udp_address(url: str) -> tuple[str, str, int] | None:
 
 
 def heartbeat_sources(data: bytes) -> list[int]:
-    """System ids of the HEARTBEATs (message id 0) in one datagram (MAVLink 1 and 2 framing).
+    """System ids of the HEARTBEATs in one datagram (MAVLink 1 and 2 framing, read from the headers).
 
     >>> from pymavlink.dialects.v20 import common as m
     >>> enc = m.MAVLink(None, srcSystem=7, srcComponent=1)
@@ -46,18 +52,18 @@ def heartbeat_sources(data: bytes) -> list[int]:
         magic = data[i]
         if magic == _V2:
             length = data[i + 1]
-            signed = data[i + 2] & 0x01
+            signed = data[i + 2] & _mavlink.MAVLINK_IFLAG_SIGNED
             sysid = data[i + 5]
             msgid = data[i + 7] | (data[i + 8] << 8) | (data[i + 9] << 16) if i + 10 <= n else -1
-            size = length + 12 + (13 if signed else 0)
+            size = length + _V2_OVERHEAD + (_mavlink.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
         elif magic == _V1:
             length = data[i + 1]
             sysid, msgid = data[i + 3], data[i + 5]
-            size = length + 8
+            size = length + _V1_OVERHEAD
         else:
             i += 1
             continue
-        if msgid == 0:
+        if msgid == _HEARTBEAT:
             out.append(sysid)
         i += size
     return out
@@ -84,6 +90,9 @@ class GroundUdp:
         self._sources: dict[int, dict[tuple[str, int], float]] = {}  # sysid -> address -> first heartbeat
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="ground-udp", daemon=True)
+
+    def start(self) -> None:
+        """Start feeding MAVSDK (once its ``raw://`` connection exists)."""
         self._thread.start()
 
     def _run(self) -> None:
@@ -127,5 +136,6 @@ class GroundUdp:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(2.0)
+        if self._thread.is_alive():
+            self._thread.join(2.0)
         self._sock.close()
