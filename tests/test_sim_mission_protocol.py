@@ -152,3 +152,18 @@ def test_messages_for_another_system_are_not_answered():
     srv, sent, _ = server(Autopilot.PX4)
     assert srv.handle(from_ground(GROUND.mission_request_list_encode(7, 1, 0)))
     assert not sent
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT], ids=lambda a: a.value)
+def test_the_vehicle_does_not_start_a_mission_while_an_upload_is_arriving(autopilot):
+    from pso_mission.sim import SimConfig, SimVehicle
+
+    sim = SimVehicle(SimConfig(autopilot=autopilot, home=HOME))
+    sim._state.armed = True
+    for seq in range(3):
+        sim.missions.handle(from_ground(GROUND.mission_count_encode(1, 1, 3, 0)) if seq == 0 else from_ground(item(seq - 1)))
+    assert sim.missions.receiving
+    assert sim._on_mission_start({}) == mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+    sim.missions.handle(from_ground(item(2)))  # the last item: complete and stored
+    assert not sim.missions.receiving and len(sim._state.mission) == 3
+    assert sim._on_mission_start({}) == mavlink2.MAV_RESULT_ACCEPTED

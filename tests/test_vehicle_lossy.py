@@ -8,6 +8,7 @@ sequence that once made ``upload`` report success while the vehicle held 6 of 23
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from vehicle_support import free_udp_port, line_mission
@@ -99,8 +100,7 @@ def test_the_scripted_sequence_of_the_issue_never_falsely_verifies(autopilot):
     script = IssueSequence()
     ground_port = free_udp_port()
     with ScriptedRelay(ground_port, script) as relay:
-        config = SimConfig(**{**FAST_SIM.__dict__, "connect_url": f"udpout://127.0.0.1:{relay.vehicle_port}",
-                              "autopilot": autopilot})
+        config = replace(FAST_SIM, connect_url=f"udpout://127.0.0.1:{relay.vehicle_port}", autopilot=autopilot)
         with SimThread(config) as sim:
             try:
                 report = upload_mission(f"udpin://127.0.0.1:{ground_port}", mission, options=FAST_LINK)
@@ -134,10 +134,10 @@ def test_a_download_refused_while_the_vehicle_still_receives_is_retried_and_coun
         return 1
 
     ground_port = free_udp_port()
-    link = LinkOptions(**{**FAST_LINK.__dict__, "vehicle_timeout_s": 0.0, "retries": 4})
+    link = replace(FAST_LINK, vehicle_timeout_s=0.0, retries=4)
     with ScriptedRelay(ground_port, script) as relay:
-        config = SimConfig(**{**FAST_SIM.__dict__, "connect_url": f"udpout://127.0.0.1:{relay.vehicle_port}",
-                              "autopilot": autopilot, "mission_timeout_s": 2.5})
+        config = replace(FAST_SIM, connect_url=f"udpout://127.0.0.1:{relay.vehicle_port}", autopilot=autopilot,
+                         mission_timeout_s=2.5)
         with SimThread(config) as sim:
             report = upload_mission(f"udpin://127.0.0.1:{ground_port}", mission, options=link)
             refused = sim.sim.missions.counts["downloads_refused"]

@@ -86,6 +86,12 @@ class LossyRelay(_Relay):
         self.drop_fraction = drop_fraction
         self._rng = random.Random(seed)
 
+    def set_loss(self, drop_fraction: float, seed: int | None = None) -> None:
+        """Drop ``drop_fraction`` from now on (0 for a clean link), from a fresh ``Random(seed)`` if given."""
+        self.drop_fraction = drop_fraction
+        if seed is not None:
+            self._rng = random.Random(seed)
+
     def _copies(self, direction: str, data: bytes) -> int:
         if self.drop_fraction <= 0:
             return 1

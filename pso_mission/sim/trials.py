@@ -10,7 +10,7 @@ hundreds of them per loss rate; the tests run a few.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
 from pso_mission.autopilot import model_for
@@ -112,7 +112,7 @@ def sim_upload_trial(
 
     base = sim_config or SimConfig()
     with LossyRelay(ground_port, drop_fraction=drop_fraction, seed=seed) as relay:
-        config = SimConfig(**{**base.__dict__, "connect_url": f"udpout://127.0.0.1:{relay.vehicle_port}", "autopilot": autopilot})
+        config = replace(base, connect_url=f"udpout://127.0.0.1:{relay.vehicle_port}", autopilot=autopilot)
         with SimThread(config) as sim:
             return run_trial(
                 lambda: upload_mission(f"udpin://127.0.0.1:{ground_port}", mission, options=options),
@@ -135,21 +135,18 @@ def sitl_upload_trial(
     cannot look like success); afterwards the link is made clean again, the vehicle's
     receive time-out is waited out, and a clean download is the judge.
     """
-    import random
-
     from pso_mission.vehicle import VehicleLink, adapt_items, upload_mission
 
-    relay.drop_fraction = 0.0
+    relay.set_loss(0.0)
     upload_mission(ground_url, decoy, options=clean_options)
-    relay.drop_fraction = drop_fraction
-    relay._rng = random.Random(seed)
+    relay.set_loss(drop_fraction, seed)
     for key in relay.counts:
         relay.counts[key] = 0
 
     def truth() -> Sequence[MissionItem]:
         import asyncio
 
-        relay.drop_fraction = 0.0
+        relay.set_loss(0.0)
         time.sleep(model_for(autopilot).receive_timeout_s + 1.0)
 
         async def read():
