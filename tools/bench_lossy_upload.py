@@ -62,7 +62,17 @@ def sweep(label: str, autopilot: Autopilot, rates, uploads: int, seed0: int, opt
         summary.update(rate=rate, label=label, wall_s=time.monotonic() - start)
         rows.append(summary)
         print_row(summary, flush=True)
+        print_failures(trials)
     return rows
+
+
+def print_failures(trials) -> None:
+    """The clean failures' reasons (first 100 characters), most common first."""
+    from collections import Counter
+
+    reasons = Counter((t.error or "")[:100] for t in trials if not t.verified)
+    for reason, n in reasons.most_common(3):
+        print(f"    {n} x {reason}", flush=True)
 
 
 def start_sitl(kind: str, args, workdir: Path, vehicle_port: int):
@@ -127,6 +137,7 @@ def sitl_sweep(kind: str, args, rates, uploads: int, seed0: int):
                 summary.update(rate=rate, label=f"{kind} SITL", wall_s=time.monotonic() - start)
                 rows.append(summary)
                 print_row(summary, flush=True)
+                print_failures(trials)
         finally:
             proc.send_signal(signal.SIGTERM)
             try:

@@ -102,9 +102,12 @@ class TelemetrySample:
     flight_mode: str
 
 # Transfer results worth another try: a lost datagram, a vehicle still booting (ArduPilot
-# answers NO_SPACE), or a vehicle that gave up on a stalled transfer (CANCELLED).
+# answers NO_SPACE), a vehicle that gave up on a stalled transfer (CANCELLED), or one that
+# got an item twice (ArduPilot answers INVALID_SEQUENCE to an item it did not ask for,
+# e.g. after its own re-request crossed the ground's reply, and MAVSDK gives up on it).
 _TRANSIENT = {
     "TIMEOUT", "BUSY", "PROTOCOL_ERROR", "TOO_MANY_MISSION_ITEMS", "ERROR", "NEXT", "UNKNOWN", "TRANSFER_CANCELLED",
+    "INVALID_SEQUENCE",
 }
 # A download may also be refused while the vehicle is still receiving an upload: ArduPilot
 # answers DENIED, MAVSDK reports BUSY for its own transfer still running.
