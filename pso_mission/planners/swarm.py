@@ -84,6 +84,7 @@ DEFAULTS: dict[str, Any] = {
     "max_graph_nodes": 800,
     "objective": "energy",
     "autopilot": "px4",
+    "refine_seed": False,
 }
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
@@ -820,11 +821,17 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
                           f"local visibility graph of a dense map ({info.get('graph_obstacles')} obstacles near the route), "
                           "pulled straight", info=info)
     # Anytime: from here on the best checked path so far is always at hand.
-    shortened = [_end_early(setup, _shortcut(setup, path)) for path in candidates]
+    seeds_only = seeds.paths and not run_swarm and length_only and not opt["refine_seed"]
+    # Graph routes are taut already (shortcuts cannot shorten them).
+    shortened = candidates if seeds_only else [_end_early(setup, _shortcut(setup, path)) for path in candidates]
     energies = np.array([float(setup.energy_j(p)) for p in shortened])
     best = shortened[int(np.argmin(energies))]
     keep = np.argsort(energies)[: 1 if seeds.paths and not run_swarm else int(opt["max_routes"])]
     keep = [i for i in keep if energies[i] <= ROUTE_KEEP_RATIO * energies.min()]
+    if seeds_only:
+        # Energy is length only and the graph routes are taut with taut profiles: the
+        # pull would trade ~100 ms for a few hundredths of a per cent in 3D.
+        keep = []
     coarse = []
     for i in keep:
         if time.perf_counter() > deadline:
@@ -855,4 +862,5 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
     if stopped:
         return PlanResult(best, "swarm", False, f"time limit reached: the best checked plan so far ({how})",
                           nit=nit, nfev=nfev, info=info)
-    return PlanResult(best, "swarm", True, f"refined the best of {how}", nit=nit, nfev=nfev, info=info)
+    verb = "refined the best of" if keep else "kept the shortest of"
+    return PlanResult(best, "swarm", True, f"{verb} {how}", nit=nit, nfev=nfev, info=info)
