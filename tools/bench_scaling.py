@@ -297,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             for method in dict.fromkeys(r["method"] for r in case):
                 runs = sorted([r for r in case if r["method"] == method], key=lambda r: r.get("budget_s") or 0)
                 within = [r for r in runs if r.get("feasible") and r["gap_pct"] <= 1.0]
-                to1 = f"{(within[0]['budget_s'] if method not in ('ours', 'grid8') else within[0]['time_s']):.2f}" if within else "never"
+                to1 = f"{(within[0]['budget_s'] if method not in ('ours', 'grid8', 'long') else within[0]['time_s']):.2f}" if within else "never"
                 for r in runs:
                     print(f"| {kind} | {r['n']} | {r['label']} | {r['time_s']:.2f} | "
                           f"{(r['length_m'] or math.nan):.1f} | {r['gap_pct']:.3f} | {to1} | {r['peak_mib']:.0f} |")

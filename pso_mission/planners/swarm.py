@@ -384,13 +384,17 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
             return _Seeds([], -math.inf, False, info)
         if not exact:
             return _Seeds([path], -math.inf, False, info, dense=True)
-        inner = visgraph.obstacle_polygons(problem.world, outer=False, n_circle=n_circle)
-        inner_blockers = visgraph.Blockers(inner)
-        low = visgraph.shortest_route(
-            inner_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=inner.top_m > z_end,
-            initial_active=route.active,
-        )
-        return _Seeds([path], low.length_m, True, info)
+        lower = -math.inf
+        for sides in (n_circle, 8):
+            inner = visgraph.obstacle_polygons(problem.world, outer=False, n_circle=sides)
+            low = visgraph.shortest_route(
+                visgraph.Blockers(inner), start[:2], setup.b_xy, radius, setup.area, allowed=inner.top_m > z_end,
+                initial_active=route.active, max_nodes=int(opt["max_graph_nodes"]),
+            )
+            if low.complete:
+                lower = low.length_m
+                break
+        return _Seeds([path], lower, True, info)
     z_hi = setup.z_range_m[1]
     threshold = z_hi
     forced = np.zeros(len(polys), dtype=bool)  # low obstacles the climb limit cannot clear
@@ -449,9 +453,17 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
     )
     if route.complete:
         return route, True
-    # Dense map: the local graph among octagons (corners cut at 22.5 degrees) is enough.
+    # Octagons (corners cut at 22.5 degrees) have a quarter of the corners: the exact
+    # lazy graph may still fit, warm-started with the obstacles found so far.
     coarse = visgraph.obstacle_polygons(setup.problem.world, outer=True, n_circle=8)
     coarse_blockers = visgraph.Blockers(coarse)  # same polygon order as ``blockers``
+    octagons = visgraph.shortest_route(
+        coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=route.active,
+        max_nodes=int(opt["max_graph_nodes"]), deadline=deadline, max_rounds=2,
+    )
+    if octagons.complete and octagons.path_xy is not None:
+        return octagons, True
+    # Dense map: the local graph among octagons.
     local = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
     if local.path_xy is None:
         return local, False

@@ -315,6 +315,10 @@ def shortest_route(
 
     rounds = 0
     while rounds < max_rounds:
+        if (max_nodes is not None and int(polys.count[active].sum()) > max_nodes) or (
+            rounds and time.perf_counter() > deadline
+        ):
+            return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
         rounds += 1
         ids = np.nonzero(active)[0]
         sub = polys.subset(ids)
@@ -400,8 +404,6 @@ def shortest_route(
         if len(hit) == 0:
             return Route(float(goal_cost[goal]), path, int(active.sum()), rounds, active)
         active[hit] = True
-        if (max_nodes is not None and int(polys.count[active].sum()) > max_nodes) or time.perf_counter() > deadline:
-            return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
     return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
 
 
