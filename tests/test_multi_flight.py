@@ -92,3 +92,8 @@ def test_two_uav_fleet_flies_at_once_on_sim_count_2(tmp_path, capsys):
             assert s.served, s
             names.append(s.name)
     assert sorted(names) == ["u1", "u2", "u3", "u4"]
+    pytest.importorskip("matplotlib")
+    for u in range(2):  # each user's link over each flight, from the log (the UAV is found from the log)
+        figure = tmp_path / f"l{u}.png"
+        assert main(["plot", str(tmp_path / f"l{u}.csv"), "--report", str(report), "--out", str(figure)]) == 0
+        assert figure.stat().st_size > 10_000

@@ -74,6 +74,16 @@ def _is_multi(path: Path) -> bool:
         return False  # the report reader gives the precise error
 
 
+def _uav_of(columns, report, candidates) -> int:
+    """Which UAV of a fleet report flew this log: the one whose stops the log passes closest."""
+    from ..multi.flightservice import flown_service
+
+    def score(u: int) -> float:
+        return sum(s.held_s for s in flown_service(columns, report, uav=u))
+
+    return max(candidates, key=score) if candidates else 0
+
+
 def run(args: argparse.Namespace) -> int:
     from .. import plot
     from ..atomic import check_writable
@@ -104,6 +114,16 @@ def run(args: argparse.Namespace) -> int:
 
         rows = read_rows_csv(source)
         figure = plot.sweep_figure(rows, title=args.title or str(rows[0].get("scenario") or source.stem))
+    elif args.report and _is_multi(Path(args.report)):  # a flight of a several-users mission: each user's link
+        from ..jsonfile import read_json_file
+        from ..multi.figures import flight_users_figure
+
+        if args.requirement:
+            raise InputError("--requirement does not apply with a several-users report: each user has its own")
+        data = read_json_file(args.report, "report")
+        log = read_csv(source)
+        uavs = [u for u, uav in enumerate(data["uavs"]) if uav["services"]]
+        figure = flight_users_figure(log.columns, data, uav=_uav_of(log.columns, data, uavs))
     else:
         log = read_csv(source)
         report = read_report(args.report) if args.report else None

@@ -123,3 +123,55 @@ def tour_figure(report: Mapping[str, Any]):
     rate_ax.set_title("planned rate per user (holds shaded)")
     rate_ax.grid(True, linewidth=0.3, alpha=0.6)
     return fig
+
+
+def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[str, Any], *, uav: int = 0):
+    """Each user's rate and P_LoS over a flight of UAV ``uav`` (from the logged positions), the
+    holds as flown shaded (:func:`pso_mission.multi.flightservice.flown_service`), the
+    requirement of each user marked. Returns a matplotlib Figure."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure
+
+    from ..geodesy import geodetic_to_enu
+    from ..mission import GeoPoint
+    from .flightservice import flown_service
+
+    origin = GeoPoint(**report["origin"])
+    t = np.asarray(log_columns["time_s"], dtype=float)
+    geo = np.column_stack([log_columns["lat_deg"], log_columns["lon_deg"],
+                           origin.alt_m + np.asarray(log_columns["alt_rel_m"], dtype=float)])
+    enu = geodetic_to_enu(geo, origin)
+    channel = ch.ChannelParams(**report["channel"])
+    users = {u["name"]: u for u in report["users"]}
+    served = {s.name: s for s in flown_service(log_columns, report, uav=uav)}
+    fig = Figure(figsize=(11, 6.5), layout="constrained")
+    rate_ax, plos_ax = fig.subplots(2, 1, sharex=True)
+    stops = report["uavs"][uav]["services"]
+    for index, service in enumerate(stops):
+        user = users[service["name"]]
+        colour = UAV_COLOURS[index % len(UAV_COLOURS)]
+        link = ch.link_quality(enu, np.asarray(user["position_enu"], dtype=float), channel, float(report["altitude_m"]))
+        flown = served[service["name"]]
+        label = f"{service['name']} ({flown.requirement}; held {flown.held_s:.0f} s of {flown.planned_hold_s:.0f} s" \
+                f"{', served' if flown.served else ', NOT served'})"
+        rate_ax.plot(t, link.rate_mbps, color=colour, linewidth=1.3, label=label)
+        plos_ax.plot(t, link.plos, color=colour, linewidth=1.3)
+        near = np.linalg.norm(enu - np.asarray(service["point_enu"], dtype=float), axis=1) <= 3.0
+        if np.any(near):
+            for ax in (rate_ax, plos_ax):
+                ax.fill_between(t, 0, 1, where=near, color=colour, alpha=0.12, transform=ax.get_xaxis_transform())
+        requirement = Requirement.from_dict(user.get("requirement") or report["requirement"])
+        if requirement.kind.value == "min_rate_mbps":
+            rate_ax.axhline(requirement.value, color=colour, linestyle="--", linewidth=0.9)
+        elif requirement.kind.value == "min_plos":
+            plos_ax.axhline(requirement.value, color=colour, linestyle="--", linewidth=0.9)
+    rate_ax.set_ylabel("rate (Mbit/s)")
+    plos_ax.set_ylabel("P_LoS")
+    plos_ax.set_xlabel("flight time (s)")
+    rate_ax.set_title(f"UAV {uav + 1}: each user's link over the flight (holds as flown shaded, requirements dashed)")
+    rate_ax.legend(fontsize=8, loc="best")
+    for ax in (rate_ax, plos_ax):
+        ax.grid(True, linewidth=0.3, alpha=0.6)
+    return fig
