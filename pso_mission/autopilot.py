@@ -207,9 +207,11 @@ class AutopilotModel:
         out = replace(item, current=0, autocontinue=1, **dict(zip(_PARAMS, modelled)))
         if item.command in _APM_LOCATION_COMMANDS:
             relative = int(item.frame) in _RELATIVE_FRAMES
+            # AP_Mission keeps a terrain flag and reports frame 10 back (mission_cmd_to_mavlink_int).
+            terrain = int(item.frame) in (MavFrame.GLOBAL_TERRAIN_ALT, MavFrame.GLOBAL_TERRAIN_ALT_INT)
             out = replace(
                 out, z=_centimetres(item.z),
-                frame=MavFrame.GLOBAL_RELATIVE_ALT if relative else MavFrame.GLOBAL,
+                frame=MavFrame.GLOBAL_TERRAIN_ALT if terrain else (MavFrame.GLOBAL_RELATIVE_ALT if relative else MavFrame.GLOBAL),
             )
         else:
             # No position kept, so no frame either.

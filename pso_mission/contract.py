@@ -22,7 +22,8 @@ mission file's metadata (``.plan`` extras, ``.waypoints`` sidecar), so ``fly``,
                  "channel": {ChannelParams fields}, "requirement": {"min_plos": 0.75},
                  "serving_margin_m": ..., "clearance_m": {"horizontal": ..., "vertical": ...},
                  "speed_m_s": ..., "climb_limit_deg": ..., "energy": {EnergyParams fields},
-                 "time_limit_s": ... | null, "obstacles": [{"type": "circle"|"polygon", ...}, ...]},
+                 "time_limit_s": ... | null, "obstacles": [{"type": "circle"|"polygon", ..., "base"?}, ...],
+                 "terrain"?: {TerrainGrid.to_dict} | null},
      "result": {"planner", "success", "message", "nit", "nfev", "seed", "info",
                 "path_enu": [[x, y, z], ...]},
      "trajectory": {"path_enu": [[x, y, z], ...], "takeoff_alt_m", "method", "max_deviation_m"} | null}
@@ -31,6 +32,10 @@ Lengths are metres in the local ENU frame (x east, y north, z up) whose (0, 0, 0
 ``origin``. Schema version 2 adds ``problem.users``: ``[]`` for one user, else every
 user as ``{"name", "position_enu", "requirement": {...} | null, "weight", "hold_s": s | null}``
 (the first at ``user_enu``, which stays). Version 1 files (no ``users``) are read too.
+With a DEM (``terrain``, docs/model.md §6a) the origin is home on the ground,
+``user_enu`` stands on the user's ground, an obstacle's ``base`` is the ground it stands
+on and ``height`` its height above it; both keys are optional (absent: flat ground at
+home's altitude, what every plan meant before terrain), so older plans read unchanged.
 
 The problem's reader also takes the shorthands a person writes in a scenario file: a
 channel preset name (``"paper"``) or ``{"preset": NAME, overrides...}``, and obstacles
@@ -52,6 +57,7 @@ from .endpoint import Requirement, ServingRegion
 from .energy import EnergyParams, PathMetrics, path_metrics
 from .errors import FileFormatError, InfeasibleError, InputError
 from .mission import GeoPoint
+from .terrain import TerrainGrid
 from .trajectory import Trajectory
 from .world import Clearance, Cylinder, Prism, World, rectangle, square
 
@@ -244,6 +250,15 @@ class PlanProblem:
             )
         if not self.world.points_in_area(start)[0]:
             raise InputError("start_enu lies outside the planning area", field="start_enu")
+        if self.world.terrain_blocked(start):
+            terrain = self.world.terrain
+            top = float(terrain.top_under(start[None, :])[0])
+            raise InputError(
+                f"start_enu (the top of the vertical take-off, {start[2]:g} m) is within the clearance "
+                f"({self.world.clearance.vertical_m:g} m) of the terrain near home (up to {top:.1f} m above home's "
+                "ground within the clearance): raise the take-off altitude",
+                field="takeoff_alt_m",
+            )
         # The clearance is the UAV's margin: a user on the pavement beside a wall is fine.
         user_hits = bare.blocking_obstacles(self.user)
         if user_hits:
@@ -305,6 +320,7 @@ class PlanProblem:
             "time_limit_s": None if self.time_limit_s is None else float(self.time_limit_s),
             "obstacles": [obstacle_to_dict(o) for o in world.obstacles],
             "users": [u.to_dict() for u in self.users],
+            "terrain": None if world.terrain is None else world.terrain.to_dict(),
         }
 
     @staticmethod
@@ -333,10 +349,12 @@ class PlanProblem:
             reader.number(clearance_spec, "horizontal", 0.0, minimum=0.0, parent="clearance_m"),
             reader.number(clearance_spec, "vertical", 0.0, minimum=0.0, parent="clearance_m"),
         )
+        terrain = data.get("terrain")
         world = World(
             tuple(obstacle_from_dict(o, f"{reader.name('obstacles')}[{i}]") for i, o in enumerate(obstacles)),
             clearance,
             area_m,
+            None if terrain is None else TerrainGrid.from_dict(terrain, reader.name("terrain")),
         )
         energy_spec = data.get("energy", {})
         if not isinstance(energy_spec, Mapping):
@@ -380,6 +398,7 @@ class PlanProblem:
 _PROBLEM_KEYS = frozenset({
     "origin", "area_m", "start_enu", "user_enu", "altitude_m", "altitude_limits_m", "channel", "requirement",
     "serving_margin_m", "clearance_m", "speed_m_s", "climb_limit_deg", "energy", "time_limit_s", "obstacles", "users",
+    "terrain",
 })
 
 
@@ -567,6 +586,8 @@ def obstacle_to_dict(obstacle: Cylinder | Prism) -> dict[str, Any]:
         out = {"type": "polygon", "vertices": [list(v) for v in obstacle.vertices_m], "height": obstacle.height_m}
     if obstacle.name:
         out["name"] = obstacle.name
+    if obstacle.base_m:
+        out["base"] = obstacle.base_m
     return out
 
 
@@ -579,17 +600,20 @@ def obstacle_from_dict(spec: Any, where: str = "obstacle") -> Cylinder | Prism:
     try:
         height = reader.number(spec, "height", minimum=0.0)
         name = str(spec.get("name", ""))
+        base = reader.number(spec, "base", 0.0)
         if kind in ("circle", "cylinder"):
-            return Cylinder(reader.vector(spec, "center", 2), reader.number(spec, "radius"), height, name)
+            return Cylinder(reader.vector(spec, "center", 2), reader.number(spec, "radius"), height, name, base)
         if kind == "square":
-            return square(reader.vector(spec, "center", 2), reader.number(spec, "radius"), height, name)
+            return replace(square(reader.vector(spec, "center", 2), reader.number(spec, "radius"), height, name), base_m=base)
         if kind == "rectangle":
-            return rectangle(reader.vector(spec, "center", 2), reader.vector(spec, "size", 2), height, name)
+            return replace(
+                rectangle(reader.vector(spec, "center", 2), reader.vector(spec, "size", 2), height, name), base_m=base
+            )
         if kind in ("polygon", "prism"):
             vertices = spec.get("vertices")
             if not isinstance(vertices, list):
                 raise FileFormatError(f"{reader.name('vertices')} must be a list of [x, y] pairs")
-            return Prism(tuple(reader.vector({"vertices": v}, "vertices", 2) for v in vertices), height, name)
+            return Prism(tuple(reader.vector({"vertices": v}, "vertices", 2) for v in vertices), height, name, base)
     except FileFormatError:
         raise
     except InputError as exc:

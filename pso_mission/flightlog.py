@@ -80,6 +80,10 @@ class LogRow:
     ray_blocked: bool | None
     requirement_met: bool
     mission_item: int
+    #: The ground under the UAV (AMSL) and the UAV's height above it: from the plan's
+    #: terrain, else flat ground at home's altitude (docs/model.md §6a).
+    ground_amsl_m: float = math.nan
+    height_above_ground_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -97,11 +101,13 @@ class FlightSummary:
 
 
 def problem_for_user(problem: PlanProblem, user: GeoPoint) -> PlanProblem:
-    """``problem`` with its user moved to ``user``'s latitude and longitude (same ground height)."""
+    """``problem`` with its user moved to ``user``'s latitude and longitude (on the terrain's ground there,
+    else at the same ground height)."""
     if problem.origin is None:
         raise InputError("the plan's problem has no origin: cannot place a user given in degrees", field="origin")
     xy = geodetic_to_enu(np.array([[user.lat_deg, user.lon_deg, problem.origin.alt_m]]), problem.origin)[0, :2]
-    return replace(problem, user_enu=(float(xy[0]), float(xy[1]), float(problem.user_enu[2])))
+    z = float(problem.world.ground_m(xy[None, :])[0]) if problem.world.terrain is not None else float(problem.user_enu[2])
+    return replace(problem, user_enu=(float(xy[0]), float(xy[1]), z))
 
 
 class FlightLogger:
@@ -170,6 +176,10 @@ class FlightLogger:
         elevation_deg = math.degrees(math.asin(max(-1.0, min(1.0, rel[2] / distance_m)))) if distance_m > 0 else 90.0
         plos = float(ch.plos(uav, self._user_enu, self.channel)[0])
         rate = float(ch.rate_mbps(uav, self._user_enu, self.channel)[0])
+        if self.problem is not None:
+            ground_amsl = self.origin.alt_m + float(self.problem.world.ground_m(uav)[0])
+        else:
+            ground_amsl = self.home.alt_m  # flat ground at home's altitude
         blocked = None
         if self.ray_blocked is not None:
             blocked = bool(np.asarray(self.ray_blocked(uav, self._user_enu)).reshape(-1)[0])
@@ -185,14 +195,18 @@ class FlightLogger:
             ray_blocked=blocked,
             requirement_met=bool(self.region is not None and self.region.satisfied(uav)[0]),
             mission_item=int(mission_item),
+            ground_amsl_m=ground_amsl,
+            height_above_ground_m=self.home.alt_m + float(alt_rel_m) - ground_amsl,
         )
         self.rows.append(row)
         return row
 
     def write_csv(self, path) -> None:
         """Write the rows with the headers of this logger's plan (see :func:`write_csv`)."""
+        terrain = None if self.problem is None else self.problem.world.terrain
         write_csv(path, self.rows, requirement=self.requirement, rate_b_mbps=self.rate_b_mbps,
-                  serving_margin_m=None if self.problem is None else self.problem.serving_margin_m)
+                  serving_margin_m=None if self.problem is None else self.problem.serving_margin_m,
+                  ground_model="flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})")
 
 
 def world_ray_check(world: World) -> RayCheck:
@@ -201,7 +215,8 @@ def world_ray_check(world: World) -> RayCheck:
     The obstacles as they are, without the planning clearance: this is about the radio
     path, not about flying safely.
     """
-    bare = world.with_clearance(Clearance())
+    # Buildings only: the terrain's floor and cells are flight-safety bounds, not radio obstacles.
+    bare = world.without_terrain().with_clearance(Clearance())
 
     def check(uav_enu: np.ndarray, user_enu: np.ndarray) -> np.ndarray:
         starts = np.broadcast_to(np.asarray(user_enu, dtype=float), np.shape(uav_enu))
@@ -268,7 +283,8 @@ def summarize(
 
 
 def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None = None,
-              rate_b_mbps: float | None = None, serving_margin_m: float | None = None) -> None:
+              rate_b_mbps: float | None = None, serving_margin_m: float | None = None,
+              ground_model: str | None = None) -> None:
     """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns.
 
     The headers are what :func:`read_csv` needs to judge and draw the rows again:
@@ -276,7 +292,8 @@ def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None =
     requirement) and ``serving_margin_m``.
     """
     buffer = io.StringIO()
-    headers = {"requirement": requirement, "rate_b_mbps": rate_b_mbps, "serving_margin_m": serving_margin_m}
+    headers = {"requirement": requirement, "rate_b_mbps": rate_b_mbps, "serving_margin_m": serving_margin_m,
+               "ground_model": ground_model}
     for key, value in headers.items():
         if value is not None:
             buffer.write(f"# {key}: {value!r}\n" if isinstance(value, float) else f"# {key}: {value}\n")

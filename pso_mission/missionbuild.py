@@ -4,7 +4,10 @@ Item order: NAV_TAKEOFF (vertical, at home), DO_CHANGE_SPEED (cruise speed), one
 NAV_WAYPOINT (or NAV_SPLINE_WAYPOINT) per waypoint, the hold at the serving point
 (NAV_LOITER_UNLIM, or NAV_LOITER_TIME with ``hold_s``), then optionally
 NAV_RETURN_TO_LAUNCH or NAV_LAND. Positions are in frame 3 (GLOBAL_RELATIVE_ALT:
-altitude above home), latitude and longitude rounded to 1e-7 degrees.
+altitude above home), latitude and longitude rounded to 1e-7 degrees; with
+``altitude_frame`` "amsl" in frame 0 (GLOBAL: above mean sea level, home's altitude
+plus the local z) or "terrain" in frame 10 (GLOBAL_TERRAIN_ALT, ArduPilot only: above
+the ground under each position, from the plan's terrain; docs/model.md §6a).
 
 Where the autopilots differ (see AUTOPILOT-NOTES):
 
@@ -40,7 +43,7 @@ from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
 from .world import Cylinder, World
 
-__all__ = ["MissionOptions", "ThenAction", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
+__all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
 
 #: Fence zones grow the obstacles by this fraction of the horizontal clearance, so they
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
@@ -61,6 +64,26 @@ def fence_standoff_m(autopilot: Autopilot, speed_m_s: float) -> float:
     if autopilot is Autopilot.ARDUPILOT:
         return 0.0
     return speed_m_s**2 / (2.0 * PX4_BRAKING_M_S2) + FENCE_STANDOFF_MARGIN_M
+
+
+class AltitudeFrame(str, enum.Enum):
+    """What a mission's altitudes are measured from."""
+
+    RELATIVE = "relative"  # frame 3: above home
+    AMSL = "amsl"  # frame 0: above mean sea level
+    TERRAIN = "terrain"  # frame 10: above the ground under the position (ArduPilot)
+
+    @property
+    def mav_frame(self) -> MavFrame:
+        return {"relative": MavFrame.GLOBAL_RELATIVE_ALT, "amsl": MavFrame.GLOBAL,
+                "terrain": MavFrame.GLOBAL_TERRAIN_ALT}[self.value]
+
+    def describe(self) -> str:
+        return {
+            "relative": "frame 3 (GLOBAL_RELATIVE_ALT), metres above home",
+            "amsl": "frame 0 (GLOBAL), metres above mean sea level",
+            "terrain": "frame 10 (GLOBAL_TERRAIN_ALT), metres above the ground under each position",
+        }[self.value]
 
 
 class ThenAction(str, enum.Enum):
@@ -94,8 +117,16 @@ class MissionOptions:
     vehicle_type: VehicleType = VehicleType.MULTIROTOR
     acceptance_radius_m: float = 2.0
     max_fence_items: int | None = None
+    altitude_frame: AltitudeFrame | str = "relative"
 
     def __post_init__(self) -> None:
+        try:
+            object.__setattr__(self, "altitude_frame", AltitudeFrame(self.altitude_frame))
+        except ValueError:
+            valid = ", ".join(a.value for a in AltitudeFrame)
+            raise InputError(
+                f"mission.altitude_frame {self.altitude_frame!r} is unknown: use one of {valid}", field="mission.altitude_frame"
+            ) from None
         try:
             object.__setattr__(self, "autopilot", Autopilot(self.autopilot))
         except ValueError:
@@ -121,6 +152,12 @@ class MissionOptions:
             raise InputError(
                 f"mission.then {self.then.value} never runs after an unlimited hold: give mission.hold_s SECONDS too", field="mission.then"
             )
+        if self.altitude_frame is AltitudeFrame.TERRAIN and self.autopilot is not Autopilot.ARDUPILOT:
+            raise InputError(
+                "mission.altitude_frame terrain (frame 10) is flown by ArduPilot only (PX4 refuses the frame): "
+                "add mission.autopilot ardupilot or use mission.altitude_frame relative or amsl",
+                field="mission.altitude_frame",
+            )
         if self.spline and not model_for(self.autopilot).supports_splines:
             raise InputError(
                 "mission.spline (NAV_SPLINE_WAYPOINT) is supported by ArduPilot only: add mission.autopilot ardupilot "
@@ -129,11 +166,21 @@ class MissionOptions:
             )
 
 
-def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint) -> list[tuple[int, int, float]]:
-    """(x_e7, y_e7, z above home) of each local point ``(n, 3)``."""
+def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint, frame: AltitudeFrame = AltitudeFrame.RELATIVE,
+         ground_m: np.ndarray | None = None) -> list[tuple[int, int, float]]:
+    """(x_e7, y_e7, z in ``frame``) of each local point ``(n, 3)``.
+
+    ground_m: (n,) ground under each point relative to the origin (frame "terrain").
+    """
     geo = enu_to_geodetic(points_enu, origin)
+    if frame is AltitudeFrame.RELATIVE:
+        alts = geo[:, 2] - home.alt_m
+    elif frame is AltitudeFrame.AMSL:
+        alts = geo[:, 2]
+    else:
+        alts = geo[:, 2] - origin.alt_m - np.asarray(ground_m, dtype=float)
     # Centimetres: below any clearance, and files stay readable.
-    return [(deg_to_e7(lat), deg_to_e7(lon), round(float(alt - home.alt_m), 2)) for lat, lon, alt in geo]
+    return [(deg_to_e7(lat), deg_to_e7(lon), round(float(alt), 2)) for (lat, lon, _), alt in zip(geo, alts)]
 
 
 def build_mission(
@@ -163,7 +210,9 @@ def build_mission(
     else:
         home_lat, home_lon, home_alt = enu_to_geodetic(path[:1], origin)[0]
         home = GeoPoint(float(home_lat), float(home_lon), round(float(home_alt), 3))
-    positions = _geo(path, origin, home)
+    frame = options.altitude_frame
+    ground = world.ground_m(path) if world is not None else np.zeros(len(path))
+    positions = _geo(path, origin, home, frame, ground)
     autopilot = options.autopilot
     yaw = 0.0 if autopilot is Autopilot.ARDUPILOT else math.nan
     items: list[MissionItem] = []
@@ -173,7 +222,7 @@ def build_mission(
         x, y, z = at if at is not None else (0, 0, 0.0)
         items.append(MissionItem(len(items), frame, command, param1=p[0], param2=p[1], param3=p[2], param4=p[3], x=x, y=y, z=z))
 
-    rel = MavFrame.GLOBAL_RELATIVE_ALT
+    rel = frame.mav_frame
     takeoff = positions[1]
     add(MavCmd.NAV_TAKEOFF, rel, 0.0, 0.0, 0.0, yaw, at=(positions[0][0], positions[0][1], takeoff[2]))
     # param1 1 = ground speed; param3 -1 = throttle unchanged; param4 0 = absolute speed.
@@ -200,15 +249,19 @@ def build_mission(
     if options.then == ThenAction.RTL:
         add(MavCmd.NAV_RETURN_TO_LAUNCH, model_for(autopilot).do_frame)
     elif options.then == ThenAction.LAND:
+        below = np.array([[path[-1, 0], path[-1, 1], float(ground[-1])]])
         if world is not None:
-            below = np.array([[path[-1, 0], path[-1, 1], 0.0]])
-            if world.points_blocked(below)[0]:
+            # The landing spot is on the ground: only the buildings can be in its way.
+            if world.without_terrain().points_blocked(below)[0]:
                 raise InputError(
                     "mission.then land would land on or within the clearance of an obstacle below the serving point: "
                     "use mission.then rtl",
                     field="mission.then",
                 )
-        add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], 0.0))
+        # On the ground, exactly: the ground's height in the mission's frame.
+        land_z = {AltitudeFrame.RELATIVE: round(float(ground[-1]) + origin.alt_m - home.alt_m, 2),
+                  AltitudeFrame.AMSL: round(float(ground[-1]) + origin.alt_m, 2), AltitudeFrame.TERRAIN: 0.0}[frame]
+        add(MavCmd.NAV_LAND, rel, 0.0, 0.0, 0.0, yaw, at=(hold[0], hold[1], land_z))
     budget = options.max_fence_items if options.max_fence_items is not None else FENCE_MAX_ITEMS[options.autopilot]
     standoff = fence_standoff_m(options.autopilot, options.speed_m_s)
     fence = (

@@ -19,6 +19,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping
 
+import numpy as np
+
 from .atomic import check_writable
 from .contract import Plan, PlanProblem
 from .errors import InputError
@@ -27,9 +29,76 @@ from .mission import Mission
 from .missionbuild import MissionOptions, build_mission, mission_metadata
 from .planners import plan
 from .report import Report, build_report, write_report
+from .terrain import Dem, terrain_grid
 from .trajectory import TrajectoryOptions, build_trajectory
+from .world import Prism, World
 
-__all__ = ["PlannedMission", "plan_mission"]
+__all__ = ["PlannedMission", "plan_mission", "problem_over_terrain", "terrain_area_m"]
+
+
+def terrain_area_m(problem: PlanProblem) -> tuple[tuple[float, float], tuple[float, float]]:
+    """The planning area over a DEM: the problem's own, else home and user plus a margin.
+
+    The margin is half their distance, at least 100 m: room to go round a hill.
+    """
+    if problem.world.area_m is not None:
+        return problem.world.area_m
+    start, user = problem.start[:2], problem.user[:2]
+    margin = max(100.0, 0.5 * float(np.hypot(*(user - start))))
+    lo, hi = np.minimum(start, user) - margin, np.maximum(start, user) + margin
+    return ((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])))
+
+
+def problem_over_terrain(problem: PlanProblem, dem: Dem, *, cell_m: float | None = None) -> PlanProblem:
+    """``problem`` posed on flat ground at the origin, put on the DEM's ground (docs/model.md §6a).
+
+    In: ``origin`` = home (its altitude is replaced by the DEM's ground there), the start
+    ``start_enu[2]`` above home's ground, the user on the ground (``user_enu[2]`` = 0),
+    ``altitude_m`` above the user, obstacle heights above their ground. Out: the user on
+    its own ground, the serving altitude above it, each obstacle standing on the highest
+    ground under its footprint (``base_m``), and the terrain grid in the world (the
+    floor at the lowest altitude a planner flies). Raises InputError when the DEM does
+    not cover the area, has no data there, or the start's take-off is within the
+    clearance of the terrain.
+    """
+    if problem.origin is None:
+        raise InputError("origin is missing: terrain needs the geodetic position of home", field="origin")
+    area = terrain_area_m(problem)
+    home_ground = float(dem.ground_amsl_m(np.zeros((1, 2)), problem.origin, "home")[0])
+    origin = replace(problem.origin, alt_m=home_ground)
+    user_ground = float(dem.ground_amsl_m(problem.user[None, :2], origin, "the user")[0]) - home_ground
+    user = (problem.user_enu[0], problem.user_enu[1], problem.user_enu[2] + user_ground)
+    lift = user_ground
+    altitude_m = problem.altitude_m + lift
+    limits = None if problem.altitude_limits_m is None else tuple(v + lift for v in problem.altitude_limits_m)
+    low = (limits or (altitude_m, altitude_m))[0]
+    floor = min(problem.start_enu[2], low)
+    grid = terrain_grid(dem, origin, area, cell_m=cell_m, floor_m=floor, takeoff_xy_m=tuple(problem.start_enu[:2]))
+    obstacles = _on_ground(problem.world, grid)
+    world = World(obstacles, problem.world.clearance, area, grid)
+    return replace(problem, world=world, user_enu=user, altitude_m=altitude_m, altitude_limits_m=limits, origin=origin)
+
+
+def _on_ground(world: World, grid) -> tuple:
+    """Each obstacle with ``base_m`` = the highest ground of the cells its footprint touches."""
+    if not world.obstacles:
+        return ()
+    bounds = world.with_clearance(type(world.clearance)()).bounds_xy
+    nx, ny = grid.top_m.shape
+    x0, y0 = grid.corner_m
+    i0 = np.clip(np.floor((bounds[:, 0] - x0) / grid.cell_m).astype(int), 0, nx - 1)
+    i1 = np.clip(np.floor((bounds[:, 2] - x0) / grid.cell_m).astype(int), 0, nx - 1)
+    j0 = np.clip(np.floor((bounds[:, 1] - y0) / grid.cell_m).astype(int), 0, ny - 1)
+    j1 = np.clip(np.floor((bounds[:, 3] - y0) / grid.cell_m).astype(int), 0, ny - 1)
+    top = grid.top_m
+    out = []
+    for obstacle, a, b, c, d in zip(world.obstacles, i0, i1, j0, j1):
+        base = float(top[a : b + 1, c : d + 1].max())
+        if isinstance(obstacle, Prism):  # its footprint was checked when it was made
+            out.append(Prism.prechecked(obstacle.vertices_m, obstacle.height_m, obstacle.name, base))
+        else:
+            out.append(replace(obstacle, base_m=base))
+    return tuple(out)
 
 
 @dataclass(frozen=True)

@@ -152,15 +152,17 @@ def path_link_profile(problem: PlanProblem, path_enu: np.ndarray, spacing_m: flo
 
 
 def obstacle_height_under(obstacles: Sequence[Cylinder | Prism], points_enu: np.ndarray) -> np.ndarray:
-    """The tallest obstacle whose footprint contains each point's (x, y), 0 if none: ``(n, 3) -> (n,)``."""
+    """The highest obstacle top (base + height) whose footprint contains each point's (x, y), 0 if none:
+    ``(n, 3) -> (n,)``."""
     points = np.asarray(points_enu, dtype=float).reshape(-1, 3)
-    ground = np.column_stack([points[:, :2], np.zeros(len(points))])
+    # Below every base: inside a footprint is then blocked whatever the obstacle stands on.
+    ground = np.column_stack([points[:, :2], np.full(len(points), -1e9)])
     heights = np.zeros(len(points))
     for obstacle in obstacles:
         if obstacle.height_m <= 0:
             continue
         inside = World((obstacle,)).points_blocked(ground)
-        heights = np.where(inside, np.maximum(heights, obstacle.height_m), heights)
+        heights = np.where(inside, np.maximum(heights, obstacle.base_m + obstacle.height_m), heights)
     return heights
 
 
@@ -421,8 +423,18 @@ def report_figure(source: Report, *, spacing_m: float = 5.0):
     ax3d.set_title("3D view")
 
     ax_alt = fig.add_subplot(grid[0, 2])
-    under = obstacle_height_under(obstacles, profile.points_enu)
-    ax_alt.fill_between(profile.s_m, 0, under, color="0.55", alpha=0.7, step="mid", label="obstacles under the path")
+    world = source.plan.problem.world
+    ground = world.ground_m(profile.points_enu)  # 0 without a DEM (flat at home's altitude)
+    tops = obstacle_height_under(obstacles, profile.points_enu)
+    inside = tops > 0
+    under = np.where(inside, np.maximum(tops, ground), ground)
+    floor = min(float(np.min(ground, initial=0.0)), 0.0)
+    if world.terrain is not None:
+        floor -= 0.05 * max(float(np.ptp(ground)), 1.0)
+        ax_alt.fill_between(profile.s_m, floor, ground, color="#b5a27a", alpha=0.8,
+                            label=f"terrain ({world.terrain.source})")
+    ax_alt.fill_between(profile.s_m, ground, under, where=inside, color="0.55", alpha=0.7, step="mid",
+                        label="obstacles under the path")
     ax_alt.plot(profile.s_m, profile.points_enu[:, 2], color=COLOR_PATH, linewidth=2, label="path altitude")
     ax_alt.plot(profile.vertex_s_m, np.asarray(report["path_enu"])[:, 2], "o", color=COLOR_PATH, markersize=3)
     ax_alt.axhline(float(report["altitude_m"]), color=COLOR_B, linestyle="--", linewidth=1,
@@ -430,7 +442,8 @@ def report_figure(source: Report, *, spacing_m: float = 5.0):
     ax_alt.set_xlabel("distance flown (m)")
     ax_alt.set_ylabel("altitude z (m)")
     ax_alt.set_title("altitude profile")
-    ax_alt.set_ylim(0, max(float(np.max(profile.points_enu[:, 2])), float(np.max(under, initial=0))) * 1.15 + 1)
+    top = max(float(np.max(profile.points_enu[:, 2])), float(np.max(under, initial=0)))
+    ax_alt.set_ylim(floor, top + 0.15 * (top - floor) + 1)
     ax_alt.grid(True, linewidth=0.3)
     ax_alt.legend(loc="lower right", fontsize=8)
 

@@ -12,6 +12,10 @@ Layout (version 2)::
      "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "rate_mbps_b",
      "serving_radius_m",                 # of the region without margin, at the serving altitude
      "planning_time_s",                  # how long the planner ran (not part of the plan)
+     "ground_model",                     # "dem FILE (CRS)" or "flat at home's altitude"
+     "home_ground_amsl_m", "user_ground_amsl_m", "endpoint_ground_amsl_m",
+     "endpoint_height_above_ground_m",   # above the ground under the serving point
+     "min_height_above_ground_m",        # along the path after the vertical take-off
      ...}                                # mission facts when a mission was written
 
 The figures are of the path flown (the trajectory's, else the planner's polyline) and
@@ -102,6 +106,39 @@ def report_figures(plan: Plan) -> dict[str, Any]:
         "rate_mbps_b": region.rate_b_mbps,
         "serving_radius_m": region.radius_at(problem.altitude_m),
         **predicted_figures(path, problem.speed_m_s),
+        **ground_figures(plan),
+    }
+
+
+def ground_figures(plan: Plan, spacing_m: float = 1.0) -> dict[str, Any]:
+    """Ground elevations (AMSL) and heights above ground of the path ``plan`` flies (docs/model.md §6a).
+
+    Without a DEM the ground is flat at the origin's altitude. The height above ground
+    along the path is sampled every ``spacing_m`` after the vertical take-off.
+    """
+    problem = plan.problem
+    world, path = problem.world, plan.path_enu
+    home_alt = 0.0 if problem.origin is None else float(problem.origin.alt_m)
+    terrain = world.terrain
+    model = "flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})"
+    flown = path[1:] if len(path) > 2 and np.allclose(path[0, :2], path[1, :2]) else path
+    if len(flown) > 1:
+        steps = np.maximum(np.ceil(np.linalg.norm(np.diff(flown, axis=0), axis=1) / spacing_m).astype(int), 1)
+        samples = np.concatenate(
+            [a + np.linspace(0.0, 1.0, n, endpoint=False)[:, None] * (b - a) for a, b, n in zip(flown[:-1], flown[1:], steps)]
+            + [flown[-1:]]
+        )
+    else:
+        samples = flown
+    above = samples[:, 2] - world.ground_m(samples)
+    ground = world.ground_m(np.vstack([problem.user[None, :], path[-1:]]))
+    return {
+        "ground_model": model,
+        "home_ground_amsl_m": home_alt,
+        "user_ground_amsl_m": home_alt + float(ground[0]),
+        "endpoint_ground_amsl_m": home_alt + float(ground[1]),
+        "endpoint_height_above_ground_m": float(path[-1, 2] - ground[1]),
+        "min_height_above_ground_m": float(above.min()),
     }
 
 

@@ -1,4 +1,10 @@
-"""The obstacle world: vertical cylinders and prisms standing on the ground (z = 0).
+"""The obstacle world: vertical cylinders and prisms standing on the ground, and the terrain.
+
+An obstacle stands on its ``base_m`` (0: the flat ground at the origin's altitude; with
+a DEM, the highest ground under it, relative to the origin) and rises ``height_m``
+above it; its top is ``base_m + height_m``. With a :class:`~pso_mission.terrain.TerrainGrid`
+the ground's cells block like boxes (docs/model.md §6a), except for the vertical
+take-off column, which starts on the ground.
 
 Blocking rule (docs/model.md §6): a point at altitude z is blocked by an obstacle when
 ``z < height + vertical clearance`` and its horizontal position lies strictly within
@@ -20,6 +26,7 @@ import numpy as np
 
 from .errors import InputError
 from .spatial import GridIndex
+from .terrain import TerrainGrid
 
 __all__ = [
     "Cylinder",
@@ -39,6 +46,7 @@ class Cylinder:
     radius_m: float
     height_m: float
     name: str = ""
+    base_m: float = 0.0
 
     def __post_init__(self) -> None:
         _check_finite("cylinder centre", self.center_m)
@@ -46,6 +54,13 @@ class Cylinder:
             raise InputError(f"cylinder radius {self.radius_m!r} must be a positive number of metres")
         if not (math.isfinite(self.height_m) and self.height_m >= 0):
             raise InputError(f"cylinder height {self.height_m!r} must be a non-negative number of metres")
+        if not math.isfinite(self.base_m):
+            raise InputError(f"cylinder base {self.base_m!r} must be a finite number of metres")
+
+    @property
+    def top_m(self) -> float:
+        """The top relative to the origin: base plus height."""
+        return self.base_m + self.height_m
 
 
 @dataclass(frozen=True)
@@ -55,8 +70,16 @@ class Prism:
     vertices_m: tuple[tuple[float, float], ...]
     height_m: float
     name: str = ""
+    base_m: float = 0.0
+
+    @property
+    def top_m(self) -> float:
+        """The top relative to the origin: base plus height."""
+        return self.base_m + self.height_m
 
     def __post_init__(self) -> None:
+        if not math.isfinite(self.base_m):
+            raise InputError(f"prism base {self.base_m!r} must be a finite number of metres")
         if len(self.vertices_m) < 3:
             raise InputError("a prism footprint needs at least 3 vertices")
         for vertex in self.vertices_m:
@@ -70,7 +93,8 @@ class Prism:
             raise InputError("a prism footprint has zero area: check its vertices")
 
     @classmethod
-    def prechecked(cls, vertices_m: tuple[tuple[float, float], ...], height_m: float, name: str = "") -> "Prism":
+    def prechecked(cls, vertices_m: tuple[tuple[float, float], ...], height_m: float, name: str = "",
+                   base_m: float = 0.0) -> "Prism":
         """A prism whose footprint the caller has already checked as ``__post_init__`` would.
 
         For bulk readers (:mod:`pso_mission.geojson` checks 10,000 footprints at once with
@@ -80,6 +104,7 @@ class Prism:
         object.__setattr__(prism, "vertices_m", vertices_m)
         object.__setattr__(prism, "height_m", float(height_m))
         object.__setattr__(prism, "name", name)
+        object.__setattr__(prism, "base_m", float(base_m))
         return prism
 
 
@@ -238,19 +263,32 @@ class World:
     """Obstacles plus the clearance they are flown with, and the planning area.
 
     ``area_m`` is ``((xmin, xmax), (ymin, ymax))`` in local metres, or None for unbounded.
+    ``terrain``: the ground's cells (None: flat ground at the origin's altitude).
     """
 
     obstacles: tuple[Cylinder | Prism, ...] = ()
     clearance: Clearance = Clearance()
     area_m: tuple[tuple[float, float], tuple[float, float]] | None = None
+    terrain: TerrainGrid | None = None
     _cache: dict = field(default_factory=dict, compare=False, repr=False)
 
     @staticmethod
-    def of(obstacles: Iterable[Cylinder | Prism], clearance: Clearance | None = None, area_m=None) -> "World":
-        return World(tuple(obstacles), clearance or Clearance(), area_m)
+    def of(obstacles: Iterable[Cylinder | Prism], clearance: Clearance | None = None, area_m=None,
+           terrain: TerrainGrid | None = None) -> "World":
+        return World(tuple(obstacles), clearance or Clearance(), area_m, terrain)
 
     def with_clearance(self, clearance: Clearance) -> "World":
-        return World(self.obstacles, clearance, self.area_m)
+        return World(self.obstacles, clearance, self.area_m, self.terrain)
+
+    def without_terrain(self) -> "World":
+        """The same obstacles and clearance on flat ground (the buildings keep their bases)."""
+        return World(self.obstacles, self.clearance, self.area_m)
+
+    def ground_m(self, points_enu: np.ndarray) -> np.ndarray:
+        """Ground under local points ``(n, 2|3)`` relative to the origin, ``(n,)`` (0 without terrain)."""
+        pts = np.asarray(points_enu, dtype=float)
+        n = len(pts.reshape(-1, pts.shape[-1]))
+        return np.zeros(n) if self.terrain is None else self.terrain.ground_at(pts)
 
     # -- compiled arrays -------------------------------------------------------
     @property
@@ -260,7 +298,7 @@ class World:
             ids = [i for i, o in enumerate(self.obstacles) if isinstance(o, Cylinder)]
             centres = np.array([self.obstacles[i].center_m for i in ids], dtype=float).reshape(-1, 2)
             radii = np.array([self.obstacles[i].radius_m for i in ids], dtype=float) + self.clearance.horizontal_m
-            tops = np.array([self.obstacles[i].height_m for i in ids], dtype=float) + self.clearance.vertical_m
+            tops = np.array([self.obstacles[i].top_m for i in ids], dtype=float) + self.clearance.vertical_m
             self._cache["cyl"] = (centres, radii, tops, np.array(ids, dtype=int))
         return self._cache["cyl"]
 
@@ -284,7 +322,7 @@ class World:
                 distinct = np.all(np.any(np.abs(edges) > 0, axis=2), axis=1)
                 convex = np.all(turn >= -1e-12, axis=1) & distinct & (n_v >= 3)
                 for k, i in enumerate(ids):
-                    height = self.obstacles[i].height_m + self.clearance.vertical_m
+                    height = self.obstacles[i].top_m + self.clearance.vertical_m
                     if convex[k]:
                         polys.append(verts[k])
                         internal.append(np.zeros(n_v, dtype=bool))
@@ -333,7 +371,7 @@ class World:
     @property
     def tops_m(self) -> np.ndarray:
         """Per-obstacle blocking top (height + vertical clearance), ``(n_obstacles,)``."""
-        return np.array([o.height_m for o in self.obstacles], dtype=float) + self.clearance.vertical_m
+        return np.array([o.top_m for o in self.obstacles], dtype=float) + self.clearance.vertical_m
 
     # -- queries ---------------------------------------------------------------
     def points_blocked(self, points_enu: np.ndarray) -> np.ndarray:
@@ -383,7 +421,7 @@ class World:
     def _segment_intervals(self, a: np.ndarray, b: np.ndarray):
         """Per obstacle kind: (owner obstacle (m,), segment index (m,), t0 (m,), t1 (m,), top (m,)),
         the open parameter intervals where segment ``a + t (b - a)`` is inside a grown footprint."""
-        if len(a) == 0 or not self.obstacles:
+        if len(a) == 0 or not (self.obstacles or self.terrain is not None):
             return
         seg_box = np.concatenate([np.minimum(a[:, :2], b[:, :2]), np.maximum(a[:, :2], b[:, :2])], axis=1)
         seg_zmin = np.minimum(a[:, 2], b[:, 2])
@@ -411,6 +449,86 @@ class World:
                 )
                 yield pieces.owner[pi], si, t0, t1, pieces.top_m[pi]
 
+        if self.terrain is not None:
+            yield from self._terrain_intervals(a, b, seg_box, seg_zmin)
+
+    @property
+    def _terrain_tops(self) -> np.ndarray:
+        """(nx, ny) blocking top per terrain cell: the highest ground within the horizontal
+        clearance of the cell (a (2k+1)^2 neighbourhood, k = ceil(clearance / cell)) plus
+        the vertical clearance. Conservative: a point within the clearance of a cell's
+        ground lies in a cell whose neighbourhood holds that cell."""
+        if "terrain" not in self._cache:
+            terrain, c = self.terrain, self.clearance
+            k = int(math.ceil(c.horizontal_m / terrain.cell_m - 1e-9))
+            top = terrain.top_m
+            if k > 0:
+                padded = np.pad(top, k, mode="edge")
+                nx, ny = top.shape
+                grown = np.full_like(top, -np.inf)
+                for di in range(2 * k + 1):
+                    for dj in range(2 * k + 1):
+                        grown = np.maximum(grown, padded[di : di + nx, dj : dj + ny])
+                top = grown
+            self._cache["terrain"] = top + c.vertical_m
+        return self._cache["terrain"]
+
+    def _terrain_intervals(self, a, b, seg_box, seg_zmin):
+        """(owner -1, segment, t0, t1, top) of the terrain: the floor, then each cell a segment crosses.
+
+        Cells are found exactly by their grid lines (each crossing of x = x0 + i h or
+        y = y0 + j h splits the segment), so a segment is tested against every cell it
+        passes over and no other. The vertical take-off column at
+        ``terrain.takeoff_xy_m`` is exempt: it starts on the ground; its top is the next
+        segment's start, checked like any point.
+        """
+        terrain = self.terrain
+        spot = np.asarray(terrain.takeoff_xy_m, dtype=float)
+        column = (
+            np.all(np.abs(a[:, :2] - spot) <= 1e-6, axis=1)
+            & np.all(np.abs(b[:, :2] - spot) <= 1e-6, axis=1)
+            & (a[:, 2] != b[:, 2])
+        )
+        tops = self._terrain_tops
+        si = np.nonzero(~column & (seg_zmin < max(terrain.floor_m, float(tops.max()))))[0]
+        if not len(si):
+            return
+        inf = np.full(len(si), np.inf)
+        yield np.full(len(si), -1), si, -inf, inf, np.full(len(si), terrain.floor_m)
+        si = si[seg_zmin[si] < tops.max()]
+        if not len(si):
+            return
+        h = terrain.cell_m
+        x0, y0 = terrain.corner_m
+        nx, ny = tops.shape
+        pa, d = a[si, :2], b[si, :2] - a[si, :2]
+        cuts = [np.zeros((len(si), 1)), np.ones((len(si), 1))]
+        for axis, origin in ((0, x0), (1, y0)):
+            lo = np.ceil((np.minimum(pa[:, axis], pa[:, axis] + d[:, axis]) - origin) / h)
+            hi = np.floor((np.maximum(pa[:, axis], pa[:, axis] + d[:, axis]) - origin) / h)
+            count = np.maximum(hi - lo + 1, 0).astype(np.int64)
+            count[np.abs(d[:, axis]) <= 1e-12] = 0
+            width = int(count.max(initial=0))
+            if width:
+                k = lo[:, None] + np.arange(width)[None, :]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = (origin + k * h - pa[:, axis, None]) / d[:, axis, None]
+                cuts.append(np.where(np.arange(width)[None, :] < count[:, None], np.clip(t, 0.0, 1.0), 1.0))
+        t = np.sort(np.concatenate(cuts, axis=1), axis=1)
+        t0, t1 = t[:, :-1], t[:, 1:]
+        keep = t1 > t0
+        keep[:, 0] |= ~keep.any(axis=1)  # a point or a vertical segment: its one cell
+        row = np.broadcast_to(np.arange(len(si))[:, None], t0.shape)[keep]
+        t0, t1 = t0[keep], t1[keep]
+        mid = 0.5 * (t0 + t1)
+        xy = pa[row] + mid[:, None] * d[row]
+        i = np.clip(np.floor((xy[:, 0] - x0) / h).astype(np.int64), 0, nx - 1)
+        j = np.clip(np.floor((xy[:, 1] - y0) / h).astype(np.int64), 0, ny - 1)
+        top = tops[i, j]
+        # The interval's ends count: z is linear on it, so its lowest point is an end.
+        eps = 1e-12
+        yield np.full(len(row), -1), si[row], t0 - eps, t1 + eps, top
+
     def _index(self, key: str, boxes: np.ndarray) -> GridIndex | None:
         """A grid index over ``boxes`` once there are enough of them to pay off."""
         if len(boxes) < INDEX_MIN_OBJECTS:
@@ -434,9 +552,15 @@ class World:
         for lo in range(0, len(a), SEGMENT_CHUNK):
             ca, cb = a[lo : lo + SEGMENT_CHUNK], b[lo : lo + SEGMENT_CHUNK]
             for owner, si, t0, t1, top in self._segment_intervals(ca, cb):
-                hit = _interval_below_top(t0, t1, ca[si, 2], cb[si, 2], top)
+                hit = _interval_below_top(t0, t1, ca[si, 2], cb[si, 2], top) & (owner >= 0)
                 hits.update(int(i) for i in owner[hit])
         return sorted(hits)
+
+    def terrain_blocked(self, path_enu: np.ndarray) -> bool:
+        """Whether a polyline ``(k, 3)`` (or one point) comes within the clearance of the terrain."""
+        if self.terrain is None:
+            return False
+        return World((), self.clearance, None, self.terrain).path_blocked(path_enu)
 
 
 def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=None):

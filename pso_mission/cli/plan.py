@@ -23,8 +23,9 @@ from ..errors import InputError, VehicleError
 from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..geojson import load_obstacles_for_flight, planning_area_m
 from ..mission import Autopilot, GeoPoint, MavCmd
-from ..missionbuild import MissionOptions
-from ..pipeline import plan_mission
+from ..missionbuild import AltitudeFrame, MissionOptions
+from ..pipeline import plan_mission, problem_over_terrain
+from ..terrain import load_dem
 from ..planners import DEFAULT_PLANNER, planner_names
 from ..scenario import Scenario, load_scenario
 from ..trajectory import Trajectory, TrajectoryOptions
@@ -88,6 +89,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ground user to serve, decimal degrees (on home's ground level); alone: start at the vehicle's home; "
                         "repeat for several users")
     p.add_argument("--obstacles", metavar="FILE.geojson", help="buildings (Polygon/MultiPolygon with height) and Point cylinders")
+    p.add_argument("--terrain", metavar="FILE", action="append",
+                   help="ground elevation (AMSL) from a DEM: a GeoTIFF in any CRS it declares, or SRTM .hgt tiles "
+                        "(repeat for several); buildings stand on it, the UAV keeps the clearance above it, the serving "
+                        "altitude is above the user's ground (default: flat ground at home's altitude)")
     p.add_argument("--altitude", type=positive_float, metavar="M", help=f"serving altitude above the user (default {DEFAULT_ALTITUDE_M:g} m)")
     req = p.add_mutually_exclusive_group()
     req.add_argument("--min-plos", type=positive_float, metavar="P", help=f"required P_LoS (default {DEFAULT_REQUIREMENT.value:g})")
@@ -114,6 +119,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m = p.add_argument_group("mission (with --out)")
     m.add_argument("--out", metavar="FILE.plan|FILE.waypoints",
                    help="write the mission; the format follows the extension ('-': the .plan JSON on stdout)")
+    m.add_argument("--altitude-frame", choices=[a.value for a in AltitudeFrame],
+                   help="mission altitudes relative to home (frame 3, default), above mean sea level (frame 0), "
+                        "or above the terrain under each waypoint (frame 10, ArduPilot only)")
     m.add_argument("--autopilot", choices=[a.value for a in Autopilot],
                    help="whose mission rules to follow: ardupilot (seq 0 is home, splines allowed), px4 (DO_CHANGE_SPEED "
                         "and RTL in frame 2, no splines) or generic (plain MAVLink, for other autopilots) "
@@ -170,9 +178,9 @@ def _requirement(args: argparse.Namespace) -> Requirement | None:
     return None
 
 
-_REAL_ONLY = ("user", "obstacles", "altitude", "clearance", "speed", "climb_limit", "channel", "serving_margin", "min_plos",
+_REAL_ONLY = ("user", "obstacles", "terrain", "altitude", "clearance", "speed", "climb_limit", "channel", "serving_margin", "min_plos",
               "min_rate_fraction", "min_rate_mbps")
-_MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "fence_max_items", "tolerance")
+_MISSION_ONLY = ("autopilot", "hold_s", "then", "spline", "fence", "fence_max_items", "tolerance", "altitude_frame")
 
 
 def _check_combination(args: argparse.Namespace) -> None:
@@ -216,6 +224,8 @@ RUN_FLAGS = {
     "mission.then": "--then",
     "mission.spline": "--spline",
     "mission.max_fence_items": "--fence-max-items",
+    "mission.altitude_frame": "--altitude-frame",
+    "takeoff_alt_m": "--takeoff-alt",
     "time_limit_s": "--time-limit",
 }
 
@@ -277,17 +287,37 @@ def _real_problem(args: argparse.Namespace) -> PlanProblem:
     also = [GeoPoint(lat, lon, home.alt_m) for lat, lon in getattr(args, "area_points", None) or ()]
     area, _ = planning_area_m(home, [user, *also])
     args.obstacle_set = None
+    args.home_alt_m = home.alt_m
+    dem = load_dem(args.terrain) if args.terrain else None
     obstacles: tuple = ()
     if args.obstacles:
         args.obstacle_set = load_obstacles_for_flight(args.obstacles, home, user, also=also)
         obstacles = args.obstacle_set.obstacles
-    return PlanProblem(world=World(tuple(obstacles), Clearance(clearance_m, clearance_m), area), **fields)
+    problem = PlanProblem(world=World(tuple(obstacles), Clearance(clearance_m, clearance_m), area), **fields)
+    return problem if dem is None else problem_over_terrain(problem, dem)
+
+
+def _ground_line(problem: PlanProblem, home_alt_given_m: float | None) -> str:
+    """What the altitudes stand on: the DEM, or flat ground at home's altitude."""
+    terrain = problem.world.terrain
+    if terrain is None:
+        return (f"terrain: none: the ground is taken as flat at home's altitude ({problem.origin.alt_m:g} m AMSL); "
+                "--terrain FILE for a DEM")
+    (x0, x1), (y0, y1) = terrain.bounds_m
+    line = (
+        f"terrain: {terrain.source} ({terrain.crs}): home's ground {terrain.origin_ground_amsl_m:.1f} m AMSL, "
+        f"the user's {problem.user_enu[2]:+.1f} m from it; {terrain.top_m.size} cells of {terrain.cell_m:.1f} m "
+        f"over {x1 - x0:.0f} x {y1 - y0:.0f} m, ground {terrain.top_m.min():+.1f}..{terrain.top_m.max():+.1f} m"
+    )
+    if home_alt_given_m is not None and abs(home_alt_given_m - terrain.origin_ground_amsl_m) > 2.0:
+        line += f" (home's given {home_alt_given_m:g} m AMSL is replaced by the DEM's ground)"
+    return line
 
 
 def _defaults_line(problem: PlanProblem, takeoff_m: float, tolerance_m: float) -> str:
     c = problem.world.clearance
     return (
-        f"settings: altitude {problem.altitude_m:g} m above the user, clearance {c.horizontal_m:g} m "
+        f"settings: altitude {problem.altitude_m - problem.user_enu[2]:g} m above the user, clearance {c.horizontal_m:g} m "
         f"(sideways and above), speed {problem.speed_m_s:g} m/s, climb limit {problem.climb_limit_deg:g} deg, "
         f"take-off {takeoff_m:g} m, tolerance {tolerance_m:g} m, requirement {problem.requirement.describe()} "
         f"with a {problem.serving_margin_m:g} m margin"
@@ -371,6 +401,8 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     _check_combination(args)
+    if args.altitude_frame == AltitudeFrame.TERRAIN.value and not args.terrain:
+        raise InputError("--altitude-frame terrain needs --terrain FILE: heights above the ground come from the DEM")
     output = Output(json_mode=args.json, stdout_files=[("--report", args.report), ("--out", args.out)])
     if args.out and not is_stdout(args.out) and Path(args.out).suffix.lower() not in (".plan", ".waypoints"):
         raise InputError(f"--out {args.out} must end in .plan (QGroundControl) or .waypoints (Mission Planner), or be - (stdout)")
@@ -380,7 +412,7 @@ def _run(args: argparse.Namespace) -> int:
         # is the same with or without a mission file.
         mission_options = MissionOptions(
             autopilot=_autopilot(args), hold_s=args.hold_s, then=args.then, spline=args.spline, fence=args.fence,
-            max_fence_items=args.fence_max_items,
+            max_fence_items=args.fence_max_items, altitude_frame=args.altitude_frame or AltitudeFrame.RELATIVE,
         )
     if args.scenario:
         scenario = load_scenario(args.scenario)
@@ -444,12 +476,18 @@ def _run(args: argparse.Namespace) -> int:
             "area_m": [list(axis) for axis in loaded.area_m]}
         c = problem.world.clearance
         data["settings"] = {
-            "altitude_m": problem.altitude_m, "clearance_m": c.horizontal_m, "speed_m_s": problem.speed_m_s,
+            "altitude_m": problem.altitude_m - problem.user_enu[2], "clearance_m": c.horizontal_m, "speed_m_s": problem.speed_m_s,
             "climb_limit_deg": problem.climb_limit_deg, "takeoff_alt_m": takeoff_m, "tolerance_m": tolerance_m,
             "serving_margin_m": problem.serving_margin_m,
         }
         output.say(_defaults_line(problem, takeoff_m, tolerance_m))
-        if args.home_source == "--home" and not args.home_alt_given:
+        output.say(_ground_line(problem, args.home_alt_m if args.home_alt_given else None))
+        data["ground"] = {"model": report["ground_model"], "home_ground_amsl_m": report["home_ground_amsl_m"],
+                          "user_ground_amsl_m": report["user_ground_amsl_m"],
+                          "min_height_above_ground_m": report["min_height_above_ground_m"]}
+        if problem.world.terrain is not None:
+            pass  # home's altitude is the DEM's ground: said on the terrain line
+        elif args.home_source == "--home" and not args.home_alt_given:
             output.say("home altitude: not given, taken as 0 m above mean sea level (mission altitudes are relative to "
                        "home, so only the AMSL figures depend on it; give --home LAT,LON,ALT)")
         elif args.home_source != "--home":
@@ -464,7 +502,8 @@ def _run(args: argparse.Namespace) -> int:
         )
         sp = data["serving_point"]
         output.say(
-            f"serving point {sp['lat_deg']:.7f},{sp['lon_deg']:.7f} at {end[2]:.1f} m above home: "
+            f"serving point {sp['lat_deg']:.7f},{sp['lon_deg']:.7f} at {end[2]:.1f} m above home "
+            f"({end[2] - problem.user_enu[2]:.1f} m above the user's ground): "
             f"P_LoS {report['plos_endpoint']:.3f}, rate {report['rate_mbps_endpoint']:.2f} Mbit/s "
             f"({100 * report['rate_fraction_endpoint']:.1f} % of B)"
         )
@@ -480,6 +519,8 @@ def _run(args: argparse.Namespace) -> int:
     if mission is not None and args.out:
         data["mission"] = _mission_facts(mission, outcome.plan.trajectory, args.out)
         output.say(_mission_summary(data["mission"]))
+        data["mission"]["altitude_frame"] = mission_options.altitude_frame.value
+        output.say(f"altitudes: {mission_options.altitude_frame.describe()}")
         if scenario is not None:
             flown = outcome.plan.trajectory
             output.say(f"the mission flies {problem.metrics(flown.path_enu).distance_m:.0f} m: the path plus the "

@@ -1,0 +1,319 @@
+"""Terrain (#13 item 3): DEMs read with rasterio, buildings on the ground, clearance above it,
+altitudes in each mission frame. Every DEM is written by the test itself
+(tests/terrain_support.py); paths are judged by an independent sampler of the file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from terrain_support import IndependentGround, clearance_violation_m, write_dem
+
+from pso_mission import channel as ch
+from pso_mission.cli import main
+from pso_mission.contract import Plan, PlanProblem
+from pso_mission.endpoint import Requirement
+from pso_mission.errors import InputError
+from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.missionbuild import MissionOptions
+from pso_mission.pipeline import plan_mission, problem_over_terrain
+from pso_mission.report import read_report
+from pso_mission.terrain import TerrainGrid, load_dem
+from pso_mission.world import Clearance, World, rectangle
+
+HOME = GeoPoint(47.3977, 8.5456, 0.0)
+SOUTH_HOME = GeoPoint(-35.363261, 149.165230, 0.0)  # ArduPilot's SITL home, southern and eastern hemisphere
+
+
+def hill(base_m=500.0, height_m=70.0, at=(250.0, 0.0), sigma_m=70.0):
+    def ground(e, n):
+        return base_m + height_m * np.exp(-((e - at[0]) ** 2 + (n - at[1]) ** 2) / (2 * sigma_m**2))
+    return ground
+
+
+def valley(base_m=600.0, drop_m=80.0, start_m=150.0, end_m=350.0):
+    """A plateau at home falling ``drop_m`` eastwards between ``start_m`` and ``end_m`` (a smooth step)."""
+    def ground(e, n):
+        s = np.clip((e - start_m) / (end_m - start_m), 0.0, 1.0)
+        return base_m - drop_m * (3 * s**2 - 2 * s**3) + 0.0 * n
+    return ground
+
+
+def problem(home: GeoPoint, user_xy, *, obstacles=(), altitude_m=60.0, clearance_m=5.0) -> PlanProblem:
+    """A flat problem as ``plan --home --user`` poses it: home at (0, 0), user on the ground."""
+    return PlanProblem(
+        world=World(tuple(obstacles), Clearance(clearance_m, clearance_m)), start_enu=(0.0, 0.0, 10.0),
+        user_enu=(float(user_xy[0]), float(user_xy[1]), 0.0), channel=ch.preset("default"),
+        requirement=Requirement("min_plos", 0.75), altitude_m=altitude_m, climb_limit_deg=30.0,
+        serving_margin_m=3.0, origin=home,
+    )
+
+
+def independent(path, home: GeoPoint) -> IndependentGround:
+    """The sampler, its origin at home on the DEM's ground as the sampler itself finds it."""
+    probe = IndependentGround(path, home)
+    return IndependentGround(path, GeoPoint(home.lat_deg, home.lon_deg, float(probe(np.zeros((1, 2)))[0])))
+
+
+@pytest.mark.parametrize("crs", ["EPSG:4326", "EPSG:32632"])
+def test_dem_samples_agree_with_an_independent_bilinear_sampler(tmp_path, crs):
+    path = tmp_path / "dem.tif"
+    write_dem(path, HOME, hill(), crs=crs, pixel_m=12.0)
+    dem = load_dem(path)
+    rng = np.random.default_rng(3)
+    points = rng.uniform([-800, -500], [800, 500], size=(500, 2))
+    mine = dem.ground_amsl_m(points, HOME)
+    theirs = IndependentGround(path, HOME)(points)
+    assert np.max(np.abs(mine - theirs)) < 1e-3
+    # And the sampler is near the surface the DEM was made of (one pixel's bilinear error).
+    assert np.max(np.abs(mine - hill()(points[:, 0], points[:, 1]))) < 3.0
+
+
+def test_hill_between_home_and_user_is_kept_clear_of(tmp_path):
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=10.0)
+    ground = independent(path, HOME)
+    over = problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(path))
+    assert over.origin.alt_m == pytest.approx(float(ground(np.zeros((1, 2)))[0]), abs=1e-3)
+    planned = plan_mission(over, seed=0, mission=MissionOptions(autopilot="px4"))
+    flown = planned.plan.trajectory.path_enu
+    # The hill (70 m) rises above the cruise it would need at the start: the path keeps clear of it.
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    highest = ground(flown[:, :2]) - ground.origin.alt_m
+    assert highest.max() > 20.0, "the path runs over or beside the hill, not around the world"
+    figures = planned.report.figures
+    assert figures["min_height_above_ground_m"] >= 5.0 - 1e-6
+    assert figures["home_ground_amsl_m"] == pytest.approx(ground.origin.alt_m, abs=1e-3)
+    assert figures["endpoint_height_above_ground_m"] == pytest.approx(
+        flown[-1, 2] + ground.origin.alt_m - float(ground(flown[-1:, :2])[0]), abs=0.05)
+
+
+def test_user_in_a_valley_below_home_is_served_from_above_its_own_ground(tmp_path):
+    path = tmp_path / "valley.tif"
+    write_dem(path, SOUTH_HOME, valley(), pixel_m=10.0)
+    ground = independent(path, SOUTH_HOME)
+    over = problem_over_terrain(problem(SOUTH_HOME, (500.0, 40.0)), load_dem(path))
+    user_ground = float(ground(np.array([[500.0, 40.0]]))[0]) - ground.origin.alt_m
+    assert user_ground == pytest.approx(-80.0, abs=0.5)
+    assert over.user_enu[2] == pytest.approx(user_ground, abs=1e-3)
+    assert over.altitude_m - over.user_enu[2] == pytest.approx(60.0)
+    planned = plan_mission(over, seed=0, mission=MissionOptions(autopilot="ardupilot", altitude_frame="amsl"))
+    flown = planned.plan.trajectory.path_enu
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    # Served 60 m above the user's ground: 20 m below home, in the channel's own terms too.
+    end = flown[-1]
+    assert end[2] == pytest.approx(user_ground + 60.0, abs=1e-6)
+    elevation = math.degrees(math.atan2(end[2] - user_ground, math.hypot(end[0] - 500.0, end[1] - 40.0)))
+    c = over.channel
+    plos = min(c.b1 * max(elevation - c.zeta_deg, 0.0) ** c.b2, 1.0)  # docs/model.md §2
+    assert planned.report.figures["plos_endpoint"] == pytest.approx(plos, abs=1e-9)
+    # Frame 0: altitudes above mean sea level, home's ground from the DEM plus the local height.
+    hold = next(i for i in planned.mission.items if i.command is MavCmd.NAV_LOITER_UNLIM)
+    assert hold.frame is MavFrame.GLOBAL
+    assert hold.z == pytest.approx(ground.origin.alt_m + end[2], abs=0.05)
+
+
+@pytest.mark.parametrize("crs", ["EPSG:32632"])
+def test_a_dem_in_a_projected_crs_plans_the_same_ground(tmp_path, crs):
+    path = tmp_path / "utm.tif"
+    write_dem(path, HOME, hill(height_m=60.0), crs=crs, pixel_m=15.0)
+    ground = independent(path, HOME)
+    over = problem_over_terrain(problem(HOME, (500.0, 60.0)), load_dem(path))
+    assert over.world.terrain.crs == crs
+    planned = plan_mission(over, seed=1, mission=MissionOptions(autopilot="ardupilot", altitude_frame="terrain"))
+    flown = planned.plan.trajectory.path_enu
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    # Frame 10: each waypoint's height above the ground under it.
+    positions = [i for i in planned.mission.items if i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM)]
+    assert all(i.frame is MavFrame.GLOBAL_TERRAIN_ALT for i in positions)
+    expected = flown[2:, 2] + ground.origin.alt_m - ground(flown[2:, :2])
+    assert np.allclose([i.z for i in positions], expected, atol=0.2)
+
+
+def test_buildings_stand_on_the_ground_under_them(tmp_path):
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=10.0)
+    ground = independent(path, HOME)
+    tower = rectangle((220.0, 20.0), (20.0, 20.0), 25.0, "tower")  # on the hill's flank
+    over = problem_over_terrain(problem(HOME, (500.0, 0.0), obstacles=[tower]), load_dem(path))
+    placed = over.world.obstacles[0]
+    xs, ys = np.meshgrid(np.linspace(210, 230, 21), np.linspace(10, 30, 21))
+    footprint_max = float(ground(np.column_stack([xs.ravel(), ys.ravel()])).max()) - ground.origin.alt_m
+    assert placed.height_m == 25.0 and placed.base_m >= footprint_max - 1e-6
+    assert placed.base_m <= footprint_max + 5.0  # no more than a pixel's slope higher
+    top = placed.base_m + placed.height_m + 5.0
+    bare_terrain = World((placed,), over.world.clearance)
+    assert bare_terrain.points_blocked(np.array([[220.0, 20.0, top - 0.1]]))[0]
+    assert not bare_terrain.points_blocked(np.array([[220.0, 20.0, top + 0.1]]))[0]
+
+
+def test_dem_errors_are_one_line_naming_the_problem(tmp_path):
+    small = tmp_path / "small.tif"
+    write_dem(small, HOME, hill(), half_size_m=(250.0, 300.0))
+    with pytest.raises(InputError, match=r"does not cover the planning area .* ends \d+ m short on the east side"):
+        problem_over_terrain(problem(HOME, (200.0, 0.0)), load_dem(small))
+    with pytest.raises(InputError, match=r"does not cover the user at 47.39\d+,8.55\d+: it lies \d+ m outside"):
+        problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(small))
+    holed = tmp_path / "holed.tif"
+    write_dem(holed, HOME, hill(), nodata_box=(300.0, -20.0, 340.0, 20.0))
+    with pytest.raises(InputError, match="no data in the planning area near 47.39"):
+        problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(holed))
+    bare = tmp_path / "nocrs.tif"
+    import rasterio.errors
+    with pytest.warns(rasterio.errors.NotGeoreferencedWarning) if False else _nothing():
+        write_dem(bare, HOME, hill(), declare_crs=False)
+    with pytest.raises(InputError, match="declares no coordinate reference system"):
+        load_dem(bare)
+    (tmp_path / "text.tif").write_text("not a raster")
+    with pytest.raises(InputError, match="cannot be read as a raster"):
+        load_dem(tmp_path / "text.tif")
+
+
+class _nothing:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def test_an_srtm_hgt_tile_is_read_with_its_posts(tmp_path):
+    """SRTM3: 1201 x 1201 big-endian int16 posts, north-west first, one degree square."""
+    posts = np.full((1201, 1201), 400, dtype=">i2")
+    posts[600, 300] = 900  # lat 47.5, lon 8.25
+    tile = tmp_path / "N47E008.hgt"
+    posts.tofile(tile)
+    dem = load_dem(tile)
+    at = GeoPoint(47.5, 8.25, 0.0)
+    assert dem.ground_amsl_m(np.zeros((1, 2)), at)[0] == pytest.approx(900.0, abs=1e-6)
+    east = dem.ground_amsl_m(np.array([[30.0, 0.0]]), at)[0]  # half a post spacing (about 62.6 m) east
+    assert 400.0 < east < 900.0
+
+
+def test_the_terrain_travels_with_the_plan_and_old_plans_still_read(tmp_path):
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=20.0)
+    over = problem_over_terrain(problem(HOME, (500.0, 0.0), obstacles=[rectangle((100.0, 80.0), (10.0, 10.0), 12.0)]),
+                                load_dem(path))
+    planned = plan_mission(over, seed=0, mission=MissionOptions())
+    data = json.loads(json.dumps(planned.plan.to_dict()))
+    again = Plan.from_dict(data)
+    assert again == planned.plan
+    assert again.problem.world.terrain == over.world.terrain
+    assert again.problem.world.obstacles[0].base_m == over.world.obstacles[0].base_m
+    # A plan without the terrain key (before terrain) reads as flat ground.
+    del data["problem"]["terrain"]
+    for o in data["problem"]["obstacles"]:
+        o.pop("base", None)
+    flat = Plan.from_dict(data)
+    assert flat.problem.world.terrain is None and flat.problem.world.obstacles[0].base_m == 0.0
+    with pytest.raises(Exception, match="terrain"):
+        TerrainGrid.from_dict({**planned.plan.to_dict()["problem"]["terrain"], "top_m": [[1.0]]})
+
+
+def test_plan_terrain_cli_prints_the_ground_and_the_frame(tmp_path, capsys):
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=15.0)
+    lat, lon = HOME.lat_deg, HOME.lon_deg + 500.0 / (111_320.0 * math.cos(math.radians(HOME.lat_deg)))
+    report = tmp_path / "r.json"
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg},480", "--user", f"{lat:.7f},{lon:.7f}",
+                 "--terrain", str(path), "--out", str(tmp_path / "m.waypoints"), "--report", str(report),
+                 "--altitude-frame", "terrain"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "terrain: hill.tif (EPSG:4326): home's ground 500.1 m AMSL" in out
+    assert "home's given 480 m AMSL is replaced by the DEM's ground" in out
+    assert "altitudes: frame 10 (GLOBAL_TERRAIN_ALT)" in out
+    assert read_report(report).figures["ground_model"] == "dem hill.tif (EPSG:4326)"
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", f"{lat:.7f},{lon:.7f}",
+                 "--out", str(tmp_path / "m.plan")])
+    out, err = capsys.readouterr()
+    assert code == 0 and "the ground is taken as flat at home's altitude (0 m AMSL)" in out
+    assert "altitudes: frame 3 (GLOBAL_RELATIVE_ALT), metres above home" in out
+    # Frame 10 is ArduPilot's; PX4 refuses it, and without a DEM there is no ground to measure from.
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", f"{lat:.7f},{lon:.7f}",
+                 "--terrain", str(path), "--out", str(tmp_path / "x.plan"), "--altitude-frame", "terrain"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--altitude-frame terrain (frame 10) is flown by ArduPilot only" in err and "\n" not in err
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", f"{lat:.7f},{lon:.7f}",
+                 "--out", str(tmp_path / "x.waypoints"), "--altitude-frame", "terrain"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "needs --terrain FILE" in err
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", f"{lat:.7f},{lon:.7f}",
+                 "--terrain", str(tmp_path / "missing.tif")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "missing.tif does not exist" in err and not (tmp_path / "x.plan").exists()
+
+
+def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, capsys):
+    """``plan --terrain`` to a mission, flown on the built-in vehicle; the log carries the ground."""
+    from vehicle_support import HOME as SIM_HOME, sim_running
+
+    from pso_mission.flightlog import read_csv
+
+    path = tmp_path / "hill.tif"
+    write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0),
+              half_size_m=(600.0, 500.0), pixel_m=10.0)
+    ground = independent(path, SIM_HOME)
+    assert ground.origin.alt_m == pytest.approx(SIM_HOME.alt_m, abs=0.05)
+    import pymap3d
+
+    lat, lon, _ = pymap3d.enu2geodetic(300.0, 80.0, 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
+    mission_file, log, report = tmp_path / "m.plan", tmp_path / "f.csv", tmp_path / "r.json"
+    home = f"{SIM_HOME.lat_deg},{SIM_HOME.lon_deg},{SIM_HOME.alt_m:g}"
+    code = main(["plan", "--home", home, "--user", f"{lat:.7f},{lon:.7f}", "--terrain", str(path),
+                 "--altitude", "40", "--out", str(mission_file), "--report", str(report)])
+    assert code == 0, capsys.readouterr().err
+    planned = read_report(report).plan
+    assert clearance_violation_m(planned.path_enu, ground, 5.0, 5.0) <= 1e-6
+    speedup = 8.0
+    with sim_running(speedup=speedup, cruise_speed_m_s=10.0) as (url, _sim):
+        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log), "--time-scale", str(speedup),
+                     "--flight-timeout", "90"])
+    out, err = capsys.readouterr()
+    assert code == 0, out + err
+    flown = read_csv(log)
+    east, north, _ = pymap3d.geodetic2enu(flown["lat_deg"], flown["lon_deg"], 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
+    under = ground(np.column_stack([east, north]))
+    # The log's ground is the DEM's (through the plan's grid), its height above ground follows.
+    assert np.max(np.abs(flown["ground_amsl_m"] - under)) < 1.0
+    height = SIM_HOME.alt_m + flown["alt_rel_m"] - under
+    assert np.allclose(flown["height_above_ground_m"], height, atol=1.0)
+    # Airborne (beyond the take-off column) the vehicle stayed above the ground; it holds 40 m above the user's.
+    away = np.hypot(east, north) > 8.0
+    assert away.any() and np.min(height[away]) > 2.0
+    user_ground = float(ground(np.array([[300.0, 80.0]]))[0])
+    assert SIM_HOME.alt_m + flown["alt_rel_m"][-1] - user_ground == pytest.approx(40.0, abs=2.0)
+    assert flown["requirement_met"][-1] == 1.0
+
+
+def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
+    pytest.importorskip("matplotlib")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pso_mission import plot
+    from pso_mission.report import Report
+
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=20.0)
+    planned = plan_mission(problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(path)), seed=0,
+                           mission=MissionOptions())
+    report = Report.from_dict(json.loads(json.dumps(planned.report.to_dict())))
+    fig = plot.report_figure(report)
+    profile_axes = next(ax for ax in fig.axes if ax.get_title() == "altitude profile")
+    terrain = [c for c in profile_axes.collections if c.get_label().startswith("terrain (hill.tif)")]
+    assert len(terrain) == 1
+    # The drawn terrain is the DEM's ground under the path (independently sampled), to a pixel's error.
+    ground = independent(path, HOME)
+    vertices = terrain[0].get_paths()[0].vertices
+    highest_drawn = vertices[:, 1].max()
+    flown = report.plan.path_enu
+    dense_xy = np.vstack([np.linspace(a, b, 50)[:, :2] for a, b in zip(flown[:-1], flown[1:])])
+    assert highest_drawn == pytest.approx(float(ground(dense_xy).max()) - ground.origin.alt_m, abs=1.5)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
