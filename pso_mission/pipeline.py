@@ -37,15 +37,17 @@ __all__ = ["PlannedMission", "plan_mission", "problem_over_terrain", "terrain_ar
 
 
 def terrain_area_m(problem: PlanProblem) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The planning area over a DEM: the problem's own, else home and user plus a margin.
+    """The planning area over a DEM: home and user plus a margin, within the problem's own area.
 
-    The margin is half their distance, at least 100 m: room to go round a hill.
+    The margin is half their distance, at least 150 m: room to go round a hill, and a
+    DEM that must cover it (the obstacle area of ``plan`` reaches 1 km around).
     """
-    if problem.world.area_m is not None:
-        return problem.world.area_m
     start, user = problem.start[:2], problem.user[:2]
-    margin = max(100.0, 0.5 * float(np.hypot(*(user - start))))
+    margin = max(150.0, 0.5 * float(np.hypot(*(user - start))))
     lo, hi = np.minimum(start, user) - margin, np.maximum(start, user) + margin
+    if problem.world.area_m is not None:
+        (x0, x1), (y0, y1) = problem.world.area_m
+        lo, hi = np.maximum(lo, [x0, y0]), np.minimum(hi, [x1, y1])
     return ((float(lo[0]), float(hi[0])), (float(lo[1]), float(hi[1])))
 
 
