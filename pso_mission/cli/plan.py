@@ -120,8 +120,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--out", metavar="FILE.plan|FILE.waypoints",
                    help="write the mission; the format follows the extension ('-': the .plan JSON on stdout)")
     m.add_argument("--altitude-frame", choices=[a.value for a in AltitudeFrame],
-                   help="mission altitudes relative to home (frame 3, default), above mean sea level (frame 0), "
-                        "or above the terrain under each waypoint (frame 10, ArduPilot only)")
+                   help="mission altitudes: relative = above home (frame 3; the default), amsl = above mean sea level "
+                        "(frame 0), terrain = above the ground under each waypoint (frame 10, ArduPilot only, needs "
+                        "--terrain); the choice is printed")
     m.add_argument("--autopilot", choices=[a.value for a in Autopilot],
                    help="whose mission rules to follow: ardupilot (seq 0 is home, splines allowed), px4 (DO_CHANGE_SPEED "
                         "and RTL in frame 2, no splines) or generic (plain MAVLink, for other autopilots) "
