@@ -482,6 +482,8 @@ def _trajectory_to_dict(trajectory: Trajectory) -> dict[str, Any]:
         "takeoff_alt_m": float(trajectory.takeoff_alt_m),
         "method": trajectory.method,
         "max_deviation_m": float(trajectory.max_deviation_m),
+        # Per point: the corner radius checked (0 = stop on it, null = not a rounded corner).
+        "corner_radius_m": [None if not math.isfinite(r) else float(r) for r in np.asarray(trajectory.corner_radius_m, dtype=float)],
     }
 
 
@@ -492,11 +494,22 @@ def _trajectory_from_dict(data: Any, where: str = "trajectory") -> Trajectory:
     method = data.get("method")
     if not isinstance(method, str):
         raise FileFormatError(f"{where}.method must be a string")
+    path = reader.path(data.get("path_enu"), "path_enu")
+    radii = data.get("corner_radius_m")
+    corner = None
+    if radii is not None:
+        if not isinstance(radii, list) or len(radii) != len(path) or not all(
+            r is None or (isinstance(r, (int, float)) and not isinstance(r, bool) and math.isfinite(r) and r >= 0)
+            for r in radii
+        ):
+            raise FileFormatError(f"{where}.corner_radius_m must be one number >= 0 (or null) per path point")
+        corner = np.array([np.nan if r is None else float(r) for r in radii])
     return Trajectory(
-        path_enu=reader.path(data.get("path_enu"), "path_enu"),
+        path_enu=path,
         takeoff_alt_m=reader.number(data, "takeoff_alt_m", minimum=0.0),
         method=method,
         max_deviation_m=reader.number(data, "max_deviation_m", minimum=0.0),
+        corner_radius_m=corner,
     )
 
 

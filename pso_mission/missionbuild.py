@@ -41,6 +41,7 @@ from .contract import Plan
 from .errors import InputError
 from .geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
+from .trajectory import CORNER_STOP_S
 from .world import Cylinder, World
 
 __all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
@@ -171,14 +172,20 @@ def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint, frame: Altitu
     """(x_e7, y_e7, z in ``frame``) of each local point ``(n, 3)``.
 
     ground_m: (n,) ground under each point relative to the origin (frame "terrain").
+    Heights are the local z itself (height above the origin's level), not the ellipsoidal
+    height of the tangent-plane point, which rises by d^2 / 2R away from the origin (7 mm
+    at 300 m): a level leg must stay at exactly one altitude, or PX4 main's smoother hunts
+    for the centimetre steps (AUTOPILOT-NOTES).
     """
-    geo = enu_to_geodetic(points_enu, origin)
+    points = np.asarray(points_enu, dtype=float).reshape(-1, 3)
+    geo = enu_to_geodetic(points, origin)
+    amsl = origin.alt_m + points[:, 2]
     if frame is AltitudeFrame.RELATIVE:
-        alts = geo[:, 2] - home.alt_m
+        alts = amsl - home.alt_m
     elif frame is AltitudeFrame.AMSL:
-        alts = geo[:, 2]
+        alts = amsl
     else:
-        alts = geo[:, 2] - origin.alt_m - np.asarray(ground_m, dtype=float)
+        alts = points[:, 2] - np.asarray(ground_m, dtype=float)
     # Centimetres: below any clearance, and files stay readable.
     return [(deg_to_e7(lat), deg_to_e7(lon), round(float(alt), 2)) for (lat, lon, _), alt in zip(geo, alts)]
 
@@ -191,12 +198,15 @@ def build_mission(
     world: World | None = None,
     metadata: Mapping[str, Any] | None = None,
     holds_s: Mapping[int, float] | None = None,
+    corner_radius_m: np.ndarray | None = None,
 ) -> Mission:
     """The mission that flies ``path_enu`` (k, 3) of a :class:`~pso_mission.trajectory.Trajectory`.
 
     ``path_enu[0]`` is home (on the ground), ``path_enu[1]`` the top of the vertical
     take-off, the last point the hold position. ``world`` gives the fence zones (with
-    ``options.fence``) and refuses a landing on an obstacle.
+    ``options.fence``) and refuses a landing on an obstacle. ``corner_radius_m`` (k,) is
+    the trajectory's per-point corner radius (:attr:`Trajectory.corner_radius_m`): a
+    waypoint with 0 gets a hold of ``CORNER_STOP_S`` so the vehicle stops on it.
 
     ``holds_s`` (a tour of several users, :mod:`pso_mission.multi`): path index ->
     seconds; those points become NAV_LOITER_TIME items, and the last point is a plain
@@ -208,8 +218,8 @@ def build_mission(
     if not np.any(path[0]):
         home = origin  # exactly: no round-off from the projection
     else:
-        home_lat, home_lon, home_alt = enu_to_geodetic(path[:1], origin)[0]
-        home = GeoPoint(float(home_lat), float(home_lon), round(float(home_alt), 3))
+        home_lat, home_lon, _ = enu_to_geodetic(path[:1], origin)[0]
+        home = GeoPoint(float(home_lat), float(home_lon), round(float(origin.alt_m + path[0, 2]), 3))
     frame = options.altitude_frame
     ground = world.ground_m(path) if world is not None else np.zeros(len(path))
     positions = _geo(path, origin, home, frame, ground)
@@ -229,9 +239,16 @@ def build_mission(
     add(MavCmd.DO_CHANGE_SPEED, model_for(autopilot).do_frame, 1.0, options.speed_m_s, -1.0, 0.0)
     waypoint = MavCmd.NAV_SPLINE_WAYPOINT if options.spline else MavCmd.NAV_WAYPOINT
     radius = options.acceptance_radius_m if waypoint is MavCmd.NAV_WAYPOINT else 0.0
+    corners = None if corner_radius_m is None else np.asarray(corner_radius_m, dtype=float).reshape(-1)
+    if corners is not None and len(corners) != len(path):
+        raise InputError(f"corner_radius_m has {len(corners)} values for a path of {len(path)} points")
     for index, position in enumerate(positions[2:-1], start=2):
         if holds_s and index in holds_s:
             add(MavCmd.NAV_LOITER_TIME, rel, float(holds_s[index]), 0.0, 0.0, 0.0, at=position)
+        elif corners is not None and corners[index] == 0:
+            # The rounded corner would enter the clearance: stop on the waypoint
+            # (a hold makes both autopilots fly to it instead of cutting the corner).
+            add(waypoint, rel, CORNER_STOP_S, radius, 0.0, yaw, at=position)
         else:
             add(waypoint, rel, 0.0, radius, 0.0, yaw, at=position)
     hold = positions[-1]

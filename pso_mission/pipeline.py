@@ -146,7 +146,9 @@ def plan_mission(
     result = plan(problem, planner, **kwargs) if planner is not None else plan(problem, **kwargs)
     flown = None
     if mission is not None:
-        options = replace(trajectory or TrajectoryOptions(), climb_limit_deg=problem.climb_limit_deg)
+        # Corners are checked with the radius the items carry (the autopilot switches within it).
+        options = replace(trajectory or TrajectoryOptions(), climb_limit_deg=problem.climb_limit_deg,
+                          corner_radius_m=mission.acceptance_radius_m)
         flown = build_trajectory(result.path_enu, problem.world, options)
     planned = Plan(problem, result, flown)
     items = None
@@ -154,7 +156,7 @@ def plan_mission(
     if mission is not None:
         mission = replace(mission, speed_m_s=problem.speed_m_s)
         items = build_mission(flown.path_enu, problem.origin, mission, world=problem.world,
-                              metadata=mission_metadata(planned))
+                              metadata=mission_metadata(planned), corner_radius_m=flown.corner_radius_m)
         extra = {"autopilot": items.autopilot.value, "mission_items": len(items.items)}
         if mission_path is not None:
             extra["mission_file"] = str(mission_path)

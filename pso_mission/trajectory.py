@@ -12,11 +12,21 @@ Steps:
 3. **Waypoints.** The 3-D curve is sampled densely and reduced by Douglas–Peucker to the
    fewest points whose polyline stays within ``tolerance_m`` of it: few points on
    straight legs, more in turns.
-4. **Re-check.** The waypoint polyline (what the vehicle flies between waypoints) is
-   checked exactly against the obstacles with clearance and the area. Where it is
-   blocked the spline is tightened (less smoothing, then an interpolating spline); if
-   that is still blocked the planner's straight legs are kept on the blocked intervals;
-   as a last resort the planner's own polyline (which the planner checked) is flown.
+4. **Level legs.** Where the ramp ends a waypoint is inserted, so every leg either
+   climbs (at the limit) or is level at exactly the serving altitude: no centimetre
+   steps, which make PX4's smoother hunt in altitude and miss a waypoint vertically
+   (``NAV_MC_ALT_RAD`` 0.8 m, AUTOPILOT-NOTES).
+5. **Re-check.** The waypoint polyline (what the vehicle flies between waypoints) is
+   checked exactly against the obstacles with clearance and the area, **with every
+   corner rounded the way an autopilot flies it**: it switches to the next waypoint
+   within the acceptance radius ``r`` and cuts the corner inside the triangle of the
+   waypoint and the points ``r`` before and after it (:func:`corner_regions`). A corner
+   whose triangle is blocked gets radius 0: the vehicle stops on it (a hold of
+   :data:`CORNER_STOP_S` in the mission item) instead of cutting it. Where the polyline
+   itself is blocked the spline is tightened (less smoothing, then an interpolating
+   spline); if that is still blocked the planner's straight legs are kept on the
+   blocked intervals; as a last resort the planner's own polyline (which the planner
+   checked) is flown.
 
 Obstacles stand on the ground, so a point that is clear stays clear when raised: a path
 that is never lower than a clear path over the same ground track is clear. The
@@ -35,7 +45,22 @@ from scipy.interpolate import splev, splprep
 from .errors import InfeasibleError, InputError
 from .world import World
 
-__all__ = ["TrajectoryOptions", "Trajectory", "build_trajectory", "simplify", "altitude_ramp", "max_deviation_m"]
+__all__ = [
+    "TrajectoryOptions",
+    "Trajectory",
+    "build_trajectory",
+    "simplify",
+    "altitude_ramp",
+    "max_deviation_m",
+    "corner_regions",
+    "corner_segments",
+    "corner_radii",
+    "CORNER_STOP_S",
+]
+
+#: Hold (s) on a waypoint whose corner cannot be cut: the vehicle stops on it. ArduPilot
+#: keeps the waypoint delay in whole seconds, so 1 s is the shortest stop both honour.
+CORNER_STOP_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -47,6 +72,9 @@ class TrajectoryOptions:
     takeoff_alt_m: vertical take-off height above the start before the ramp.
     climb_limit_deg: steepest climb or descent of the ramp (90 = vertical allowed).
     sample_spacing_m: spacing of the dense samples of the spline.
+    corner_radius_m: the acceptance radius the autopilot switches waypoints within,
+      i.e. how far before a waypoint it starts cutting the corner (PX4: the item's
+      param2; ArduCopter: ``WPNAV_RADIUS``, default 2 m).
     """
 
     tolerance_m: float = 1.0
@@ -54,6 +82,7 @@ class TrajectoryOptions:
     takeoff_alt_m: float = 10.0
     climb_limit_deg: float = 30.0
     sample_spacing_m: float = 0.5
+    corner_radius_m: float = 2.0
 
     def __post_init__(self) -> None:
         checks = {
@@ -62,6 +91,7 @@ class TrajectoryOptions:
             "takeoff_alt_m": self.takeoff_alt_m > 0,
             "climb_limit_deg": 0 < self.climb_limit_deg <= 90,
             "sample_spacing_m": self.sample_spacing_m > 0,
+            "corner_radius_m": self.corner_radius_m >= 0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -78,12 +108,22 @@ class Trajectory:
     method: "spline", "spline-tightened", "spline-interpolating", "hybrid" or "polyline".
     max_deviation_m: largest distance of the path from the smoothed 3-D curve (0 for
       "polyline").
+    corner_radius_m: (k,) the acceptance radius each waypoint's corner was checked with:
+      ``options.corner_radius_m``, or 0 where the vehicle must stop on the waypoint
+      (its rounded corner would enter the clearance); NaN for the ground start, the
+      take-off top and the endpoint, which are not rounded.
     """
 
     path_enu: np.ndarray
     takeoff_alt_m: float
     method: str
     max_deviation_m: float
+    corner_radius_m: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.corner_radius_m is None:
+            radii = np.full(len(self.path_enu), np.nan)
+            object.__setattr__(self, "corner_radius_m", radii)
 
     @property
     def endpoint_enu(self) -> np.ndarray:
@@ -156,8 +196,140 @@ def altitude_ramp(arc_m: np.ndarray, z_takeoff_m: float, z_end_m: float, climb_l
     if climb_limit_deg >= 90:
         return np.full(len(arc_m), z_end_m, dtype=float)
     slope = math.tan(math.radians(climb_limit_deg))
+    arc_m = np.asarray(arc_m, dtype=float)
     change = np.clip(z_end_m - z_takeoff_m, -arc_m * slope, arc_m * slope)
-    return z_takeoff_m + change
+    # Exactly z_end_m once the ramp is done (z0 + (z1 - z0) is not always z1 in floating point).
+    return np.where(arc_m * slope >= abs(z_end_m - z_takeoff_m), float(z_end_m), z_takeoff_m + change)
+
+
+def _insert_knee(path: np.ndarray, end_z: float, climb_limit_deg: float, tolerance_m: float) -> np.ndarray:
+    """``path`` (k, 3) with a waypoint where its ramp ends, so the rest is exactly level.
+
+    ``path[0]`` is the ground start, ``path[1]`` the take-off top; the altitudes from
+    there follow :func:`altitude_ramp` along the horizontal chords. The leg on which the
+    ramp ends climbs to the next waypoint more gently than the limit; splitting it at the
+    knee gives a leg at the limit and a level leg at ``end_z`` (a leg with a step of a few
+    centimetres makes PX4 main hunt in altitude). The ground track is unchanged.
+    """
+    if len(path) < 3 or climb_limit_deg >= 90:
+        return path
+    top = float(path[1, 2])
+    delta = end_z - top
+    if delta == 0:
+        return path
+    slope = math.tan(math.radians(climb_limit_deg))
+    arc = _arc(path[1:])
+    knee_m = abs(delta) / slope
+    level = np.nonzero(path[1:, 2] == end_z)[0]
+    if not len(level):
+        return path
+    j = int(level[0])  # first level point, index into path[1:]
+    if j == 0 or not arc[j - 1] < knee_m <= arc[j] + 1e-9:
+        return path
+    if knee_m < arc[j] - 1e-6:
+        t = (knee_m - arc[j - 1]) / (arc[j] - arc[j - 1])
+        a, b = path[j], path[j + 1]
+        knee = np.array([a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), end_z])
+        out = np.vstack([path[: j + 1], knee[None, :], path[j + 1 :]])
+    else:
+        out, knee = path, path[j + 1]  # a waypoint is already at the knee
+    # The waypoint just before the knee is often the simplifier's stand-in for it: drop it
+    # when the leg straight to the knee keeps the climb limit and stays within the tolerance.
+    # The knee slides forward along the level leg until the straight climb to it keeps
+    # the limit exactly.
+    if j >= 2:
+        a, before = path[j], path[j - 1]
+        k = j + 1  # index of the knee in ``out``
+        nxt = out[k + 1] if k + 1 < len(out) else None
+        need_m = abs(knee[2] - before[2]) / slope
+        d = knee[:2] - before[:2]
+        shift_m = 0.0
+        if nxt is not None and math.hypot(*d) < need_m:
+            u = (nxt[:2] - knee[:2]) / max(math.hypot(*(nxt[:2] - knee[:2])), 1e-12)
+            # |d + u s| = need_m, s >= 0
+            bq = float(d @ u)
+            shift_m = -bq + math.sqrt(max(bq * bq - (float(d @ d) - need_m**2), 0.0))
+            if shift_m > math.hypot(*(nxt[:2] - knee[:2])):
+                return out
+            knee = np.array([knee[0] + u[0] * shift_m, knee[1] + u[1] * shift_m, end_z])
+        if shift_m <= tolerance_m and _point_segment_distance(a[None, :], before, knee)[0] <= tolerance_m:
+            out = out.copy()
+            out[k] = knee
+            out = np.delete(out, j, axis=0)
+    return out
+
+
+def _snap_levels(path: np.ndarray, end_z: float, tolerance_m: float = 0.1) -> np.ndarray:
+    """Waypoints within ``tolerance_m`` below ``end_z`` raised to it (raising keeps a path clear)."""
+    out = path.copy()
+    near = (out[:, 2] < end_z) & (out[:, 2] > end_z - tolerance_m)
+    near[0] = False
+    out[near, 2] = end_z
+    return out
+
+
+def corner_regions(path_enu: np.ndarray, radius_m) -> list[tuple[int, np.ndarray]]:
+    """Where an autopilot may fly at each rounded corner: ``[(index, triangle (3, 3)), ...]``.
+
+    The vehicle switches to the next waypoint ``radius_m`` before a waypoint and turns
+    towards the next leg; its path through the corner stays inside the triangle of the
+    point ``radius_m`` before the waypoint (on the incoming leg), the waypoint, and the
+    point ``radius_m`` after it (on the outgoing leg), shortened to the legs' lengths.
+    ``radius_m`` is a number or ``(k,)`` per point; corners are the points 2 .. k-2 (not
+    the ground start, the vertical take-off's top or the endpoint, where the vehicle
+    stops) with a positive finite radius.
+
+    >>> tri = corner_regions(np.array([[0, 0, 0], [0, 0, 10], [10, 0, 10], [10, 10, 10.]]), 2.0)
+    >>> [(i, t.tolist()) for i, t in tri]
+    [(2, [[8.0, 0.0, 10.0], [10.0, 0.0, 10.0], [10.0, 2.0, 10.0]])]
+    """
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    radii = np.broadcast_to(np.asarray(radius_m, dtype=float), (len(path),))
+    out = []
+    for i in range(2, len(path) - 1):
+        r = float(radii[i])
+        if not (math.isfinite(r) and r > 0):
+            continue
+        a, w, b = path[i - 1], path[i], path[i + 1]
+        la, lb = float(np.linalg.norm(a - w)), float(np.linalg.norm(b - w))
+        if la <= 0 or lb <= 0:
+            continue
+        p_in = w + (a - w) * min(1.0, r / la)
+        p_out = w + (b - w) * min(1.0, r / lb)
+        out.append((i, np.array([p_in, w, p_out])))
+    return out
+
+
+def corner_segments(triangle: np.ndarray, spacing_m: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Segments ``(starts (n, 3), ends (n, 3))`` that sweep a corner triangle.
+
+    A fan from the waypoint (``triangle[1]``) to points on the cut chord at most
+    ``spacing_m`` apart, plus the chord itself: together they cover the triangle up to
+    gaps narrower than ``spacing_m`` next to the chord.
+    """
+    p_in, w, p_out = np.asarray(triangle, dtype=float)
+    n = max(int(math.ceil(float(np.linalg.norm(p_out - p_in)) / spacing_m)), 1)
+    t = np.linspace(0.0, 1.0, n + 1)[:, None]
+    chord = p_in + t * (p_out - p_in)
+    starts = np.vstack([np.repeat(w[None, :], len(chord), axis=0), p_in[None, :]])
+    ends = np.vstack([chord, p_out[None, :]])
+    return starts, ends
+
+
+def corner_radii(world: World, path_enu: np.ndarray, radius_m: float) -> np.ndarray:
+    """(k,) radius per point of ``path_enu`` (k, 3): ``radius_m`` where the corner rounded
+    within it is clear (:func:`corner_regions`), 0 where it is not (the vehicle must stop
+    on that waypoint), NaN for the start, the take-off top and the endpoint."""
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    radii = np.full(len(path), np.nan)
+    radii[2:-1] = radius_m
+    if radius_m <= 0:
+        return radii
+    for i, triangle in corner_regions(path, radii):
+        starts, ends = corner_segments(triangle)
+        if np.any(world.segments_blocked(starts, ends)) or not np.all(world.points_in_area(ends)):
+            radii[i] = 0.0
+    return radii
 
 
 def _takeoff_alt(start_z: float, end_z: float, length_m: float, options: TrajectoryOptions) -> float:
@@ -294,7 +466,7 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
         path = _dedupe(np.vstack([ground, [start[0], start[1], top], nodes[-1]]))
         if not _clear(world, path):
             raise InfeasibleError("the vertical take-off at the start is blocked: move the start")
-        return Trajectory(path, top, "polyline", 0.0)
+        return Trajectory(path, top, "polyline", 0.0, corner_radii(world, path, options.corner_radius_m))
 
     # The spline needs strictly increasing arc length: merge nodes on one vertical.
     track_nodes = nodes[np.concatenate([[True], np.hypot(*np.diff(nodes[:, :2], axis=0).T) > 1e-6])]
@@ -303,17 +475,23 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
     if len(track_nodes) > 2 and options.smoothing_m > 0:
         candidates += [("spline", options.smoothing_m), ("spline-tightened", options.smoothing_m / 4)]
     candidates.append(("spline-interpolating", 0.0))
+    def result(path: np.ndarray, top: float, method: str, deviation: float) -> Trajectory:
+        knee = _insert_knee(path, end_z, options.climb_limit_deg, options.tolerance_m)
+        if knee is not path and _clear(world, knee):
+            path = knee
+        return Trajectory(path, top, method, deviation, corner_radii(world, path, options.corner_radius_m))
+
     for method, smoothing in candidates:
         track = _spline_xy(track_nodes[:, :2], smoothing, options.sample_spacing_m)
         curve, _ = _profile(track, ground, end_z, options)
         path, top, deviation = _assemble(ground, curve, end_z, options)
         if _clear(world, path):
-            return Trajectory(path, top, method if len(track_nodes) > 2 else "polyline", deviation)
+            return result(path, top, method if len(track_nodes) > 2 else "polyline", deviation)
     if len(track_nodes) > 2:
         hybrid = _hybrid(track_nodes, ground, end_z, options, world)
         if hybrid is not None:
             path, top, deviation = hybrid
-            return Trajectory(path, top, "hybrid", deviation)
+            return result(path, top, "hybrid", deviation)
     # Last resort: the planner's own polyline, after a vertical take-off no higher than
     # its second node (so the path is never below the planner's, hence clear).
     top = float(start[2]) if start[2] > 0 else min(options.takeoff_alt_m, float(nodes[1, 2]))
@@ -323,4 +501,7 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
     if not _clear(world, path):
         hits = world.blocking_obstacles(path)
         raise InfeasibleError(f"the planned path runs into obstacle(s) {hits}: no safe trajectory")
-    return Trajectory(path, top, "polyline", 0.0)
+    snapped = _snap_levels(path, end_z)
+    if _clear(world, snapped):
+        path = snapped
+    return Trajectory(path, top, "polyline", 0.0, corner_radii(world, path, options.corner_radius_m))

@@ -47,9 +47,18 @@ def test_positions_are_the_path_rounded_to_1e7_degrees():
     for item, (lat, lon, alt) in zip(nav, geo):
         assert isinstance(item.x, int) and isinstance(item.y, int)
         assert abs(e7_to_deg(item.x) - lat) <= 0.5e-7 + 1e-12 and abs(e7_to_deg(item.y) - lon) <= 0.5e-7 + 1e-12
-        assert item.z == pytest.approx(alt - mission.home.alt_m, abs=0.006)
+    # Altitudes are the local heights above home (not the tangent plane's ellipsoidal height).
+    assert [i.z for i in nav] == [round(float(z - PATH[0, 2]), 2) for z in PATH[1:, 2]]
     back = geodetic_to_enu(np.array([[e7_to_deg(i.x), e7_to_deg(i.y), mission.home.alt_m + i.z] for i in nav]), ORIGIN)
-    assert np.allclose(back, PATH[1:], atol=0.02)
+    assert np.allclose(back[:, :2], PATH[1:, :2], atol=0.02)
+
+
+def test_a_level_path_far_from_home_is_flown_at_exactly_one_altitude():
+    # 2 km east at 60 m: the tangent plane is 0.31 m above the ellipsoid there, which
+    # became centimetre steps between "level" waypoints (PX4 main hunted for them).
+    path = np.array([[0, 0, 0.0], [0, 0, 60], [500, 0, 60], [1000, 10, 60], [2000, 0, 60]])
+    mission = build_mission(path, ORIGIN, MissionOptions(autopilot="px4"))
+    assert {i.z for i in mission.items if i.command is not MavCmd.DO_CHANGE_SPEED} == {60.0}
     assert (mission.home.lat_deg, mission.home.lon_deg) == pytest.approx((ORIGIN.lat_deg, ORIGIN.lon_deg))
 
 

@@ -135,3 +135,107 @@ def test_a_planner_that_climbs_over_a_block_is_flown_as_planned():
     traj = build_trajectory(planned, world, TrajectoryOptions(climb_limit_deg=90))
     assert collisions(world, traj.path_enu) == []
     assert traj.method == "polyline"
+
+
+def _legs_climb_at_the_limit_or_are_level(path, end_z, limit_deg):
+    """Every leg after the take-off either climbs at exactly the limit or is level at ``end_z``."""
+    slope = math.tan(math.radians(limit_deg))
+    for a, b in zip(path[1:-1], path[2:]):
+        run = math.hypot(b[0] - a[0], b[1] - a[1])
+        if b[2] == a[2]:
+            assert a[2] == end_z, (a, b)
+        else:
+            assert abs(b[2] - a[2]) == pytest.approx(run * slope, rel=1e-9), (a, b)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=2, max_size=7),
+       st.floats(0.3, 4), st.floats(10, 45), st.floats(25, 120))
+def test_level_legs_sit_at_exactly_the_serving_altitude(offsets, tol, limit_deg, end_z):
+    nodes = [[0.0, 0.0, 0.0]] + [[k * 70.0 + dx, dy, end_z] for k, (dx, dy) in enumerate(offsets, start=1)]
+    traj = build_trajectory(np.array(nodes), OPEN, TrajectoryOptions(tolerance_m=tol, climb_limit_deg=limit_deg))
+    _legs_climb_at_the_limit_or_are_level(traj.path_enu, end_z, limit_deg)
+    assert traj.path_enu[-1, 2] == end_z
+
+
+def test_the_city_mission_has_no_centimetre_steps(tmp_path):
+    from pso_mission.cli import main
+    from pso_mission.files import read_mission
+    from pso_mission.mission import MavCmd
+
+    out = tmp_path / "city.plan"
+    code = main(["plan", "--home", "47.397742,8.545594,488", "--user", "47.4008448,8.5499654",
+                 "--obstacles", "missions/city/city.geojson", "--out", str(out)])
+    assert code == 0
+    mission = read_mission(out)
+    alts = [i.z for i in mission.items if i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM)]
+    serving = alts[-1]
+    # Climbing waypoints are well below the serving altitude; the rest are exactly at it.
+    assert all(z == serving or z < serving - 0.5 for z in alts), alts
+    assert alts.count(serving) >= 2
+
+
+def _independent_corner_hits(world, path, radii):
+    """Corners (index) whose cut triangle enters a footprint below its top; shapely only."""
+    from shapely.geometry import Polygon
+
+    from independent import footprints
+
+    hits = []
+    for i in range(2, len(path) - 1):
+        r = radii[i]
+        if not (np.isfinite(r) and r > 0):
+            continue
+        a, w, b = path[i - 1], path[i], path[i + 1]
+        p_in = w + (a - w) * min(1.0, r / np.linalg.norm(a - w))
+        p_out = w + (b - w) * min(1.0, r / np.linalg.norm(b - w))
+        tri = Polygon([p_in[:2], w[:2], p_out[:2]])
+        low = min(p_in[2], w[2], p_out[2])
+        for geom, top in footprints(world):
+            if low < top and tri.intersection(geom.buffer(-1e-6)).area > 1e-9:
+                hits.append(i)
+    return hits
+
+
+def test_corners_that_would_be_cut_into_the_clearance_are_stops():
+    from pso_mission.trajectory import corner_radii
+
+    # An L around a block's corner, 0.5 m outside its 1 m clearance band: a 2 m cut
+    # enters the band; the right-angle turn in the open (second corner) has room.
+    world = World.of([rectangle((-0.75, 100.75), (198.5, 198.5), 200)], Clearance(1, 1))
+    path = np.array([[-50, 0, 0.0], [-50, 0, 60], [100, 0, 60], [100, 250, 60], [200, 250, 60], [200, 300, 60]])
+    assert collisions(world, path) == []
+    radii = corner_radii(world, path, 2.0)
+    assert np.isnan(radii[[0, 1, -1]]).all()
+    everywhere = np.where(np.isnan(radii), np.nan, 2.0)
+    assert _independent_corner_hits(world, path, everywhere) == [2]
+    assert radii[2] == 0 and radii[3] == 2.0 and radii[4] == 2.0
+    assert _independent_corner_hits(world, path, radii) == []
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.tuples(st.floats(-40, 40), st.floats(-40, 40)), min_size=2, max_size=7), st.floats(0.5, 6))
+def test_every_rounded_corner_of_a_trajectory_is_clear_independently(offsets, radius):
+    world = World.of([Cylinder((150.0, 30.0), 20.0, 100.0), rectangle((300.0, -30.0), (30, 30), 100.0)], Clearance(3, 3))
+    nodes = [[0.0, 0.0, 10.0]] + [[k * 70.0 + dx, dy, 60.0] for k, (dx, dy) in enumerate(offsets, start=1)]
+    planned = np.array(nodes)
+    if world.path_blocked(planned):
+        return
+    traj = build_trajectory(planned, world, TrajectoryOptions(corner_radius_m=radius))
+    assert _independent_corner_hits(world, traj.path_enu, traj.corner_radius_m) == []
+    assert set(np.unique(traj.corner_radius_m[2:-1])) <= {0.0, radius}
+
+
+def test_stop_corners_become_waypoints_with_a_hold():
+    from pso_mission.mission import GeoPoint, MavCmd
+    from pso_mission.missionbuild import MissionOptions, build_mission
+    from pso_mission.trajectory import CORNER_STOP_S, corner_radii
+
+    world = World.of([rectangle((-0.75, 100.75), (198.5, 198.5), 200)], Clearance(1, 1))
+    path = np.array([[-50, 0, 0.0], [-50, 0, 60], [100, 0, 60], [100, 250, 60], [200, 250, 60], [200, 300, 60]])
+    radii = corner_radii(world, path, 2.0)
+    origin = GeoPoint(47.0, 8.0, 400.0)
+    for autopilot in ("px4", "ardupilot"):
+        mission = build_mission(path, origin, MissionOptions(autopilot=autopilot), world=world, corner_radius_m=radii)
+        waypoints = [i for i in mission.items if i.command is MavCmd.NAV_WAYPOINT]
+        assert [i.param1 for i in waypoints] == [CORNER_STOP_S, 0.0, 0.0]
