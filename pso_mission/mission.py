@@ -132,6 +132,7 @@ class CopterMode(enum.IntEnum):
     LOITER = 5
     RTL = 6
     LAND = 9
+    BRAKE = 17
 
 
 class Autopilot(str, enum.Enum):

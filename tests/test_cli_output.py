@@ -161,8 +161,9 @@ def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monk
 def test_fly_log_to_stdout(capsys, monkeypatch, tmp_path):
     _write_mission(monkeypatch, tmp_path, line_mission(2))
     with sim_running(speedup=8.0) as (url, _sim):
+        # A mission planned elsewhere records no requirement: its service is not judged (--min-share 0).
         code, out, err = run(capsys, "fly", "m.plan", "--connect", url, "--user", "47.3990,8.5456", "--log", "-",
-                             "--time-scale", "8")
+                             "--time-scale", "8", "--serve-s", "1", "--min-share", "0")
     assert code == 0, err
     header, *rows = [line for line in out.strip().splitlines() if not line.startswith("#")]
     assert header.startswith("time_s,") and len(rows) > 5 and "result:" in err and "result:" not in out

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 
 import pytest
-from vehicle_support import HOME, line_mission, plan_metadata, sim_running
+from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running
 
-import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
 from pso_mission.endpoint import Requirement
 from pso_mission.errors import VehicleError
@@ -30,14 +29,16 @@ def read_log(path):
 
 
 @pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
-def test_fly_reaches_the_serving_point_and_logs_every_sample(tmp_path, monkeypatch, capsys, autopilot):
+def test_fly_reaches_the_serving_point_and_logs_every_sample(tmp_path, capsys, autopilot):
     mission = line_mission(3, metadata=plan_metadata(USER, Requirement("min_plos", 0.5)))
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     log = tmp_path / "flight.csv"
     speedup = 8.0
     with sim_running(autopilot=autopilot, speedup=speedup) as (url, sim):
-        code = main(["fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", str(speedup),
-                     "--flight-timeout", "60"])
+        # The user is 36 m from the hold at 13 m: P_LoS stays below 0.5 there, so the
+        # hold is measured (5 s) but not required to serve.
+        code = main(["fly", mission_path, "--connect", url, "--log", str(log), "--time-scale", str(speedup),
+                     "--flight-timeout", "60", "--serve-s", "5", "--min-share", "0"])
         lat, lon, alt, mode, _ = sim.sim.state_snapshot()
     out = capsys.readouterr().out
     assert code == 0, out
@@ -62,25 +63,25 @@ def test_fly_reaches_the_serving_point_and_logs_every_sample(tmp_path, monkeypat
     assert 0.9 * straight < flown < 1.5 * straight + 10.0
 
 
-def test_fly_without_a_user_position_is_bad_input(monkeypatch, capsys):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(2))
-    code = main(["fly", "m.plan", "--connect", "udpin://127.0.0.1:9"])
+def test_fly_without_a_user_position_is_bad_input(tmp_path, capsys):
+    mission_path = mission_file(tmp_path, line_mission(2))
+    code = main(["fly", mission_path, "--connect", "udpin://127.0.0.1:9"])
     assert code == 2 and "--user" in capsys.readouterr().err
 
 
-def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, monkeypatch, capsys):
+def test_fly_that_cannot_reach_the_point_in_time_fails(tmp_path, capsys):
     mission = line_mission(3, spacing_deg=5e-3, metadata=plan_metadata(USER))  # about 1.7 km
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     log = tmp_path / "f.csv"
     with sim_running(speedup=2.0) as (url, _sim):
-        code = main(["fly", "m.plan", "--connect", url, "--flight-timeout", "3", "--log", str(log)])
+        code = main(["fly", mission_path, "--connect", url, "--flight-timeout", "3", "--log", str(log)])
     captured = capsys.readouterr()
     assert code == VehicleError.exit_code
     assert "not reached" in captured.err
     assert read_log(log), "the log is written even when the flight fails"
 
 
-def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, monkeypatch, capsys):
+def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, capsys):
     import numpy as np
     import pymap3d
 
@@ -91,10 +92,11 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, monkeypatch
     user = {"lat_deg": float(lat), "lon_deg": float(lon), "alt_m": float(alt)}
     tower = Cylinder((0.0, 50.0), 3.0, 12.0)
     mission = line_mission(3, spacing_deg=1.5e-4, alt_m=12.0, metadata=plan_metadata(user, obstacles=[tower]))
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     log = tmp_path / "f.csv"
     with sim_running(speedup=4.0) as (url, _sim):
-        code = main(["fly", "m.plan", "--connect", url, "--log", str(log), "--time-scale", "4"])
+        code = main(["fly", mission_path, "--connect", url, "--log", str(log), "--time-scale", "4", "--serve-s", "2",
+                     "--min-share", "0"])
     assert code == 0, capsys.readouterr().err
     rows = read_log(log)
     assert all(math.isfinite(r["rate_mbps"]) for r in rows)
@@ -114,22 +116,25 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, monkeypatch
     assert agree >= len(rows) - 1  # a sample grazing the tower's edge may differ in a sampled check
 
 
-def test_fly_warns_when_the_vehicle_home_is_not_the_planned_one(tmp_path, monkeypatch, capsys):
+def test_fly_refuses_a_vehicle_whose_home_is_not_the_planned_one(tmp_path, capsys):
     mission = line_mission(1, metadata=plan_metadata(USER))
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     elsewhere = type(HOME)(HOME.lat_deg + 1e-3, HOME.lon_deg, HOME.alt_m)  # 111 m north
-    with sim_running(home=elsewhere, speedup=8.0) as (url, _sim):
-        main(["fly", "m.plan", "--connect", url, "--flight-timeout", "20"])
+    with sim_running(home=elsewhere, speedup=8.0) as (url, sim):
+        code = main(["fly", mission_path, "--connect", url, "--flight-timeout", "20"])
+        _, _, alt, mode, _ = sim.sim.state_snapshot()
     err = capsys.readouterr().err
-    assert "warning" in err and "111 m from the mission's planned home" in err
+    assert code == VehicleError.exit_code
+    assert "111 m from the mission's planned home (tolerance 5 m)" in err and "plan --connect" in err
+    assert abs(alt) < 0.05, "refused before arming: the vehicle never left the ground"
 
 
-def test_fly_fails_when_the_vehicle_stops_making_progress(monkeypatch, capsys):
+def test_fly_fails_when_the_vehicle_stops_making_progress(tmp_path, capsys):
     # 1 cm/s: in mission mode, yet going nowhere (as PX4 does with a mission it judged invalid).
     mission = line_mission(2, speed_m_s=0.01, metadata=plan_metadata(USER))
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     with sim_running(speedup=1.0) as (url, _sim):
-        code = main(["fly", "m.plan", "--connect", url, "--stall-timeout", "2", "--flight-timeout", "30"])
+        code = main(["fly", mission_path, "--connect", url, "--stall-timeout", "2", "--flight-timeout", "30"])
     err = capsys.readouterr().err
     assert code == VehicleError.exit_code and "no progress for 2 s" in err
 

@@ -17,9 +17,8 @@ import subprocess
 from pathlib import Path
 
 import pytest
-from vehicle_support import free_udp_port, line_mission, plan_metadata
+from vehicle_support import free_udp_port, line_mission, mission_file, plan_metadata
 
-import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
 from pso_mission.flightlog import read_csv
 from pso_mission.mission import FenceZone, GeoPoint, Mission
@@ -45,7 +44,7 @@ def stop(proc: subprocess.Popen) -> None:
             proc.wait(5)
 
 
-def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> None:
+def fly_and_check(tmp_path, url: str, home: GeoPoint, capsys) -> None:
     user = {"lat_deg": home.lat_deg + 8e-4, "lon_deg": home.lon_deg, "alt_m": home.alt_m}
     # 15.3 m: not a whole number of centimetres in float32, as real plans are not.
     base = line_mission(3, spacing_deg=2e-4, alt_m=15.3, speed_m_s=5.0, home=home,
@@ -59,12 +58,13 @@ def fly_and_check(tmp_path, monkeypatch, url: str, home: GeoPoint, capsys) -> No
         )),
     )
     mission = Mission(items=base.items, home=home, fence=fence, metadata=base.metadata)
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: mission)
+    mission_path = mission_file(tmp_path, mission)
     log = tmp_path / "flight.csv"
     code = main([
-        "fly", "m.plan", "--connect", url, "--fence", "--log", str(log), "--time-scale", str(SPEEDUP),
+        "fly", mission_path, "--connect", url, "--fence", "--log", str(log), "--time-scale", str(SPEEDUP),
         "--connect-timeout", "60", "--retries", "15", "--timeout", "30", "--flight-timeout", "300",
-        "--arrival-radius", "3",
+        # The user is 22 m beside the hold at 15 m: the flight is judged for reaching, not serving.
+        "--arrival-radius", "3", "--serve-s", "5", "--min-share", "0",
     ])
     out = capsys.readouterr()
     assert code == 0, out.err
@@ -96,11 +96,11 @@ def _ardupilot(tmp_path, home: GeoPoint, port: int | None = None):
 
 
 @pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
-def test_ardupilot_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+def test_ardupilot_sitl_upload_and_fly(tmp_path, capsys):
     home = GeoPoint(-35.3632621, 149.1652374, 584.0)
     proc, url = _ardupilot(tmp_path, home)
     try:
-        fly_and_check(tmp_path, monkeypatch, url, home, capsys)
+        fly_and_check(tmp_path, url, home, capsys)
     finally:
         stop(proc)
 
@@ -144,24 +144,20 @@ def _px4(tmp_path):
 
 
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
-def test_px4_sitl_upload_and_fly(tmp_path, monkeypatch, capsys):
+def test_px4_sitl_upload_and_fly(tmp_path, capsys):
     proc, console = _px4(tmp_path)
     try:
         from pso_mission.vehicle import LinkOptions, read_home
 
         url = "udpin://127.0.0.1:14540"
         home = read_home(url, options=LinkOptions(connect_timeout_s=60.0))
-        fly_and_check(tmp_path, monkeypatch, url, home, capsys)
+        fly_and_check(tmp_path, url, home, capsys)
     finally:
         stop(proc)
         console.close()
 
 
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
-@pytest.mark.xfail(strict=False, reason=(
-    "open: on a PX4 main-branch SITL build (Aug 2026) the vehicle passed the city mission's second waypoint "
-    "within 0.2 m, kept reporting it as current and flew on along that leg past the serving point; the same "
-    "build flies missions/city/open.plan and the line mission to the end"))
 def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     """plan (home from the vehicle, buildings) -> .plan -> upload -> fly -> log, on PX4."""
     city = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"

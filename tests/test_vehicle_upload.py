@@ -6,9 +6,8 @@ import asyncio
 import time
 
 import pytest
-from vehicle_support import HOME, free_udp_port, line_mission, sim_running
+from vehicle_support import HOME, free_udp_port, line_mission, mission_file, sim_running
 
-import pso_mission.cli.vehicle as cli_vehicle
 from pso_mission.cli import main
 from pso_mission.errors import VehicleError
 from pso_mission.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MissionType, deg_to_e7
@@ -52,20 +51,20 @@ def test_upload_with_fence_verifies_the_fence():
     assert back.param1 == pytest.approx(8.0)
 
 
-def test_rejected_item_is_a_clear_failure_through_the_cli(monkeypatch, capsys):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+def test_rejected_item_is_a_clear_failure_through_the_cli(tmp_path, capsys):
+    mission_path = mission_file(tmp_path, line_mission(3))
     with sim_running(reject_seq=2) as (url, sim):
-        code = main(["upload", "m.plan", "--connect", url, "--timeout", "5", "--retries", "2"])
+        code = main(["upload", mission_path, "--connect", url, "--timeout", "5", "--retries", "2"])
     err = capsys.readouterr().err
     assert code == VehicleError.exit_code
     assert err.startswith("pso-mission: error: ") and "rejected" in err and len(err.strip().splitlines()) == 1
     assert "verified" not in capsys.readouterr().out
 
 
-def test_cli_upload_success_reports_verified(monkeypatch, capsys):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+def test_cli_upload_success_reports_verified(tmp_path, capsys):
+    mission_path = mission_file(tmp_path, line_mission(3))
     with sim_running(autopilot=Autopilot.ARDUPILOT) as (url, sim):
-        code = main(["upload", "m.waypoints", "--connect", url])
+        code = main(["upload", mission_path, "--connect", url])
         stored = sim.stored_mission()
     out = capsys.readouterr().out
     assert code == 0 and "verified" in out and "ardupilot" in out
@@ -109,12 +108,12 @@ def _two_sims(port, system_ids):
     return [SimThread(SimConfig(connect_url=f"udpout://127.0.0.1:{port}", system_id=n)) for n in system_ids]
 
 
-def test_two_vehicles_with_one_system_id_on_one_link_are_refused_in_one_line(monkeypatch, capsys):
-    monkeypatch.setattr(cli_vehicle, "read_mission_file", lambda path: line_mission(3))
+def test_two_vehicles_with_one_system_id_on_one_link_are_refused_in_one_line(tmp_path, capsys):
+    mission_path = mission_file(tmp_path, line_mission(3))
     port = free_udp_port()
     first, second = _two_sims(port, (1, 1))
     with first, second:
-        code = main(["upload", "m.plan", "--connect", f"udpin://127.0.0.1:{port}"])
+        code = main(["upload", mission_path, "--connect", f"udpin://127.0.0.1:{port}"])
         stored = first.stored_mission(), second.stored_mission()
     err = capsys.readouterr().err.strip().splitlines()
     assert code == VehicleError.exit_code

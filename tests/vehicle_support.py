@@ -58,3 +58,12 @@ def wait_until(predicate, timeout_s: float, period_s: float = 0.05) -> bool:
             return True
         time.sleep(period_s)
     return predicate()
+
+
+def mission_file(directory, mission: Mission, name: str = "m.plan") -> str:
+    """Write ``mission`` to ``directory/name`` (.plan or .waypoints) as a user would have it; the path."""
+    from pso_mission.files import write_mission
+
+    path = directory / name
+    write_mission(path, mission)
+    return str(path)

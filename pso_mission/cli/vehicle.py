@@ -1,4 +1,4 @@
-"""``upload``, ``fly`` and ``sim``: the vehicle commands."""
+"""``upload``, ``fly``, ``sim`` and the vehicle commands ``status``, ``download``, ``hold``, ``rtl``, ``land``."""
 
 from __future__ import annotations
 
@@ -12,19 +12,37 @@ from pso_mission.errors import InputError
 from pso_mission.geodesy import parse_lat_lon
 from pso_mission.mission import Autopilot, GeoPoint, Mission
 
-from .common import Output, add_connection_arguments, announce, add_json_argument, connection_from_args, link_options, positive_float, positive_int
+from .common import (
+    Output, add_connection_arguments, add_json_argument, announce, connection_from_args, link_options, non_negative_float,
+    positive_float, positive_int,
+)
 
 #: MAVSDK's log levels, least to most severe (``--mavsdk-log``).
 MAVSDK_LOG_LEVELS = ("DEBUG", "INFO", "WARN", "ERROR")
 
-__all__ = ["register", "read_mission_file"]
+__all__ = ["register"]
 
 
-def read_mission_file(path: str) -> Mission:
-    """Read a ``.plan`` or ``.waypoints`` file (tests may replace this hook)."""
+def _read_mission(path: str) -> Mission:
     from pso_mission.files import read_mission
 
     return read_mission(path)
+
+
+def _mavsdk_log_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mavsdk-log", default="ERROR", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
+                   help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, "
+                        "ERROR (failures only; default)")
+
+
+def _command_arguments(p: argparse.ArgumentParser, *, transfers: bool = False) -> None:
+    """What the commands without a mission file take: the connection and MAVSDK's log."""
+    add_connection_arguments(p)
+    if transfers:
+        p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
+                       help="time-out of one upload or download, seconds (default 60)")
+        p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
+    _mavsdk_log_argument(p)
 
 
 def _link_arguments(p: argparse.ArgumentParser) -> None:
@@ -79,7 +97,65 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scenario", metavar="NAME|FILE",
         help="scenario whose user, requirement and obstacles judge the logged samples (default: the mission's plan)",
     )
+    p.add_argument("--serve-s", type=non_negative_float, metavar="S",
+                   help="hold at the serving point this long (vehicle seconds) and measure the service "
+                        "(default: the mission's hold, else 30)")
+    p.add_argument("--min-share", type=non_negative_float, metavar="F",
+                   help="succeed only if the requirement held at least this share of the hold (0..1, default 0.9; "
+                        "0 for a tour of several users, whose service is judged per user from the log)")
+    p.add_argument("--clearance-margin", type=non_negative_float, metavar="M",
+                   help="hold and fail when the vehicle comes closer than this to an obstacle "
+                        "(default: half the planned clearance)")
+    p.add_argument("--home-tolerance", type=positive_float, default=5.0, metavar="M",
+                   help="refuse to start when the vehicle's home is farther than this from the planned home (default 5)")
+    p.add_argument("--in-air", action="store_true",
+                   help="accept a vehicle that is already flying: the mission is flown on from where it is, "
+                        "after checking that way against the obstacles")
+    p.add_argument("--on-interrupt", choices=["hold", "rtl", "land", "continue"], default="hold",
+                   help="what the vehicle does on Ctrl-C or SIGTERM: hold (position hold where it is), rtl (return "
+                        "to launch and land), land (land where it is), continue (keep flying the mission) (default hold)")
     p.set_defaults(func=run_fly)
+
+
+    p = sub.add_parser(
+        "status", help="show the vehicle's connection, mode, arming, landed state, battery, fix, position and mission progress",
+        description=(
+            "Connect and print what the vehicle reports about itself: autopilot and connection, flight mode, "
+            "armed, landed state, GPS fix, position and home, mission progress, battery and health. A field "
+            "the vehicle does not report within a few seconds shows as unknown.\n\n"
+            "example:\n  pso-mission status\n  pso-mission status --connect udp:127.0.0.1:14550 --json"
+        ),
+    )
+    _command_arguments(p)
+    add_json_argument(p, "the status")
+    p.set_defaults(func=run_status)
+
+    p = sub.add_parser(
+        "download", help="download the mission on the vehicle to a .plan or .waypoints file",
+        description=(
+            "Download the mission stored on the vehicle (and, with --fence, its geofence) and write it as a "
+            "QGroundControl .plan or a Mission Planner .waypoints file, in the frames those tools edit; "
+            "ArduPilot's home item becomes the file's home.\n\n"
+            "example:\n  pso-mission download onboard.plan\n  pso-mission download onboard.waypoints --fence"
+        ),
+    )
+    p.add_argument("file", metavar="FILE", help="where to write it (.plan: QGroundControl, .waypoints: Mission Planner; '-' = .plan on stdout)")
+    _command_arguments(p, transfers=True)
+    p.add_argument("--fence", action="store_true", help="download the geofence too")
+    p.set_defaults(func=run_download)
+
+    for name, what in (("hold", "hold position where the vehicle is"), ("rtl", "return to launch (and land there)"),
+                       ("land", "land where the vehicle is")):
+        p = sub.add_parser(
+            name, help=f"tell the vehicle to {what}; waits until it reports the new mode",
+            description=(
+                f"Tell the vehicle to {what}, and wait until it reports that flight mode (a return or a "
+                f"landing that completes first counts too). Fails with one line if it refuses or does not "
+                f"switch.\n\nexample:\n  pso-mission {name}\n  pso-mission {name} --connect udp:127.0.0.1:14550"
+            ),
+        )
+        _command_arguments(p)
+        p.set_defaults(func=run_command, vehicle_command=name)
 
     from pso_mission.sim import DEFAULT_HOME, DEFAULT_SIM_URL
 
@@ -124,7 +200,7 @@ def _options(args: argparse.Namespace):
     from pso_mission.vehicle import quiet_mavsdk
 
     quiet_mavsdk(args.mavsdk_log)
-    return link_options(args, transfer_timeout_s=args.timeout, retries=args.retries)
+    return link_options(args, transfer_timeout_s=getattr(args, "timeout", 60.0), retries=getattr(args, "retries", 3))
 
 
 def run_upload(args: argparse.Namespace) -> int:
@@ -133,7 +209,7 @@ def run_upload(args: argparse.Namespace) -> int:
     output = Output(json_mode=args.json)
     connection = connection_from_args(args)
     options = _options(args)
-    mission = read_mission_file(args.file)
+    mission = _read_mission(args.file)
     announce(connection)
     report = upload_mission(connection, mission, fence=args.fence, options=options)
     fence = f" and {_count(len(report.fence), 'fence item')}" if args.fence else ""
@@ -183,9 +259,30 @@ class _Progress:
             self.stream.flush()
 
 
+def _print_status_lines(status, stream=None, prefix: str = "") -> None:
+    """Battery and health when the vehicle reports them (fly's preflight, status)."""
+    stream = stream or sys.stderr
+    battery = []
+    if status.battery_remaining_pct is not None:
+        battery.append(f"{status.battery_remaining_pct:.0f} %")
+    if status.battery_voltage_v is not None:
+        battery.append(f"{status.battery_voltage_v:.1f} V")
+    if battery:
+        print(f"{prefix}battery: {', '.join(battery)}", file=stream)
+    if status.health is not None:
+        bad = sorted(k[3:] for k, v in status.health.items() if not v)
+        print(f"{prefix}health: {'all OK' if not bad else 'not OK: ' + ', '.join(bad)}", file=stream)
+
+
 def run_fly(args: argparse.Namespace) -> int:
+    import signal
+
     from pso_mission import flightlog
-    from pso_mission.vehicle import VehicleLink, fly
+    from pso_mission.clearance_watch import ClearanceWatch
+    from pso_mission.errors import VehicleError
+    from pso_mission.vehicle import VehicleLink
+    from pso_mission.service import DEFAULT_MIN_SHARE
+    from pso_mission.vehicle.flight import FlightOptions, fly
 
     from pso_mission.atomic import check_writable
 
@@ -194,7 +291,19 @@ def run_fly(args: argparse.Namespace) -> int:
         check_writable(args.log)
     connection = connection_from_args(args)
     options = _options(args)
-    mission = read_mission_file(args.file)
+    mission = _read_mission(args.file)
+    # A tour of several users (pso_mission.multi) has no one serving point to hold at: its
+    # service is judged per user from the log; fly then ends at the tour's last point.
+    tour = len((mission.metadata or {}).get("users") or ()) > 1
+    min_share = args.min_share if args.min_share is not None else (0.0 if tour else DEFAULT_MIN_SHARE)
+    serve_s = args.serve_s if args.serve_s is not None else (0.0 if tour else None)
+    if min_share > 1:
+        raise InputError(f"--min-share {args.min_share:g} is a share between 0 and 1 (e.g. 0.9 for 90 %)")
+    flight_options = FlightOptions(
+        fence=args.fence, timeout_s=args.flight_timeout, tolerance_m=args.arrival_radius, stall_s=args.stall_timeout,
+        serve_s=serve_s, min_share=min_share, time_scale=args.time_scale,
+        home_tolerance_m=args.home_tolerance, in_air=args.in_air, on_interrupt=args.on_interrupt,
+    )
     problem = _flight_problem(args, mission)
     user = parse_lat_lon(args.user, "--user") if args.user else None
     if problem is None and user is None:
@@ -203,41 +312,64 @@ def run_fly(args: argparse.Namespace) -> int:
         problem = flightlog.problem_for_user(problem, user)
     elif user is not None:
         user = GeoPoint(user.lat_deg, user.lon_deg, mission.home.alt_m)
+    # The obstacles and clearance travel with the plan (whatever file it was planned from):
+    # the watch judges every position against them.
+    watch = None
+    if problem is not None and problem.origin is not None:
+        watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin)
+    elif args.clearance_margin is not None:
+        raise InputError("--clearance-margin needs a mission planned by pso-mission (its obstacles travel in its plan)")
     announce(connection)
     progress = _Progress()
     scale = args.time_scale
     state: dict[str, object] = {}
 
     async def run():
-        async with await VehicleLink.connect(connection, options) as link:
-            home = await link.home()
-            offset_m = _horizontal_m(home, mission.home)
-            if offset_m > 20.0:
-                print(
-                    f"pso-mission: warning: the vehicle's home is {offset_m:.0f} m from the mission's planned home; "
-                    "altitudes are relative to the vehicle's home",
-                    file=sys.stderr,
+        stop = asyncio.Event()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, stop.set)
+            except (NotImplementedError, RuntimeError, ValueError):
+                pass  # not the main thread (tests call main() from threads)
+        try:
+            async with await VehicleLink.connect(connection, options) as link:
+                state["limits"] = await _flight_limits(link)
+
+                def on_sample(sample, togo_m: float) -> bool | None:
+                    logger = state["logger"]
+                    row = logger.add(sample.time_s * scale, sample.lat_deg, sample.lon_deg, sample.alt_rel_m, sample.mission_current)
+                    rate = "n/a" if math.isnan(row.rate_mbps) else f"{row.rate_mbps:.2f} Mbit/s"
+                    progress.show(
+                        sample.time_s,
+                        f"item {sample.mission_current}/{max(sample.mission_total - 1, 0)}  to go {togo_m:7.1f} m  "
+                        f"alt {sample.alt_rel_m:6.1f} m  rate {rate}",
+                    )
+                    return row.requirement_met if problem is not None else None
+
+                def on_status(status) -> None:
+                    _print_status_lines(status)
+                    if status.home is not None:  # else the preflight refuses
+                        state["home"] = status.home
+                        state["logger"] = flightlog.FlightLogger(status.home, problem=problem, user=user)
+
+                def on_upload(report) -> None:
+                    print(f"uploaded and verified {len(report.items)} items on the {report.autopilot.value} vehicle", file=sys.stderr)
+
+                def on_event(text: str) -> None:
+                    progress.end()
+                    print(f"pso-mission: {text}", file=sys.stderr)
+
+                return await fly(
+                    link, mission, flight_options, on_sample=on_sample, on_upload=on_upload, on_status=on_status,
+                    on_event=on_event, watch=watch, stop=stop,
                 )
-            logger = flightlog.FlightLogger(home, problem=problem, user=user)
-            state["logger"], state["home"] = logger, home
-            state["limits"] = await _flight_limits(link)
-
-            def on_sample(sample, togo_m: float) -> None:
-                row = logger.add(sample.time_s * scale, sample.lat_deg, sample.lon_deg, sample.alt_rel_m, sample.mission_current)
-                rate = "n/a" if math.isnan(row.rate_mbps) else f"{row.rate_mbps:.2f} Mbit/s"
-                progress.show(
-                    sample.time_s,
-                    f"item {sample.mission_current}/{max(sample.mission_total - 1, 0)}  to go {togo_m:7.1f} m  "
-                    f"alt {sample.alt_rel_m:6.1f} m  rate {rate}",
-                )
-
-            def on_upload(report) -> None:
-                print(f"uploaded and verified {len(report.items)} items on the {report.autopilot.value} vehicle", file=sys.stderr)
-
-            return await fly(
-                link, mission, fence=args.fence, on_sample=on_sample, on_upload=on_upload,
-                timeout_s=args.flight_timeout, tolerance_m=args.arrival_radius, stall_s=args.stall_timeout,
-            )
+        finally:
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                try:
+                    loop.remove_signal_handler(sig)
+                except (NotImplementedError, RuntimeError, ValueError):
+                    pass
 
     try:
         outcome = asyncio.run(run())
@@ -246,14 +378,24 @@ def run_fly(args: argparse.Namespace) -> int:
         logger = state.get("logger")
         if args.log and logger is not None:
             logger.write_csv(args.log)
-    logger = state["logger"]
+    logger = state["logger"]  # set once the preflight passed: fly raises before that
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
-    _print_summary(summary, outcome, output.say)
+    _print_summary(summary, outcome, scale, output.say)
     _print_predicted(mission, outcome, state.get("limits"), scale, args.arrival_radius, output.say)
-    if not outcome.reached:
-        from pso_mission.errors import VehicleError
-
+    if outcome.interrupted is not None:
+        return 130
+    if not outcome.success:
+        if outcome.reached and not outcome.breach:
+            if outcome.held_share is None:
+                raise VehicleError(
+                    "reached the serving point, but the service cannot be measured: the mission records no "
+                    "requirement (fly a mission planned by pso-mission, or pass --min-share 0)"
+                )
+            raise VehicleError(
+                f"reached the serving point, but the requirement held only {100 * outcome.held_share:.1f} % of the "
+                f"hold (needed {100 * outcome.min_share:.0f} %)"
+            )
         raise VehicleError(outcome.reason)
     return 0
 
@@ -294,13 +436,6 @@ def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_
         f"(error {error:+.1f} %; {limits.autopilot.value} model, {limits.source} parameters)")
 
 
-def _horizontal_m(a: GeoPoint, b: GeoPoint) -> float:
-    import pymap3d
-
-    e, n, _ = pymap3d.geodetic2enu(a.lat_deg, a.lon_deg, b.alt_m, b.lat_deg, b.lon_deg, b.alt_m)
-    return math.hypot(float(e), float(n))
-
-
 def _flight_problem(args: argparse.Namespace, mission: Mission):
     """The problem the flight is judged by: ``--scenario``'s, else the mission's plan contract (or None)."""
     from pso_mission.contract import plan_from_metadata
@@ -313,7 +448,7 @@ def _flight_problem(args: argparse.Namespace, mission: Mission):
     return None if plan is None else plan.problem
 
 
-def _print_summary(summary, outcome, say=print) -> None:
+def _print_summary(summary, outcome, scale: float = 1.0, say=print) -> None:
     def fmt(value: float | None, unit: str, digits: int = 1) -> str:
         return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f} {unit}"
 
@@ -323,9 +458,111 @@ def _print_summary(summary, outcome, say=print) -> None:
     say(f"energy (0.7 J/m):  {fmt(summary.energy_j, 'J')}")
     say(f"mean rate:         {fmt(summary.mean_rate_mbps, 'Mbit/s', 2)}")
     say(f"minimum rate:      {fmt(summary.min_rate_mbps, 'Mbit/s', 2)}")
-    say(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the time")
+    say(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the flight")
+    if outcome.serve_window_s is not None and outcome.serve_window_s[1] <= outcome.serve_window_s[0]:
+        say("service at hold:   not measured (no hold asked: --serve-s 0, or a tour of several users)")
+    elif outcome.serve_window_s is not None:
+        hold_s = (outcome.serve_window_s[1] - outcome.serve_window_s[0]) * scale
+        share = "not measured" if outcome.held_share is None else f"{100.0 * outcome.held_share:.1f} %"
+        say(f"service at hold:   {share} of {hold_s:.1f} s (needed {100.0 * outcome.min_share:.0f} %)")
+    else:
+        say("service at hold:   not measured (the serving point was not reached)")
+    if outcome.min_clearance_m is None:
+        say("minimum clearance: n/a (no obstacles known)")
+    elif math.isinf(outcome.min_clearance_m):
+        say("minimum clearance: no obstacle within 100 m")
+    else:
+        say(f"minimum clearance: {outcome.min_clearance_m:.1f} m")
     say(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
     say(f"samples:           {summary.samples}")
+
+
+def _run_link(args: argparse.Namespace, action):
+    """Connect, run ``await action(link)``, close; the result."""
+    from pso_mission.vehicle import VehicleLink
+
+    connection = connection_from_args(args)
+    options = _options(args)
+    announce(connection)
+
+    async def go():
+        async with await VehicleLink.connect(connection, options) as link:
+            return await action(link)
+
+    return asyncio.run(go())
+
+
+def run_status(args: argparse.Namespace) -> int:
+    from pso_mission.vehicle.status import read_status
+
+    output = Output(json_mode=args.json)
+    status = _run_link(args, read_status)
+    if args.json:
+        output.emit({"command": "status", **status.to_dict()})
+        return 0
+
+    def where(point) -> str:
+        return "not reported" if point is None else f"{point.lat_deg:.7f},{point.lon_deg:.7f} ({point.alt_m:.1f} m AMSL)"
+
+    def yes_no(value) -> str:
+        return "unknown" if value is None else ("yes" if value else "no")
+
+    print(f"connection:        {status.autopilot} vehicle at {status.url}")
+    print(f"mode:              {status.flight_mode or 'unknown'}")
+    print(f"armed:             {yes_no(status.armed)}")
+    print(f"landed state:      {status.landed_state or 'unknown'}")
+    fix = "unknown" if status.gps_fix is None else f"{status.gps_fix}, {status.satellites} satellites"
+    print(f"fix:               {fix}")
+    alt = "" if status.alt_rel_m is None else f", {status.alt_rel_m:.1f} m above home"
+    print(f"position:          {where(status.position)}{alt}")
+    print(f"home:              {where(status.home)}")
+    if status.mission_total is None:
+        print("mission:           not reported")
+    elif status.mission_total == 0:
+        print("mission:           none on the vehicle")
+    else:
+        print(f"mission:           item {status.mission_current} of {status.mission_total}")
+    _print_status_lines(status, sys.stdout, prefix="")
+    return 0
+
+
+def run_download(args: argparse.Namespace) -> int:
+    from pso_mission.files import write_mission
+    from pso_mission.vehicle.download import download_mission
+
+    if args.file != "-" and not args.file.endswith((".plan", ".waypoints")):
+        raise InputError(f"download FILE {args.file!r} must end in .plan or .waypoints (or be '-')")
+
+    async def action(link):
+        return await download_mission(link, fence=args.fence)
+
+    mission = _run_link(args, action)
+    if args.file == "-":
+        import tempfile
+        from pathlib import Path
+
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "mission.plan"
+            write_mission(path, mission)
+            sys.stdout.write(path.read_text(encoding="utf-8"))
+        return 0
+    write_mission(args.file, mission)
+    fence = f" and {len(mission.fence)} fence zones" if args.fence else ""
+    print(f"downloaded {len(mission.items)} mission items{fence} from the {mission.autopilot.value} vehicle; written to {args.file}")
+    return 0
+
+
+def run_command(args: argparse.Namespace) -> int:
+    from pso_mission.vehicle.commands import send_command
+
+    name = args.vehicle_command
+
+    async def action(link):
+        return await send_command(link, name)
+
+    mode = _run_link(args, action)
+    print(f"{name}: the vehicle reports mode {mode}")
+    return 0
 
 
 def run_sim(args: argparse.Namespace) -> int:

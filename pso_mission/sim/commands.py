@@ -30,6 +30,10 @@ def _number(value, default: float = float("nan")) -> float:
 def takeoff(s: SimState, cfg: SimConfig, fields: dict) -> int:
     if not s.armed:
         return mavlink2.MAV_RESULT_DENIED
+    if s.in_air:
+        # ArduCopter refuses a take-off while flying; accepted, this sim dropped from the
+        # serving altitude to the take-off altitude (seen on the second fly of #11).
+        return mavlink2.MAV_RESULT_DENIED
     alt_m = cfg.takeoff_alt_m
     param7 = _number(fields.get("param7", fields.get("z")))
     if math.isfinite(param7):
@@ -64,6 +68,8 @@ def rtl(s: SimState, fields: dict) -> int:
 
 
 def enter_mode(s: SimState, mode: str) -> int:
+    if mode in (MODE_RTL, MODE_LAND) and not s.in_air:
+        return mavlink2.MAV_RESULT_DENIED  # nothing to return from or land on the ground
     if mode == MODE_MISSION and not s.mission:
         return mavlink2.MAV_RESULT_DENIED  # AUTO with no mission is refused
     if mode in (MODE_MISSION, MODE_TAKEOFF) and not s.armed:

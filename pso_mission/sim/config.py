@@ -56,6 +56,10 @@ class SimConfig:
     message_timeout_s: float | None = None
     mission_timeout_s: float | None = None
     mission_retry_s: float | None = None
+    #: Extra heartbeats per wall second on top of MAVSDK's own 1 Hz (0: none). Mode
+    #: changes reach the ground station with the heartbeat: tests of a sped-up vehicle
+    #: use a few per second so that a command is confirmed in a fraction of a second.
+    heartbeat_hz: float = 0.0
 
     def flight_limits(self) -> FlightLimits:
         """The navigation limits the simulated vehicle flies with (see the class docstring).

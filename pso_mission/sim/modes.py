@@ -11,7 +11,7 @@ __all__ = ["custom_mode", "mode_from_custom"]
 _COPTER = {
     MODE_READY: CopterMode.STABILIZE,
     MODE_TAKEOFF: CopterMode.GUIDED,
-    MODE_HOLD: CopterMode.GUIDED,
+    MODE_HOLD: CopterMode.BRAKE,  # what MAVSDK 4.1's hold() asks of ArduCopter (GUIDED shows as offboard)
     MODE_MISSION: CopterMode.AUTO,
     MODE_RTL: CopterMode.RTL,
     MODE_LAND: CopterMode.LAND,
@@ -20,6 +20,7 @@ _FROM_COPTER = {
     CopterMode.AUTO: MODE_MISSION,
     CopterMode.GUIDED: MODE_HOLD,
     CopterMode.LOITER: MODE_HOLD,
+    CopterMode.BRAKE: MODE_HOLD,
     CopterMode.RTL: MODE_RTL,
     CopterMode.LAND: MODE_LAND,
     CopterMode.STABILIZE: MODE_READY,

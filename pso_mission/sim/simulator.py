@@ -114,11 +114,11 @@ class SimVehicle:
         for coro in (
             self._watch_arm(),
             self._watch_command(int(MavCmd.NAV_TAKEOFF), self._locked(commands.takeoff, self.config), ack=False),
-            self._watch_command(int(MavCmd.DO_SET_MODE), self._on_set_mode_px4, ack=False),
             self._watch_command(int(MavCmd.MISSION_START), self._on_mission_start),
             self._watch_command(int(MavCmd.NAV_LAND), self._locked(commands.land)),
             self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl)),
             self._physics_loop(),
+            self._heartbeat_loop(),
             publish_loop(self._telemetry, self.config, self._snapshot),
         ):
             self._tasks.append(loop.create_task(coro))
@@ -173,7 +173,9 @@ class SimVehicle:
         """The bytes to pass to MAVSDK: all but the messages this vehicle answers itself.
 
         Those are the mission protocol (:class:`MissionServer`, from the autopilot model)
-        and, on ArduPilot, the mode changes (``action_server`` knows only PX4's modes).
+        and the mode changes: ``action_server`` knows only PX4's modes, and on PX4 it
+        answered a hold in mission mode with TEMPORARILY_REJECTED while the state switched
+        anyway (the second ``fly`` then aborted in MAVSDK's arm); one answer, from the state.
         """
         try:
             msgs = self._mav_in.parse_buffer(data) or []
@@ -184,8 +186,7 @@ class SimVehicle:
             if self.missions.handle(msg):
                 continue
             if (
-                self.config.autopilot is Autopilot.ARDUPILOT
-                and msg.get_type() == "COMMAND_LONG"
+                msg.get_type() == "COMMAND_LONG"
                 and msg.command == MavCmd.DO_SET_MODE
                 and msg.target_system == self.config.system_id
             ):
@@ -277,11 +278,6 @@ class SimVehicle:
         with self._lock:
             return commands.set_mode(self._state, self.config, fields)
 
-    def _on_set_mode_px4(self, fields: dict) -> int:
-        if self.config.autopilot is Autopilot.ARDUPILOT:
-            return mavlink2.MAV_RESULT_ACCEPTED  # answered in _filter_incoming
-        return self._on_set_mode(fields)
-
     async def _watch_arm(self) -> None:
         async for _result, arm in self._action.subscribe_arm_disarm():
             with self._lock:
@@ -315,6 +311,19 @@ class SimVehicle:
             return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED  # an upload is still arriving
         with self._lock:
             return commands.mission_start(self._state, fields)
+
+    async def _heartbeat_loop(self) -> None:
+        """Extra heartbeats at ``config.heartbeat_hz`` (see :class:`SimConfig`)."""
+        if not self.config.heartbeat_hz > 0:
+            return
+        while True:
+            await asyncio.sleep(1.0 / self.config.heartbeat_hz)
+            msg = self._mav_out.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, 0)
+            with self._lock:
+                s = self._state
+                armed, mode, in_air = s.armed, s.mode, s.in_air
+            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, mode=mode, in_air=in_air)
+            self._send_own(msg)
 
     # ------------------------------------------------------------------ flight
     async def _physics_loop(self) -> None:

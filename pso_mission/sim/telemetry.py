@@ -18,9 +18,12 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
     """
     from mavsdk.plugins.telemetry_server import (
         Battery,
+        FixType,
+        GpsInfo,
         Heading,
         LandedState,
         Position,
+        RawGps,
         VelocityNed,
         VtolState,
     )
@@ -35,15 +38,17 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
         try:
             east, north, up = s.vel_enu
             await telemetry.publish_position(position, VelocityNed(north, east, -up), Heading(0.0))
-            if tick % max(1, round(cfg.position_hz / 2)) == 0:
+            if tick % max(1, round(cfg.position_hz / 2)) == 0:  # twice a second, as PX4 sends them
                 landed = LandedState.IN_AIR if s.in_air else LandedState.ON_GROUND
                 await telemetry.publish_extended_sys_state(VtolState.UNDEFINED, landed)
-            if tick % max(1, round(cfg.position_hz)) == 0:
                 await telemetry.publish_home(home_pos)
                 remaining = max(0.0, 100.0 * (1.0 - s.sim_time_s / cfg.battery_capacity_s))
                 battery = Battery(16.0, remaining)
                 await telemetry.publish_sys_status(battery, True, True, True, True, True)
                 await telemetry.publish_battery(battery)
+                # GPS_RAW_INT: the fix a ground station checks before flying (a 3-D fix, 10 satellites).
+                raw = RawGps(0, s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, 0.8, 1.2, 0.0, 0.0)
+                await telemetry.publish_raw_gps(raw, GpsInfo(10, FixType.FIX_3D))
         except Exception:
             pass  # a publish racing shutdown
         tick += 1

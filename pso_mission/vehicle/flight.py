@@ -1,36 +1,123 @@
-"""The flight supervisor: upload, arm, take off, start the mission and follow it to the serving point."""
+"""The flight supervisor: preflight, upload, arm, take off, fly to the serving point, serve, watch.
+
+:func:`fly` runs one flight and returns a :class:`FlightOutcome`:
+
+1. **Preflight** (:mod:`.preflight`): connected, disarmed and landed, a position fix,
+   a home within ``home_tolerance_m`` of the mission's planned home. A vehicle in the
+   air is refused unless ``in_air``; then the way from where it is through the mission
+   is checked against the obstacles first.
+2. **Upload** and verify (the link), arm and take off, start the mission.
+3. **Follow** it to the serving point (the last waypoint or hold, reached within
+   ``tolerance_m`` on its item), failing on leaving mission mode, disarming, a stall or
+   the time-out.
+4. **Serve**: stay for the hold (``serve_s`` of vehicle time; default the mission's
+   NAV_LOITER_TIME, else 30 s) and measure the share of it during which the requirement
+   held, from the samples ``on_sample`` judged (:func:`pso_mission.service.held_share`).
+5. **Watch** every position against the obstacles (a
+   :class:`~pso_mission.clearance_watch.ClearanceWatch`): closer than its margin, the
+   vehicle is told to hold and the flight ends there.
+6. **Interruption**: when ``stop`` is set, the vehicle is left as ``on_interrupt``
+   says (hold, rtl, land or continue) and the flight ends.
+"""
 
 from __future__ import annotations
 
 import asyncio
 import math
 import time
-from dataclasses import dataclass, replace
-from typing import Sequence
+from dataclasses import dataclass, field, replace
+from typing import Callable, Sequence
 
+
+from pso_mission.errors import InputError, VehicleError
 from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
 
+from .commands import VehicleCommand, send_command
 from .items import is_positional as _positional
 from .items import serving_index
 from .link import TelemetrySample, UploadReport, VehicleLink
+from .preflight import PreflightOptions, preflight_problems, route_from_here
+from .status import VehicleStatus, read_status
 
-__all__ = ["FlightOutcome", "fly", "distance_to_go_m"]
+__all__ = ["FlightOptions", "FlightOutcome", "fly", "distance_to_go_m", "INTERRUPT_ACTIONS"]
+
+#: What ``fly`` leaves the vehicle doing when it is interrupted.
+INTERRUPT_ACTIONS = ("hold", "rtl", "land", "continue")
+
+
+@dataclass(frozen=True)
+class FlightOptions:
+    """How :func:`fly` runs. Wall-clock seconds unless a name says vehicle seconds.
+
+    serve_s: hold measured at the serving point, vehicle seconds (None: the mission's
+      NAV_LOITER_TIME, else :data:`~pso_mission.service.DEFAULT_SERVE_S`).
+    min_share: the flight succeeds only if the requirement held this share of the hold.
+    time_scale: vehicle seconds per wall second (a simulator's speed-up).
+    home_tolerance_m, in_air: preflight (:class:`~.preflight.PreflightOptions`).
+    on_interrupt: one of :data:`INTERRUPT_ACTIONS`.
+    """
+
+    fence: bool = False
+    timeout_s: float = 900.0
+    tolerance_m: float = 2.0
+    off_mission_s: float = 5.0
+    stall_s: float = 60.0
+    serve_s: float | None = None
+    min_share: float = DEFAULT_MIN_SHARE
+    time_scale: float = 1.0
+    home_tolerance_m: float = 5.0
+    in_air: bool = False
+    on_interrupt: str = "hold"
+
+    def __post_init__(self) -> None:
+        if self.on_interrupt not in INTERRUPT_ACTIONS:
+            raise InputError(f"--on-interrupt {self.on_interrupt!r} is unknown: use {', '.join(INTERRUPT_ACTIONS)}")
+        if not 0.0 <= self.min_share <= 1.0:
+            raise InputError(f"--min-share {self.min_share!r} must be between 0 and 1")
+        for name in ("timeout_s", "tolerance_m", "stall_s", "time_scale"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise InputError(f"{name} must be a positive number, got {getattr(self, name)!r}")
+        if self.serve_s is not None and not (math.isfinite(self.serve_s) and self.serve_s >= 0):
+            raise InputError(f"--serve-s {self.serve_s!r} must be zero or a positive number of seconds")
 
 
 @dataclass(frozen=True)
 class FlightOutcome:
-    """How a flight ended. ``served_time_s`` is the sample time the serving point was reached."""
+    """How a flight ended. Times are the samples' clock (wall seconds since the watch began).
+
+    reached: the vehicle got to the serving point (``served_time_s`` when).
+    serve_window_s: (start, end) of the hold that was measured; held_share the share of
+    it the requirement held (None when not measured, e.g. no requirement known).
+    min_clearance_m: the smallest clearance flown (inf: no obstacle near; None: no watch).
+    breach: the vehicle came closer than the margin and was told to hold.
+    interrupted: the action taken on interruption (None if not interrupted).
+    """
 
     reached: bool
     reason: str
     served_time_s: float | None
-    upload: UploadReport
+    upload: UploadReport | None
     serving_index: int
+    serve_window_s: tuple[float, float] | None = None
+    held_share: float | None = None
+    min_share: float = DEFAULT_MIN_SHARE
+    min_clearance_m: float | None = None
+    breach: bool = False
+    interrupted: str | None = None
+    preflight: VehicleStatus | None = field(default=None, compare=False)
     #: the first sample after the mission started: its time and height above home (issue #17:
     #: the flight time to the serving point is measured, and predicted, from there)
     mission_start_s: float | None = None
     mission_start_alt_m: float | None = None
     mission_start_climb_m_s: float | None = None  # wall-clock m/s, from the samples around the start
+
+    @property
+    def success(self) -> bool:
+        """Reached, served (the requirement held at least ``min_share`` of the hold; with
+        ``min_share`` 0 the service need not be measured), no breach, not interrupted."""
+        served = self.min_share <= 0 or (self.held_share is not None and self.held_share >= self.min_share)
+        return self.reached and served and not self.breach and self.interrupted is None
 
 
 def _item_enu(item: MissionItem, origin: GeoPoint) -> tuple[float, float, float]:
@@ -65,99 +152,221 @@ def distance_to_go_m(
     return total
 
 
+def _mission_hold_s(items: Sequence[MissionItem], target_index: int) -> float | None:
+    """The hold the mission itself asks for at the serving point (NAV_LOITER_TIME's param1)."""
+    item = items[target_index]
+    if item.command == MavCmd.NAV_LOITER_TIME and item.param1 > 0:
+        return float(item.param1)
+    return None
+
+
+async def _leave_vehicle(link: VehicleLink, action: str) -> str:
+    """Carry out ``on_interrupt`` (or a breach hold); return what the vehicle is doing, one phrase."""
+    if action == "continue":
+        return "left flying its mission"
+    mode = await send_command(link, VehicleCommand(action))
+    return {"hold": "holding position", "rtl": "returning to launch", "land": "landing"}[action] + f" ({mode})"
+
+
 async def fly(
     link: VehicleLink,
     mission: Mission,
+    options: FlightOptions = FlightOptions(),
     *,
-    fence: bool = False,
-    on_sample=None,
-    on_upload=None,
-    timeout_s: float = 900.0,
-    tolerance_m: float = 2.0,
-    off_mission_s: float = 5.0,
-    stall_s: float = 60.0,
+    on_sample: Callable[[TelemetrySample, float], bool | None] | None = None,
+    on_upload: Callable[[UploadReport], None] | None = None,
+    on_status: Callable[[VehicleStatus], None] | None = None,
+    on_event: Callable[[str], None] | None = None,
+    watch=None,
+    stop: asyncio.Event | None = None,
+    verify_before_start: Callable | None = None,
 ) -> FlightOutcome:
-    """Upload and verify, arm, take off, start the mission, follow it to the serving point.
+    """Fly ``mission`` on the vehicle behind ``link``; see the module docstring.
 
-    ``on_sample(sample, distance_to_go_m)`` sees every telemetry sample. The serving
-    point is the last waypoint or hold (:func:`serving_index`); it is reached when the
-    vehicle is on that item and within ``tolerance_m`` (3D) of it. The flight fails if
-    the vehicle leaves mission mode for ``off_mission_s``, disarms, or ``timeout_s``
-    (wall clock) passes first, or when it makes no progress (distance to go down by
-    half a metre, or a new item) for ``stall_s``: PX4 may sit in mission mode on a
-    mission it judged invalid.
+    ``on_sample(sample, distance_to_go_m)`` sees every telemetry sample and returns
+    whether the requirement held there (None: unknown); those answers are what the hold
+    is measured from. ``on_status`` gets the preflight status, ``on_event`` one line
+    per event worth telling (a hold commanded, an interruption). ``watch`` is a
+    :class:`~pso_mission.clearance_watch.ClearanceWatch` (None: no obstacles known).
+    ``verify_before_start(link, upload_report)`` is awaited right before the mission
+    starts and raises :class:`VehicleError` if the vehicle's mission changed (default:
+    :meth:`VehicleLink.verify_unchanged`).
+    Raises :class:`VehicleError` when the preflight refuses or a step fails before the
+    flight is under way.
     """
-    report = await link.upload(mission, fence=fence)
-    if on_upload is not None:
-        on_upload(report)
-    items = report.items
-    target_index = serving_index(items)
-    target = items[target_index]
-    home = await link.home()
-    target_enu = _item_enu(target, home)
-    started = False
-    first: dict = {"sample": None, "before": None}
-    off_since: float | None = None
-    progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
+    tell = on_event or (lambda text: None)
+    status = await read_status(link)
+    if on_status is not None:
+        on_status(status)
+    problems = preflight_problems(status, mission, PreflightOptions(options.home_tolerance_m, options.in_air))
+    if problems:
+        raise VehicleError(problems[0] + (f" (and {len(problems) - 1} more problem(s))" if len(problems) > 1 else ""))
+    flying = bool(status.armed) or status.on_ground is False
+    stop = stop or asyncio.Event()
 
-    async def follow() -> FlightOutcome:
-        nonlocal off_since, progress_mark
-        import pymap3d
+    state: dict[str, object] = {"report": None, "target_index": -1, "started": False}
+    first: dict = {"sample": None, "before": None}  # the samples around the mission start
+    min_clearance: list[float] = [math.inf] if watch is not None else []
+    breach: list[str] = []
 
-        async for sample in link.samples():
-            togo = distance_to_go_m(sample, items, target_index, home)
-            if on_sample is not None:
-                on_sample(sample, togo)
-            if not started:
-                first["before"] = sample
-                continue
-            if first["sample"] is None:
-                first["sample"] = sample
-            e, n, u = pymap3d.geodetic2enu(
-                sample.lat_deg, sample.lon_deg, home.alt_m + sample.alt_rel_m, home.lat_deg, home.lon_deg, home.alt_m
-            )
-            near = math.dist((float(e), float(n), float(u)), target_enu) <= tolerance_m
-            if sample.mission_current >= target_index and near:
-                return FlightOutcome(True, "reached the serving point", sample.time_s, report, target_index)
-            now = time.monotonic()
-            if (
-                progress_mark is None
-                or togo < progress_mark[0] - 0.5
-                or sample.mission_current != progress_mark[1]
-            ):
-                progress_mark = (togo, sample.mission_current, now)
-            elif now - progress_mark[2] > stall_s:
-                return FlightOutcome(
-                    False,
-                    f"the vehicle made no progress for {stall_s:g} s on item {sample.mission_current} "
-                    f"({togo:.0f} m to go)",
-                    None, report, target_index,
+    async def body() -> FlightOutcome:
+        report = await link.upload(mission, fence=options.fence)
+        state["report"] = report
+        if on_upload is not None:
+            on_upload(report)
+        items = report.items
+        target_index = serving_index(items)
+        state["target_index"] = target_index
+        home = status.home or await link.home()
+        if flying and watch is not None:
+            rel_m = status.alt_rel_m if status.alt_rel_m is not None else status.position.alt_m - home.alt_m
+            here = watch.to_enu(status.position.lat_deg, status.position.lon_deg, mission.home.alt_m + rel_m)
+            route = route_from_here(here, items, mission.home, watch.origin)
+            if watch.world.path_blocked(route):
+                hits = watch.world.blocking_obstacles(route)
+                raise VehicleError(
+                    f"the vehicle is in the air and the way from where it is through the mission crosses "
+                    f"obstacle(s) {hits} within the planned clearance: land it (pso-mission land) and fly from the ground, "
+                    "or re-plan from here with plan --connect URL"
                 )
-            if sample.flight_mode not in ("MISSION", "UNKNOWN") or not sample.armed:
-                off_since = off_since if off_since is not None else time.monotonic()
-                if time.monotonic() - off_since > off_mission_s:
-                    state = sample.flight_mode if sample.armed else "disarmed"
-                    return FlightOutcome(
-                        False, f"the vehicle left the mission ({state}) before the serving point", None, report, target_index
-                    )
-            else:
-                off_since = None
-        return FlightOutcome(False, "telemetry stopped", None, report, target_index)
+        target_enu = _item_enu(items[target_index], home)
+        serve_vehicle_s = options.serve_s if options.serve_s is not None else (_mission_hold_s(items, target_index) or DEFAULT_SERVE_S)
+        serve_wall_s = serve_vehicle_s / options.time_scale
+        times: list[float] = []
+        met: list[bool | None] = []
+        off_since: float | None = None
+        progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
+        arrived_at: float | None = None
+        last_enu: list = [None]  # the previous airborne sample, plan frame
 
-    deadline = time.monotonic() + timeout_s
-    watcher = asyncio.ensure_future(follow())
+        async def follow() -> FlightOutcome:
+            nonlocal off_since, progress_mark, arrived_at
+            import pymap3d
+
+            def outcome(reached: bool, reason: str, **kw) -> FlightOutcome:
+                window_end = kw.pop("window_end", None)
+                if window_end is None and arrived_at is not None:
+                    window_end = arrived_at + serve_wall_s
+                window = None if arrived_at is None else (arrived_at, window_end)
+                share = None
+                if window is not None and window[1] > window[0] and all(m is not None for m in met):
+                    share = held_share(times, [bool(m) for m in met], *window)
+                return FlightOutcome(
+                    reached, reason, arrived_at, report, target_index, window, share, options.min_share,
+                    min_clearance[0] if min_clearance else None, bool(breach), None, status, **kw,
+                )
+
+            async for sample in link.samples():
+                togo = distance_to_go_m(sample, items, target_index, home)
+                ok = on_sample(sample, togo) if on_sample is not None else None
+                times.append(sample.time_s)
+                met.append(None if ok is None else bool(ok))
+                if watch is not None and sample.in_air and sample.armed:
+                    # Heights from the vehicle's relative altitude over the planned home: the
+                    # items are relative to home, whatever AMSL altitude the vehicle gives it.
+                    here_enu = watch.to_enu(sample.lat_deg, sample.lon_deg, mission.home.alt_m + sample.alt_rel_m)
+                    reading = watch.judge_leg(last_enu[0], here_enu)
+                    last_enu[0] = here_enu
+                    min_clearance[0] = min(min_clearance[0], reading.clearance_m)
+                    if reading.too_close:
+                        breach.append(
+                            f"{reading.clearance_m:.1f} m from obstacle {reading.obstacle} "
+                            f"(margin {watch.margin_m[0]:g} m sideways, {watch.margin_m[1]:g} m above)"
+                        )
+                        tell(f"clearance breach: the vehicle is {breach[0]}; commanding a hold")
+                        doing = await _leave_vehicle(link, "hold")
+                        return outcome(arrived_at is not None,
+                                       f"clearance breach: {breach[0]}; the vehicle is {doing}",
+                                       window_end=sample.time_s)
+                if not state["started"]:
+                    first["before"] = sample
+                    continue
+                if first["sample"] is None:
+                    first["sample"] = sample
+                if arrived_at is not None:
+                    if sample.time_s - arrived_at >= serve_wall_s:
+                        return outcome(True, "reached the serving point and held there")
+                    continue
+                e, n, u = pymap3d.geodetic2enu(
+                    sample.lat_deg, sample.lon_deg, home.alt_m + sample.alt_rel_m, home.lat_deg, home.lon_deg, home.alt_m
+                )
+                near = math.dist((float(e), float(n), float(u)), target_enu) <= options.tolerance_m
+                if sample.mission_current >= target_index and near:
+                    arrived_at = sample.time_s
+                    if serve_wall_s <= 0:
+                        return outcome(True, "reached the serving point")
+                    continue
+                now = time.monotonic()
+                if progress_mark is None or togo < progress_mark[0] - 0.5 or sample.mission_current != progress_mark[1]:
+                    progress_mark = (togo, sample.mission_current, now)
+                elif now - progress_mark[2] > options.stall_s:
+                    return outcome(
+                        False,
+                        f"the vehicle made no progress for {options.stall_s:g} s on item {sample.mission_current} "
+                        f"({togo:.0f} m to go)",
+                    )
+                if sample.flight_mode not in ("MISSION", "UNKNOWN") or not sample.armed:
+                    off_since = off_since if off_since is not None else now
+                    if now - off_since > options.off_mission_s:
+                        mode = sample.flight_mode if sample.armed else "disarmed"
+                        return outcome(False, f"the vehicle left the mission ({mode}) before the serving point")
+                else:
+                    off_since = None
+            return outcome(False, "telemetry stopped")
+
+        deadline = time.monotonic() + options.timeout_s
+        watcher = asyncio.ensure_future(follow())
+        try:
+            # Read the mission back right before the start (#12): another ground station or a
+            # reboot in between would make the vehicle fly something else than was verified.
+            if verify_before_start is not None:
+                await verify_before_start(link, report)
+            else:
+                await link.verify_unchanged(report)
+            if not flying:
+                await link.arm_and_takeoff()
+            await link.start_mission()
+            state["started"] = True
+            left_s = max(1.0, deadline - time.monotonic())
+            return await asyncio.wait_for(asyncio.shield(watcher), left_s)
+        except asyncio.TimeoutError:
+            where = "reached and served" if arrived_at is None else "served for the whole hold"
+            return FlightOutcome(
+                arrived_at is not None, f"the serving point was not {where} within {options.timeout_s:g} s",
+                arrived_at, report, target_index, None, None, options.min_share,
+                min_clearance[0] if min_clearance else None, bool(breach), None, status,
+            )
+        finally:
+            watcher.cancel()
+            await asyncio.gather(watcher, return_exceptions=True)
+
+    task = asyncio.ensure_future(body())
+    stopper = asyncio.ensure_future(stop.wait())
     try:
-        await link.arm_and_takeoff()
-        await link.start_mission()
-        started = True
-        outcome = await asyncio.wait_for(asyncio.shield(watcher), max(1.0, deadline - time.monotonic()))
-    except asyncio.TimeoutError:
-        outcome = FlightOutcome(
-            False, f"the serving point was not reached within {timeout_s:g} s", None, report, target_index
-        )
+        await asyncio.wait({task, stopper}, return_when=asyncio.FIRST_COMPLETED)
     finally:
-        watcher.cancel()
-        await asyncio.gather(watcher, return_exceptions=True)
+        stopper.cancel()
+        await asyncio.gather(stopper, return_exceptions=True)
+    if task.done():
+        return _with_mission_start(task.result(), first)
+    task.cancel()
+    await asyncio.gather(task, return_exceptions=True)
+    report = state["report"]
+    armed = bool(link._state.get("armed")) or flying
+    action = options.on_interrupt
+    if not armed and not state["started"]:
+        doing = "on the ground (it had not taken off)"
+    else:
+        doing = await _leave_vehicle(link, action)
+    tell(f"interrupted: the vehicle is {doing}")
+    return FlightOutcome(
+        False, f"interrupted: the vehicle is {doing}", None, report, int(state["target_index"]), None, None,
+        options.min_share, min_clearance[0] if min_clearance else None, bool(breach), action, status,
+    )
+
+
+def _with_mission_start(outcome: FlightOutcome, first: dict) -> FlightOutcome:
+    """``outcome`` with the mission start's time, height and climb rate (issue #17's flight-time figures)."""
     start = first["sample"]
     if start is None:
         return outcome

@@ -166,6 +166,8 @@ class VehicleLink:
         self._udp: GroundUdp | None = None
         self.system_id = 0
         self._timeout_set = MAVSDK_MESSAGE_TIMEOUT_S
+        self._closed = False
+        self._executor = None
 
     @classmethod
     async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
@@ -181,6 +183,12 @@ class VehicleLink:
         conn = url if isinstance(url, Connection) else parse_connection(url)
         check_device(conn)
         url = conn.url
+        # The binding runs its blocking calls on the loop's default executor; the link
+        # owns that executor so that close() can wait for them before destroying MAVSDK.
+        from concurrent.futures import ThreadPoolExecutor
+
+        executor = ThreadPoolExecutor(thread_name_prefix="mavsdk-call")
+        asyncio.get_running_loop().set_default_executor(executor)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         if options.message_timeout_s is not None:
             set_message_timeout(mavsdk, options.message_timeout_s)
@@ -215,36 +223,87 @@ class VehicleLink:
             }.get(kind, Autopilot.GENERIC)
             link = cls(mavsdk, system, autopilot, url, options)
             link._udp, link.system_id = udp, sysid
+            link._executor = executor
             link._start_watchers()
             await link._request_rates()
             return link
         except BaseException:
             if udp is not None:
                 udp.close()  # before MAVSDK goes: its reader feeds MAVSDK
+            executor.shutdown(wait=True)
             mavsdk.destroy()
             raise
 
+    #: Telemetry rates (Hz) asked of every autopilot: ArduPilot streams nothing unless
+    #: asked, and PX4 honours the ask too (its position stream went from 48.8 to 5.0
+    #: messages/s on v1.16.2, AUTOPILOT-NOTES). A few position reports per second are
+    #: all ``fly`` needs; at PX4's default rate, sped-up SITL made MAVSDK drop callbacks.
+    STREAM_RATES_HZ = {
+        "position": 5.0, "home": 1.0, "in_air": 2.0, "landed_state": 2.0, "battery": 1.0, "gps_info": 1.0,
+    }
+
     async def _request_rates(self) -> None:
-        # ArduPilot streams nothing unless asked (AUTOPILOT-NOTES); PX4 ignores the ask.
-        if self.autopilot is not Autopilot.ARDUPILOT:
-            return
-        for call, rate_hz in (
-            (self._telemetry.set_rate_position, 5.0),
-            (self._telemetry.set_rate_home, 1.0),
-            (self._telemetry.set_rate_in_air, 2.0),
-            (self._telemetry.set_rate_battery, 1.0),
-        ):
+        for name, rate_hz in self.STREAM_RATES_HZ.items():
+            call = getattr(self._telemetry, f"set_rate_{name}")
             try:
                 await asyncio.wait_for(call(rate_hz), self.options.mode_timeout_s)
             except Exception:
                 pass  # a missing stream shows up later as a clear timeout
 
+    # Public handles on the MAVSDK plugins, for the flight supervisor, status and commands.
+    @property
+    def telemetry(self):
+        return self._telemetry
+
+    @property
+    def action(self):
+        return self._action
+
+    @property
+    def mission_raw(self):
+        return self._mission
+
+    @property
+    def mission_progress(self) -> tuple[int, int] | None:
+        """(current item, item count) as last reported; None before any report."""
+        return (int(self._state["current"]), int(self._state["total"])) if self._state.get("progress_seen") else None
+
+    @property
+    def armed(self) -> bool | None:
+        """Armed, as last reported (None before any report)."""
+        return self._state.get("armed") if self._state.get("armed_seen") else None
+
     async def close(self) -> None:
+        """Close every MAVSDK object this link made, in order; idempotent.
+
+        Watchers (subscriptions) first; then the blocking MAVSDK calls still running
+        in the executor are waited for (one abandoned by a timeout completes within
+        MAVSDK's own timeouts): destroying MAVSDK under a call that is waiting for its
+        answer aborts the process; then the plugins, the system and MAVSDK itself
+        (``Mavsdk.destroy`` releases its children first).
+        """
+        if self._closed:
+            return
+        self._closed = True
         for task in self._watchers:
             task.cancel()
         await asyncio.gather(*self._watchers, return_exceptions=True)
+        self._watchers.clear()
+        executor, self._executor = self._executor, None
+        if executor is not None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            executor.shutdown(wait=True)  # blocking calls still running end within MAVSDK's timeouts
+            asyncio.get_running_loop().set_default_executor(ThreadPoolExecutor(thread_name_prefix="asyncio"))
         if self._udp is not None:
             self._udp.close()  # before MAVSDK goes: its reader feeds MAVSDK
+        for plugin in (self._action, self._telemetry, self._mission):
+            inner = getattr(plugin, "_plugin", None)
+            if inner is not None and hasattr(inner, "destroy"):
+                inner.destroy()
+        inner_system = getattr(self._system, "_system", None)
+        if inner_system is not None and hasattr(inner_system, "destroy"):
+            inner_system.destroy()
         self._mavsdk.destroy()
 
     def check_single_vehicle(self) -> None:
@@ -488,6 +547,9 @@ class VehicleLink:
     async def home(self, timeout_s: float | None = None) -> GeoPoint:
         """The vehicle's home position (AMSL altitude)."""
         timeout_s = timeout_s or self.options.connect_timeout_s
+        cached = self._state.get("home")
+        if cached is not None:
+            return cached
         try:
             home = await asyncio.wait_for(self._first(self._telemetry.subscribe_home()), timeout_s)
         except asyncio.TimeoutError:
@@ -526,6 +588,7 @@ class VehicleLink:
         from mavsdk.plugins.action import ActionError
 
         opts = self.options
+        await self._hold_before_arm()
         # Arm and takeoff are retried as a pair: ArduPilot may arm in STABILIZE while GUIDED
         # still refuses the takeoff, and then disarms itself after a few seconds.
         deadline = time.monotonic() + opts.arm_timeout_s
@@ -558,6 +621,31 @@ class VehicleLink:
             raise VehicleError(
                 f"the vehicle did not climb to {min_alt_rel_m:g} m within {opts.takeoff_timeout_s:g} s of takeoff"
             ) from None
+
+    async def _hold_before_arm(self) -> None:
+        """Switch a vehicle left in mission, return or land mode to hold before arming.
+
+        MAVSDK's ``arm()`` does this itself, but when the vehicle refuses that mode
+        change MAVSDK 4.1 reports the arm result twice (``set_flight_mode_async``'s
+        callback reports the failure and still sends the arm command), which aborts the
+        process with ``std::future_error``: the second ``fly`` on a vehicle still in
+        mission mode did. Done here, a refusal is one clear error.
+        """
+        from .commands import hold
+
+        mode = await self._first_mode()
+        if mode in ("MISSION", "RETURN_TO_LAUNCH", "LAND"):
+            await hold(self)
+
+    async def _first_mode(self, timeout_s: float = 2.0) -> str | None:
+        agen = self._telemetry.subscribe_flight_mode()
+        try:
+            mode = await asyncio.wait_for(agen.__anext__(), timeout_s)
+            return getattr(mode, "name", str(mode))
+        except (asyncio.TimeoutError, StopAsyncIteration):
+            return None
+        finally:
+            await agen.aclose()
 
     async def start_mission(self) -> None:
         """Start the mission and confirm the vehicle really is in mission mode.
@@ -603,13 +691,20 @@ class VehicleLink:
             finally:
                 await agen.aclose()
 
+        def on_home(h) -> None:
+            # Only a set home: PX4 reports 0 N 0 E before it has one (AUTOPILOT-NOTES).
+            lat, lon = h.latitude_deg, h.longitude_deg
+            if math.isfinite(lat) and math.isfinite(lon) and not (lat == 0.0 and lon == 0.0):
+                state["home"] = GeoPoint(lat, lon, h.absolute_altitude_m)
+
         def on_progress(p) -> None:
-            state["current"], state["total"] = int(p.current), int(p.total)
+            state["current"], state["total"], state["progress_seen"] = int(p.current), int(p.total), True
 
         self._watchers = [
             asyncio.ensure_future(follow(self._mission.subscribe_mission_progress(), on_progress)),
-            asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v)))),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v), armed_seen=True))),
             asyncio.ensure_future(follow(self._telemetry.subscribe_in_air(), lambda v: state.update(in_air=bool(v)))),
+            asyncio.ensure_future(follow(self._telemetry.subscribe_home(), on_home)),
             asyncio.ensure_future(
                 follow(self._telemetry.subscribe_flight_mode(), lambda v: state.update(mode=getattr(v, "name", str(v))))
             ),

@@ -1,0 +1,143 @@
+"""The live clearance watch: how far each flown position keeps from the obstacles.
+
+The plan keeps its path a clearance away from every obstacle, sideways (outside the
+footprint grown by ``horizontal_m``) or above (over the top plus ``vertical_m``): the
+band of :class:`~pso_mission.world.Clearance`. A flown position keeps
+
+    clearance = max(d_sideways, z - height)
+
+from an obstacle, where ``d_sideways`` is the horizontal distance to its footprint (0
+inside it) and ``z - height`` its height above the top: the largest band it is still
+outside. :class:`ClearanceWatch` gives the smallest such clearance over all obstacles
+and says when a position is inside the band shrunk to the margin (default: half the
+planned clearance), which ``fly`` answers with a hold.
+
+Positions come from the vehicle as latitude, longitude and AMSL altitude; they go to the
+plan's local frame with the same convention the mission builder uses: horizontal
+through the tangent plane at the origin, height = altitude - origin altitude (the
+local z is height above the origin's level).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+from shapely.geometry import Point, Polygon
+
+from .errors import InputError
+from .geodesy import geodetic_to_enu
+from .mission import GeoPoint
+from .world import Cylinder, World
+
+__all__ = ["ClearanceWatch", "ClearanceReading"]
+
+
+@dataclass(frozen=True)
+class ClearanceReading:
+    """One position judged: ``clearance_m`` (inf: nothing within the search radius),
+    the obstacle it is nearest to (index into the world's obstacles, -1 for none), and
+    whether it is within the margin."""
+
+    clearance_m: float
+    obstacle: int
+    too_close: bool
+
+
+class ClearanceWatch:
+    """Judge flown positions against ``world``'s obstacles (local metres around ``origin``).
+
+    ``margin_m`` (horizontal, vertical) or one number for both; default half of the
+    world's (planned) clearance. Only obstacles within ``search_m`` horizontally are
+    measured; farther ones read as an infinite clearance.
+
+    >>> from pso_mission.world import Clearance, World, rectangle
+    >>> w = World.of([rectangle((0.0, 0.0), (10.0, 10.0), 20.0)], Clearance(5, 5))
+    >>> watch = ClearanceWatch(w, GeoPoint(47.0, 8.0, 400.0))
+    >>> watch.margin_m
+    (2.5, 2.5)
+    >>> r = watch.judge_enu(np.array([8.0, 0.0, 10.0]))
+    >>> (round(r.clearance_m, 6), r.too_close)
+    (3.0, False)
+    >>> watch.judge_enu(np.array([6.0, 0.0, 10.0])).too_close
+    True
+    """
+
+    def __init__(self, world: World, origin: GeoPoint, margin_m=None, *, search_m: float = 100.0) -> None:
+        planned = world.clearance
+        if margin_m is None:
+            margin = (planned.horizontal_m / 2.0, planned.vertical_m / 2.0)
+        elif np.ndim(margin_m) == 0:
+            margin = (float(margin_m), float(margin_m))
+        else:
+            margin = tuple(float(m) for m in margin_m)
+        if len(margin) != 2 or not all(math.isfinite(m) and m >= 0 for m in margin):
+            raise InputError(f"clearance margin {margin_m!r} must be zero or a positive number of metres")
+        self.world = world
+        self.origin = origin
+        self.margin_m: tuple[float, float] = margin
+        self.search_m = float(search_m)
+        geoms, heights = [], []
+        for obstacle in world.obstacles:
+            if isinstance(obstacle, Cylinder):
+                geoms.append(Point(obstacle.center_m).buffer(obstacle.radius_m, quad_segs=32))
+            else:
+                geoms.append(Polygon(obstacle.vertices_m))
+            heights.append(obstacle.height_m)
+        self._footprints = np.array(geoms, dtype=object)
+        self._heights = np.array(heights, dtype=float)
+        self._cylinders = [
+            (i, np.asarray(o.center_m, dtype=float), float(o.radius_m))
+            for i, o in enumerate(world.obstacles)
+            if isinstance(o, Cylinder)
+        ]
+        self._tree = shapely.STRtree(list(geoms)) if geoms else None
+
+    def to_enu(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> np.ndarray:
+        """A vehicle position in the plan's local frame, shape (3,) (height above the origin's level)."""
+        e, n, _ = geodetic_to_enu(np.array([[lat_deg, lon_deg, alt_amsl_m]]), self.origin)[0]
+        return np.array([float(e), float(n), float(alt_amsl_m - self.origin.alt_m)])
+
+    def judge(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> ClearanceReading:
+        """:meth:`judge_enu` of a geodetic position."""
+        return self.judge_enu(self.to_enu(lat_deg, lon_deg, alt_amsl_m))
+
+    def judge_leg(self, start_enu: np.ndarray | None, end_enu: np.ndarray, spacing_m: float = 0.5) -> ClearanceReading:
+        """The closest :meth:`judge_enu` along the straight leg between two samples (3,).
+
+        Telemetry comes a few times a second; a vehicle (or a sped-up simulator) moves
+        metres between two reports, so the watch judges the way between them too.
+        """
+        end = np.asarray(end_enu, dtype=float).reshape(3)
+        if start_enu is None:
+            return self.judge_enu(end)
+        start = np.asarray(start_enu, dtype=float).reshape(3)
+        n = max(int(math.ceil(float(np.linalg.norm(end - start)) / spacing_m)), 1)
+        readings = [self.judge_enu(start + (end - start) * t) for t in np.linspace(0.0, 1.0, n + 1)[1:]]
+        closest = min(readings, key=lambda r: r.clearance_m)
+        return ClearanceReading(closest.clearance_m, closest.obstacle, any(r.too_close for r in readings))
+
+    def judge_enu(self, point_enu: np.ndarray) -> ClearanceReading:
+        """The clearance a local point (3,) keeps and whether it is within the margin."""
+        p = np.asarray(point_enu, dtype=float).reshape(3)
+        if self._tree is None:
+            return ClearanceReading(math.inf, -1, False)
+        here = Point(float(p[0]), float(p[1]))
+        near = self._tree.query(here, predicate="dwithin", distance=self.search_m)
+        if len(near) == 0:
+            return ClearanceReading(math.inf, -1, False)
+        sideways = shapely.distance(self._footprints[near], here).astype(float)
+        # Cylinders exactly, not through their polygon approximation.
+        index_of = {int(k): j for j, k in enumerate(near)}
+        for i, centre, radius in self._cylinders:
+            j = index_of.get(i)
+            if j is not None:
+                sideways[j] = max(0.0, float(np.hypot(*(p[:2] - centre))) - radius)
+        above = p[2] - self._heights[near]
+        clearance = np.maximum(sideways, above)
+        k = int(np.argmin(clearance))
+        mh, mv = self.margin_m
+        too_close = bool(np.any((sideways < mh) & (above < mv)))
+        return ClearanceReading(float(clearance[k]), int(near[k]), too_close)

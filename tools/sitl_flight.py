@@ -1,0 +1,225 @@
+"""Fly pso-mission against a real SITL and print the flight figures of issue #11.
+
+For one autopilot (ArduCopter SITL or PX4 SITL with SIH) this starts the simulator and runs,
+each as its own ``python -m pso_mission`` process, printing every command and its exit code:
+
+1. preflight refusals: a mission planned for a home 111 m away; a second ``fly`` while the
+   vehicle still holds at the serving point;
+2. a city mission planned from the vehicle's home (``missions/city/city.geojson``), flown
+   with ``fly --log``: the summary's service share at the hold and minimum clearance, and
+   an independent check of the logged track against the buildings (shapely footprints);
+3. ``--rounds`` rounds of upload, fly, status, download, hold and a return or landing on
+   the same vehicle, counting the exit codes.
+
+Examples (run real SITL only under the team's SITL lock)::
+
+    flock /work/wt/.sitl.lock python tools/sitl_flight.py px4 --px4-dir PX4/build/px4_sitl_default
+    flock /work/wt/.sitl.lock python tools/sitl_flight.py ardupilot --ardupilot-bin ARDUPILOT/build/sitl/bin/arducopter
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+CITY = ROOT / "missions" / "city" / "city.geojson"
+USER = "47.4008448,8.5499654"
+HOME = (47.397742, 8.545594, 488.0)
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run(argv, *, quiet: bool = False, timeout_s: float = 900.0) -> tuple[int, str, str]:
+    """``python -m pso_mission ARGV`` from the project root; (exit code, stdout, stderr)."""
+    cmd = [sys.executable, "-m", "pso_mission", *map(str, argv)]
+    if not quiet:
+        print("$ pso-mission " + " ".join(map(str, argv)), flush=True)
+    try:
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        return -1, "", "timed out"
+    if not quiet:
+        last = [line for line in proc.stderr.strip().splitlines() if line.startswith("pso-mission:")][-1:]
+        print(f"  exit {proc.returncode} {last[0] if last else ''}", flush=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def start_px4(build: Path, speedup: float, workdir: Path):
+    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(speedup))
+    console = open(workdir / "px4-console.log", "w")
+    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(workdir / "px4")],
+                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    return proc, "udpin://127.0.0.1:14540"
+
+
+def start_ardupilot(binary: Path, speedup: float, workdir: Path):
+    defaults = binary.resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
+    port = free_udp_port()
+    cmd = [str(binary), "--model", "quad", "--speedup", str(speedup), "-w", "--defaults", str(defaults),
+           "--home", f"{HOME[0]},{HOME[1]},{HOME[2]},0", "--serial0", f"udpclient:127.0.0.1:{port}",
+           "--serial1", "none", "--serial2", "none", "-I", "6"]
+    proc = subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return proc, f"udpin://127.0.0.1:{port}"
+
+
+def stop(proc) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(5)
+
+
+def status(url: str) -> dict:
+    code, out, _ = run(["status", "--connect", url, "--json", "--connect-timeout", "30"], quiet=True)
+    return json.loads(out) if code == 0 and out.strip() else {}
+
+
+def wait_for(url: str, predicate, timeout_s: float, what: str) -> dict:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        s = status(url)
+        if s and predicate(s):
+            return s
+        time.sleep(1.0)
+    raise SystemExit(f"the vehicle did not become {what} within {timeout_s:g} s: {status(url)}")
+
+
+def logged_clearance_m(log: Path, mission_file: Path) -> float:
+    """Smallest clearance of the logged track from the mission's obstacles, judged by shapely alone.
+
+    Clearance = max(horizontal distance to the footprint, height above the top), per the plan's band.
+    """
+    import numpy as np
+    import pymap3d
+    import shapely
+    from shapely.geometry import Point, Polygon
+
+    from pso_mission.files import read_mission
+
+    mission = read_mission(mission_file)
+    meta = mission.metadata
+    plan = meta.get("plan", meta)
+    origin = plan.get("origin") or meta.get("origin")
+    obstacles = plan.get("obstacles") or meta.get("obstacles") or plan.get("problem", {}).get("obstacles", [])
+    shapes, heights = [], []
+    for o in obstacles:
+        if o.get("type") in ("circle", "cylinder"):
+            shapes.append(Point(o["center"]).buffer(o["radius"], quad_segs=64))
+        elif o.get("type") == "rectangle":
+            (cx, cy), (sx, sy) = o["center"], o["size"]
+            shapes.append(Polygon([(cx - sx / 2, cy - sy / 2), (cx + sx / 2, cy - sy / 2), (cx + sx / 2, cy + sy / 2), (cx - sx / 2, cy + sy / 2)]))
+        else:
+            shapes.append(Polygon(o["vertices"]))
+        heights.append(float(o["height"]))
+    with open(log, newline="") as fh:
+        rows = [r for r in csv.DictReader(line for line in fh if not line.startswith("#"))]
+    best = float("inf")
+    for r in rows:
+        alt_rel = float(r["alt_rel_m"])
+        if alt_rel < 1.0:
+            continue  # on the ground at home
+        e, n, _ = pymap3d.geodetic2enu(float(r["lat_deg"]), float(r["lon_deg"]), origin["alt_m"],
+                                       origin["lat_deg"], origin["lon_deg"], origin["alt_m"])
+        z = mission.home.alt_m + alt_rel - origin["alt_m"]
+        side = shapely.distance(np.array(shapes, dtype=object), Point(float(e), float(n))).astype(float)
+        best = min(best, float(np.min(np.maximum(side, z - np.array(heights)))))
+    return best
+
+
+def summary_line(out: str, key: str) -> str:
+    return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith(key)), "n/a")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("autopilot", choices=["px4", "ardupilot"])
+    parser.add_argument("--px4-dir", type=Path, help="PX4 build folder (build/px4_sitl_default)")
+    parser.add_argument("--ardupilot-bin", type=Path, help="arducopter SITL binary")
+    parser.add_argument("--speedup", type=float, default=5.0)
+    parser.add_argument("--rounds", type=int, default=20)
+    args = parser.parse_args(argv)
+    work = Path(tempfile.mkdtemp(prefix=f"sitl-{args.autopilot}-"))
+    if args.autopilot == "px4":
+        proc, url = start_px4(args.px4_dir, args.speedup, work)
+    else:
+        proc, url = start_ardupilot(args.ardupilot_bin, args.speedup, work)
+    figures: dict[str, object] = {"autopilot": args.autopilot, "speedup": args.speedup}
+    scale = ["--time-scale", str(args.speedup)]
+    link = ["--connect", url, "--connect-timeout", "60", "--retries", "15", "--timeout", "30"]
+    try:
+        ready = wait_for(url, lambda s: s.get("home") and s.get("position"), 180.0, "ready (home and position)")
+        home = ready["home"]
+        print(f"vehicle ready: home {home['lat_deg']:.7f},{home['lon_deg']:.7f} ({home['alt_m']:.1f} m)", flush=True)
+        ext = "waypoints" if args.autopilot == "ardupilot" else "plan"
+        fence = ["--fence"] if args.autopilot == "ardupilot" else []
+
+        # 1a. preflight: a mission planned 111 m away from the vehicle's home
+        far = work / f"far.{ext}"
+        code, _, err = run(["plan", "--home", f"{home['lat_deg'] + 1e-3},{home['lon_deg']},{home['alt_m']}",
+                            "--user", f"{home['lat_deg'] + 1.5e-3},{home['lon_deg']}", "--autopilot", args.autopilot,
+                            "--out", far])
+        code, _, err = run(["fly", far, *link, *scale, "--flight-timeout", "300"])
+        figures["refused_far_home"] = (code, err.strip().splitlines()[-1] if err.strip() else "")
+
+        # 2. the city mission from the vehicle's home
+        city = work / f"city.{ext}"
+        log = work / "city.csv"
+        code, _, err = run(["plan", "--connect", url, "--user", USER, "--obstacles", CITY, "--autopilot", args.autopilot,
+                            *fence, "--out", city])
+        if code != 0:
+            raise SystemExit(f"plan failed: {err}")
+        code, out, err = run(["fly", city, *link, *fence, *scale, "--log", log, "--flight-timeout", "600"])
+        print(out, flush=True)
+        figures["city_exit"] = code
+        figures["city_result"] = summary_line(out, "result")
+        figures["city_service"] = summary_line(out, "service at hold")
+        figures["city_min_clearance_fly"] = summary_line(out, "minimum clearance")
+        figures["city_min_clearance_log_shapely_m"] = round(logged_clearance_m(log, city), 2) if log.exists() else None
+
+        # 1b. preflight: a second fly while the vehicle holds at the serving point
+        code, _, err = run(["fly", city, *link, *scale, "--flight-timeout", "300"])
+        figures["refused_in_air"] = (code, err.strip().splitlines()[-1] if err.strip() else "")
+        code, _, _ = run(["rtl", *link])
+        wait_for(url, lambda s: s.get("armed") is False and s.get("on_ground"), 600.0, "landed")
+
+        # 3. rounds on the same vehicle
+        line = work / f"line.{ext}"
+        code, _, err = run(["plan", "--connect", url, "--user", f"{home['lat_deg'] + 6e-4},{home['lon_deg']}",
+                            "--autopilot", args.autopilot, "--altitude", "20", "--out", line])
+        codes: list[tuple[int, str, int]] = []
+        for k in range(args.rounds):
+            steps = [["upload", line, *link], ["fly", line, *link, *scale, "--serve-s", "3", "--flight-timeout", "300"],
+                     ["status", *link], ["download", work / f"back{k}.{ext}", *link], ["hold", *link],
+                     ["rtl" if k % 2 else "land", *link]]
+            for step in steps:
+                code, _, _ = run(step)
+                codes.append((k, step[0], code))
+            wait_for(url, lambda s: s.get("armed") is False and s.get("on_ground"), 600.0, "landed")
+        figures["rounds"] = args.rounds
+        figures["round_commands"] = len(codes)
+        figures["round_nonzero"] = [c for c in codes if c[2] != 0]
+    finally:
+        stop(proc)
+    print("\nFIGURES " + json.dumps(figures, default=str, indent=1), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
