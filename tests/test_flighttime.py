@@ -245,7 +245,8 @@ def test_fly_prints_predicted_against_flown_time_to_the_serving_point(tmp_path, 
     line = next(line for line in out.out.splitlines() if line.startswith("to serving point:"))
     predicted, flown, error = (float(x) for x in re.search(r"predicted ([\d.]+) s, flown ([\d.]+) s .*error ([-+\d.]+) %", line).groups())
     print(line)
-    assert error == pytest.approx(100 * (predicted - flown) / flown, abs=0.2)
+    # The printed times are rounded to 0.1 s: over ~40 s that moves the error by up to 0.3 points.
+    assert error == pytest.approx(100 * (predicted - flown) / flown, abs=0.5)
     assert abs(error) <= 5.0
 
 
