@@ -247,10 +247,17 @@ def test_sitl_lossy_uploads_verify_or_fail_cleanly(kind, tmp_path):
 
 
 @pytest.mark.parametrize("kind", SITL_KINDS)
-def test_sitl_read_back_while_the_vehicle_still_receives_is_retried(kind, tmp_path):
-    """ArduPilot answers DENIED, PX4 ignores it: either way a retry, counted, not an error."""
+def test_sitl_a_stalled_upload_is_read_back_and_sent_again_never_falsely_verified(kind, tmp_path):
+    """The first upload stalls at item 3 (items and the vehicle's re-requests lost).
+
+    The attempt fails, the read-back shows the vehicle does not hold the mission (a
+    decoy, or on ArduPilot a partial write), and the second attempt verifies. (The
+    read-back never overlapped the vehicle's receive here: at speed-up 5 the SITL's own
+    protocol time-outs end it first; the DENIED/ignored case is tested on the built-in
+    vehicle, tests/test_vehicle_lossy.py.)
+    """
     from pso_mission.mission import Autopilot
-    from pso_mission.sim.relay import UP, ScriptedRelay
+    from pso_mission.sim.relay import DOWN, UP, ScriptedRelay
     from pso_mission.sim.trials import echoes_exactly
     from pso_mission.vehicle import LinkOptions, adapt_items, upload_mission
 
@@ -260,8 +267,13 @@ def test_sitl_read_back_while_the_vehicle_still_receives_is_retried(kind, tmp_pa
         kind_ = msg.get_type() if msg is not None else None
         if state["stall"] and direction == UP and kind_ == "MISSION_COUNT":
             state["counts"] += 1
-        if state["stall"] and state["counts"] == 1 and direction == UP and kind_ == "MISSION_ITEM_INT" and msg.seq >= 3:
-            return 0  # the first upload stalls at item 3
+        if state["stall"] and state["counts"] == 1 and getattr(msg, "seq", -1) >= 3 and (
+            (direction == UP and kind_ == "MISSION_ITEM_INT")
+            or (direction == DOWN and kind_ in ("MISSION_REQUEST", "MISSION_REQUEST_INT"))
+        ):
+            # The first upload stalls at item 3, and the vehicle's re-requests are lost too:
+            # otherwise MAVSDK keeps answering them and the vehicle's own time-out ends it first.
+            return 0
         return 1
 
     ground_port = free_udp_port()
@@ -279,5 +291,5 @@ def test_sitl_read_back_while_the_vehicle_still_receives_is_retried(kind, tmp_pa
                                                                       vehicle_timeout_s=0.0, message_timeout_s=0.5))
         finally:
             close()
-    assert report.download_retries >= 1
+    assert report.attempts >= 2
     assert echoes_exactly(adapt_items(mission, Autopilot(kind)), report.read_back, Autopilot(kind))
