@@ -317,3 +317,12 @@ def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
     import matplotlib.pyplot as plt
 
     plt.close(fig)
+
+
+def test_terrain_with_several_users_is_refused_not_ignored(tmp_path, capsys):
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=20.0)
+    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", "47.3980,8.5480",
+                 "--user", "47.3985,8.5470", "--terrain", str(path)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "--terrain plans one user" in err and "\n" not in err
