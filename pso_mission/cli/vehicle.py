@@ -294,7 +294,8 @@ def run_fly(args: argparse.Namespace) -> int:
     mission = _read_mission(args.file)
     # A tour of several users (pso_mission.multi) has no one serving point to hold at: its
     # service is judged per user from the log; fly then ends at the tour's last point.
-    tour = len((mission.metadata or {}).get("users") or ()) > 1
+    planned = _flight_problem(args, mission)
+    tour = len((mission.metadata or {}).get("users") or getattr(planned, "users", None) or ()) > 1
     min_share = args.min_share if args.min_share is not None else (0.0 if tour else DEFAULT_MIN_SHARE)
     serve_s = args.serve_s if args.serve_s is not None else (0.0 if tour else None)
     if min_share > 1:
@@ -304,7 +305,7 @@ def run_fly(args: argparse.Namespace) -> int:
         serve_s=serve_s, min_share=min_share, time_scale=args.time_scale,
         home_tolerance_m=args.home_tolerance, in_air=args.in_air, on_interrupt=args.on_interrupt,
     )
-    problem = _flight_problem(args, mission)
+    problem = planned
     user = parse_lat_lon(args.user, "--user") if args.user else None
     if problem is None and user is None:
         raise InputError("no user position: give --user LAT,LON or use a mission file planned by pso-mission")
