@@ -1,6 +1,6 @@
 """An independent collision checker: shapely footprints, paths sampled densely.
 
-It shares no code with pso_mission.world, so it can judge the planners' paths.
+It shares no code with pso_mission.model.world, so it can judge the planners' paths.
 """
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from pso_mission.world import Cylinder
+from pso_mission.model.world import Cylinder
 
 
 def footprints(world):

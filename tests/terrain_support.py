@@ -1,6 +1,6 @@
 """Small DEMs written with rasterio for the terrain tests, and an independent ground sampler.
 
-The sampler does not use :mod:`pso_mission.terrain`: it maps a local point to latitude
+The sampler does not use :mod:`pso_mission.model.terrain`: it maps a local point to latitude
 and longitude with pymap3d, to the raster's CRS with rasterio.warp, to pixel
 coordinates with the file's own affine transform, and interpolates the raw array
 bilinearly between pixel centres with scipy's RegularGridInterpolator.
@@ -16,7 +16,7 @@ from affine import Affine
 from rasterio.warp import transform as warp_transform
 from scipy.interpolate import RegularGridInterpolator
 
-from pso_mission.mission import GeoPoint
+from pso_mission.mavlink.mission import GeoPoint
 
 
 def write_dem(path, home: GeoPoint, ground, *, half_size_m=(900.0, 600.0), pixel_m: float = 10.0,
@@ -60,7 +60,7 @@ def write_dem(path, home: GeoPoint, ground, *, half_size_m=(900.0, 600.0), pixel
 
 
 class IndependentGround:
-    """Ground AMSL under local ENU points of ``origin``, from the file, without pso_mission.terrain."""
+    """Ground AMSL under local ENU points of ``origin``, from the file, without pso_mission.model.terrain."""
 
     def __init__(self, path, origin: GeoPoint) -> None:
         with rasterio.open(path) as ds:

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 from vehicle_support import HOME, line_mission, sim_running
 
-from pso_mission.autopilot import f32, model_for
+from pso_mission.mavlink.autopilot import f32, model_for
 from pso_mission.cli import main
-from pso_mission.files import read_mission
-from pso_mission.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionResult, MissionType
+from pso_mission.mavlink.files import read_mission
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionResult, MissionType
 from pso_mission.vehicle import LinkOptions, adapt_items, fence_items, upload_mission
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -80,7 +80,7 @@ def test_px4_reads_frames_back_as_int_frames_and_forgets_pitch_and_pass_radius()
 
 
 def test_fence_storage_limits_are_the_builders_too():
-    from pso_mission.missionbuild import FENCE_MAX_ITEMS
+    from pso_mission.mavlink.missionbuild import FENCE_MAX_ITEMS
 
     assert FENCE_MAX_ITEMS[Autopilot.ARDUPILOT] == model_for(Autopilot.ARDUPILOT).fence_max_items == 60
     assert FENCE_MAX_ITEMS[Autopilot.PX4] == model_for(Autopilot.PX4).fence_max_items == 64

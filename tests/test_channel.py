@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pso_mission import channel as ch
+from pso_mission.model import channel as ch
 
 USER = np.array([1950.0, 1950.0, 0.0])
 # UAV x = y, distance, P_LoS (truncated to 4 decimals in the paper), % rate

@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from pso_mission.citygen import random_city
-from pso_mission.world import Cylinder, Prism
+from pso_mission.model.citygen import random_city
+from pso_mission.model.world import Cylinder, Prism
 
 
 def test_same_seed_same_city_and_mixed_shapes():
@@ -34,7 +34,7 @@ def test_dense_district_valid_disjoint_clear_and_as_tall_as_asked():
     import shapely
     from shapely.geometry import Polygon
 
-    from pso_mission.citygen import dense_district
+    from pso_mission.model.citygen import dense_district
 
     keep = [(30.0, 30.0, 40.0), (570.0, 570.0, 40.0)]
     world = dense_district(np.random.default_rng(3), 100, 600.0, keep_clear_m=keep)

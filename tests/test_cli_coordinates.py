@@ -17,10 +17,10 @@ import pytest
 
 from independent import collisions
 from pso_mission.cli import build_parser, main
-from pso_mission.contract import Plan
-from pso_mission.geojson import load_obstacles
-from pso_mission.mission import GeoPoint
-from pso_mission.world import Clearance, World
+from pso_mission.planning.contract import Plan
+from pso_mission.model.geojson import load_obstacles
+from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.world import Clearance, World
 
 COORDINATE_METAVARS = ("LAT,LON", "X,Y,Z")
 

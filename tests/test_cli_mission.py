@@ -8,12 +8,12 @@ import pytest
 
 from independent import collisions
 from pso_mission.cli import main
-from pso_mission.contract import Plan, plan_from_metadata
-from pso_mission.files import read_mission, sidecar_path
-from pso_mission.geodesy import enu_to_geodetic, geodetic_to_enu
-from pso_mission.geojson import load_obstacles
-from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame
-from pso_mission.world import Clearance, World
+from pso_mission.planning.contract import Plan, plan_from_metadata
+from pso_mission.mavlink.files import read_mission, sidecar_path
+from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
+from pso_mission.model.geojson import load_obstacles
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.model.world import Clearance, World
 
 ROOT = Path(__file__).resolve().parent.parent
 CITY = ROOT / "missions" / "city"
@@ -110,7 +110,7 @@ def test_scenario_out_uses_the_scenario_origin(capsys, tmp_path):
     assert code == 0, err
     assert "energy (J)" in stdout and "mission:" in stdout
     mission = read_mission(out)
-    from pso_mission.scenario import load_scenario
+    from pso_mission.planning.scenario import load_scenario
 
     scenario = load_scenario("paper-2")
     home_enu = geodetic_to_enu(np.array([[mission.home.lat_deg, mission.home.lon_deg, mission.home.alt_m]]), scenario.problem.origin)[0]
@@ -196,7 +196,7 @@ def test_scenario_starting_in_the_air_takes_off_to_the_start(capsys, tmp_path):
     path = Plan.from_dict(data["plan"]).path_enu
     assert np.allclose(path[0], [50, 50, 0]) and np.allclose(path[1], [50, 50, 800])
     assert mission.items[0].command is MavCmd.NAV_TAKEOFF and mission.items[0].z == pytest.approx(800, abs=0.01)
-    from pso_mission.scenario import load_scenario
+    from pso_mission.planning.scenario import load_scenario
 
     world = load_scenario("paper-1").problem.world
     assert collisions(world, path) == []

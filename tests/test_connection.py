@@ -19,9 +19,9 @@ import tty
 import pytest
 from vehicle_support import free_udp_port, line_mission, plan_metadata, sim_running, SimThread
 
-from pso_mission.files import write_mission
+from pso_mission.mavlink.files import write_mission
 from pso_mission.cli import main
-from pso_mission.connection import ACCEPTED_FORMS, DEFAULT_BAUD, parse_connection
+from pso_mission.vehicle.connection import ACCEPTED_FORMS, DEFAULT_BAUD, parse_connection
 from pso_mission.errors import InputError
 from pso_mission.sim import SimConfig
 

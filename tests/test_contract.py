@@ -9,16 +9,16 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pso_mission import channel as ch
+from pso_mission.model import channel as ch
 from pso_mission.cli import main
-from pso_mission.contract import FORMAT, SCHEMA_VERSION, Plan, PlanProblem, PlanResult, obstacle_from_dict, obstacle_to_dict
-from pso_mission.endpoint import Requirement
+from pso_mission.planning.contract import FORMAT, SCHEMA_VERSION, Plan, PlanProblem, PlanResult, obstacle_from_dict, obstacle_to_dict
+from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import FileFormatError, InputError, PsoMissionError
-from pso_mission.mission import GeoPoint
+from pso_mission.mavlink.mission import GeoPoint
 from pso_mission.planners import plan
-from pso_mission.scenario import load_scenario, scenario_to_dict
-from pso_mission.trajectory import TrajectoryOptions, build_trajectory
-from pso_mission.world import Clearance, Cylinder, Prism, World
+from pso_mission.planning.scenario import load_scenario, scenario_to_dict
+from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory
+from pso_mission.model.world import Clearance, Cylinder, Prism, World
 
 from strategies import json_values
 
@@ -174,7 +174,7 @@ def test_the_trajectory_dict_holds_every_field_of_the_trajectory(full_plan):
     """A field added to Trajectory must be added to the contract (and its schema version) too."""
     from dataclasses import fields
 
-    from pso_mission.trajectory import Trajectory
+    from pso_mission.planning.trajectory import Trajectory
 
     assert set(full_plan.to_dict()["trajectory"]) == {f.name for f in fields(Trajectory)}
     assert set(full_plan.to_dict()["problem"]) - {"origin"} >= {

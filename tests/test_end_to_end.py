@@ -9,14 +9,14 @@ from vehicle_support import sim_running
 
 from independent import collisions
 from pso_mission.cli import main
-from pso_mission.contract import plan_from_metadata
-from pso_mission.files import read_mission
-from pso_mission.flightlog import read_csv
-from pso_mission.geodesy import enu_to_geodetic
-from pso_mission.geojson import load_obstacles
-from pso_mission.mission import GeoPoint
-from pso_mission.report import read_report
-from pso_mission.world import Clearance, World
+from pso_mission.planning.contract import plan_from_metadata
+from pso_mission.mavlink.files import read_mission
+from pso_mission.vehicle.flightlog import read_csv
+from pso_mission.model.geodesy import enu_to_geodetic
+from pso_mission.model.geojson import load_obstacles
+from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.planning.report import read_report
+from pso_mission.model.world import Clearance, World
 
 CITY = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
 HOME = GeoPoint(47.397742, 8.545594, 488.0)

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pso_mission import channel as ch
-from pso_mission.endpoint import Requirement, ServingRegion
+from pso_mission.model import channel as ch
+from pso_mission.model.endpoint import Requirement, ServingRegion
 from pso_mission.errors import InputError
 
 

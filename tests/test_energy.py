@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from pso_mission.energy import EnergyParams, batch_energy_j, path_metrics
+from pso_mission.model.energy import EnergyParams, batch_energy_j, path_metrics
 
 
 def test_straight_path_costs_e0_per_metre_only():

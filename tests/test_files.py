@@ -14,7 +14,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pso_mission.errors import FileFormatError, InputError
-from pso_mission.files import (
+from pso_mission.mavlink.files import (
     items_equal,
     missions_equal,
     plan_to_dict,
@@ -22,7 +22,7 @@ from pso_mission.files import (
     sidecar_path,
     write_mission,
 )
-from pso_mission.mission import (
+from pso_mission.mavlink.mission import (
     Autopilot,
     FenceZone,
     GeoPoint,
@@ -33,8 +33,8 @@ from pso_mission.mission import (
     VehicleType,
     deg_to_e7,
 )
-from pso_mission.missionbuild import MissionOptions, build_mission
-from pso_mission.world import Clearance, Cylinder, World, rectangle
+from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
+from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)
 

@@ -17,12 +17,12 @@ from hypothesis import given, settings, strategies as st
 from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running, wait_until
 
 from pso_mission.cli import main
-from pso_mission.clearance_watch import ClearanceWatch
-from pso_mission.mission import GeoPoint, Mission
-from pso_mission.service import held_share
+from pso_mission.vehicle.clearance_watch import ClearanceWatch
+from pso_mission.mavlink.mission import GeoPoint, Mission
+from pso_mission.vehicle.service import held_share
 from pso_mission.vehicle.preflight import preflight_problems, PreflightOptions
 from pso_mission.vehicle.status import VehicleStatus
-from pso_mission.world import Clearance, Cylinder, World, rectangle
+from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 
 SPEEDUP = 20.0
 
@@ -77,7 +77,7 @@ def test_watch_measures_the_clearance_kept_and_the_margin_like_the_band(x, y, z,
 
 
 def test_watch_default_margin_is_half_the_planned_clearance_and_geodetic_input_lines_up():
-    from pso_mission.geodesy import enu_to_geodetic
+    from pso_mission.model.geodesy import enu_to_geodetic
 
     watch = ClearanceWatch(World.of([BLOCK], Clearance(6.0, 4.0)), ORIGIN)
     assert watch.margin_m == (3.0, 2.0)
@@ -124,7 +124,7 @@ def _user_at(lat_offset_deg):
 
 def _planned(mission, user, obstacles=(), clearance_m=5.0):
     """``mission`` with the plan contract of a problem with these obstacles and clearance."""
-    from pso_mission.contract import Plan
+    from pso_mission.planning.contract import Plan
 
     meta = plan_metadata(user, obstacles=obstacles)
     plan = Plan.from_dict(meta["plan"])
@@ -248,7 +248,7 @@ def test_downloaded_missions_load_in_mavsdk_importers_and_mavwp(tmp_path, autopi
     from pymavlink import mavwp
     from test_files import _mavsdk_importer
 
-    from pso_mission.mission import Autopilot, deg_to_e7
+    from pso_mission.mavlink.mission import Autopilot, deg_to_e7
 
     mission = line_mission(3, spacing_deg=2e-4, alt_m=12.3)
     up = mission_file(tmp_path, mission)

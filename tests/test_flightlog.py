@@ -9,13 +9,13 @@ import pytest
 import pymap3d
 from hypothesis import given, settings, strategies as st
 
-from pso_mission import channel as ch
-from pso_mission.contract import PlanProblem
-from pso_mission.endpoint import Requirement
+from pso_mission.model import channel as ch
+from pso_mission.planning.contract import PlanProblem
+from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import FileFormatError, InputError
-from pso_mission.flightlog import FlightLogger, problem_for_user, read_csv, summarize, world_ray_check, write_csv
-from pso_mission.mission import GeoPoint
-from pso_mission.world import Clearance, Cylinder, World
+from pso_mission.vehicle.flightlog import FlightLogger, problem_for_user, read_csv, summarize, world_ray_check, write_csv
+from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.world import Clearance, Cylinder, World
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 USER = GeoPoint(47.3990, 8.5470, 480.0)

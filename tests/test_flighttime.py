@@ -10,10 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pso_mission import flighttime as ft
+from pso_mission.mavlink import flighttime as ft
 from pso_mission.errors import InputError
-from pso_mission.mission import Autopilot, GeoPoint
-from pso_mission.missionbuild import MissionOptions, build_mission
+from pso_mission.mavlink.mission import Autopilot, GeoPoint
+from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
 from pso_mission.sim import SimConfig, physics
 from pso_mission.vehicle.items import adapt_items, serving_index
 
@@ -204,7 +204,7 @@ def test_the_built_in_vehicle_alone_matches_the_trapezoid():
     # Independent of the predictor: one level leg from rest to rest at 2 m/s^2, no jerk limit.
     import pymap3d
 
-    from pso_mission.mission import MavCmd, deg_to_e7
+    from pso_mission.mavlink.mission import MavCmd, deg_to_e7
 
     lat, lon, _ = pymap3d.enu2geodetic(200.0, 0.0, 0.0, HOME.lat_deg, HOME.lon_deg, 0.0)
     items = [
@@ -291,7 +291,7 @@ def test_swarm_objective_time_plans_a_feasible_path_and_is_checked():
     from pso_mission.cli import main
     from pso_mission.errors import InputError as _InputError
     from pso_mission.planners import plan
-    from pso_mission.scenario import load_scenario
+    from pso_mission.planning.scenario import load_scenario
 
     problem = load_scenario("paper-2").problem
     result = plan(problem, "swarm", rng=0, options={"objective": "time", "autopilot": "ardupilot", "n_iterations": 5})

@@ -9,10 +9,10 @@ from hypothesis import given, settings, strategies as st
 from shapely.geometry import Polygon
 
 from pso_mission.errors import FileFormatError, InputError
-from pso_mission.geodesy import enu_to_geodetic
-from pso_mission.geojson import LEVEL_HEIGHT_M, load_obstacles, obstacles_from_geojson
-from pso_mission.mission import GeoPoint
-from pso_mission.world import Cylinder, Prism
+from pso_mission.model.geodesy import enu_to_geodetic
+from pso_mission.model.geojson import LEVEL_HEIGHT_M, load_obstacles, obstacles_from_geojson
+from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.world import Cylinder, Prism
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)
 
@@ -97,7 +97,7 @@ def test_files_empty_malformed_nan_and_empty_collection(tmp_path):
 
 
 def test_oversized_file_is_refused(tmp_path, monkeypatch):
-    import pso_mission.geojson as gj
+    import pso_mission.model.geojson as gj
 
     path = tmp_path / "big.geojson"
     path.write_text(json.dumps(collection(polygon_feature(SQUARE, height=5))))

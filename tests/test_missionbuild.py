@@ -9,10 +9,10 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from pso_mission.errors import InputError
-from pso_mission.geodesy import enu_to_geodetic, geodetic_to_enu
-from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame, e7_to_deg
-from pso_mission.missionbuild import FENCE_GROWTH_FRACTION, MissionOptions, build_mission, fence_zones
-from pso_mission.world import Clearance, Cylinder, World, rectangle
+from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame, e7_to_deg
+from pso_mission.mavlink.missionbuild import FENCE_GROWTH_FRACTION, MissionOptions, build_mission, fence_zones
+from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)
 PATH = np.array([[0, 0, 0], [0, 0, 10], [30, -10, 27], [90, 10, 60], [140, 110, 60], [200, 200, 60.0]])
@@ -149,8 +149,8 @@ def test_waypoints_carry_an_explicit_acceptance_radius_below_the_clearance():
 
 
 def test_fence_fits_the_autopilot_storage_keeping_the_zones_nearest_the_track():
-    from pso_mission.missionbuild import FENCE_MAX_ITEMS, fence_item_count
-    from pso_mission.world import Cylinder, World
+    from pso_mission.mavlink.missionbuild import FENCE_MAX_ITEMS, fence_item_count
+    from pso_mission.model.world import Cylinder, World
 
     # 40 masts in a row east of a path going north: 40 circles do not fit in 10 items.
     masts = [Cylinder((30.0 + 25.0 * k, 50.0), 5.0, 100.0) for k in range(40)]
@@ -179,7 +179,7 @@ def test_rectangular_zone_keeps_four_vertices():
 @pytest.mark.parametrize("speed_m_s", [5.0, 10.0, 15.0])
 def test_px4_zones_keep_the_braking_distance_from_the_track(speed_m_s):
     """PX4 fails safe when its predicted stopping point is in a zone (seen on PX4 SITL)."""
-    from pso_mission.missionbuild import fence_standoff_m
+    from pso_mission.mavlink.missionbuild import fence_standoff_m
 
     mission = build_mission(PATH, ORIGIN, MissionOptions(fence=True, autopilot="px4", speed_m_s=speed_m_s), world=WORLD)
     standoff = fence_standoff_m(Autopilot.PX4, speed_m_s)

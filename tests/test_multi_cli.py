@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from pso_mission.cli import main
-from pso_mission.files import read_mission
-from pso_mission.mission import GeoPoint, MavCmd
+from pso_mission.mavlink.files import read_mission
+from pso_mission.mavlink.mission import GeoPoint, MavCmd
 from pso_mission.multi.users import read_users, users_from_records
-from pso_mission.world import Clearance, World
+from pso_mission.model.world import Clearance, World
 
 from independent import collisions
 
@@ -27,7 +27,7 @@ def run(capsys, *argv):
 
 
 def _world(report):
-    from pso_mission.contract import obstacle_from_dict
+    from pso_mission.planning.contract import obstacle_from_dict
 
     obstacles = tuple(obstacle_from_dict(o) for o in report["obstacles"])
     c = report["clearance_m"]

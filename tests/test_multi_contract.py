@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from pso_mission import channel as ch
+from pso_mission.model import channel as ch
 from pso_mission.cli import main
-from pso_mission.contract import SCHEMA_VERSION, GroundUser, Plan, PlanProblem, PlanResult, plan_from_metadata
-from pso_mission.endpoint import Requirement
+from pso_mission.planning.contract import SCHEMA_VERSION, GroundUser, Plan, PlanProblem, PlanResult, plan_from_metadata
+from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import FileFormatError, InputError
-from pso_mission.files import read_mission
-from pso_mission.world import World
+from pso_mission.mavlink.files import read_mission
+from pso_mission.model.world import World
 
 
 def _problem(users=()):

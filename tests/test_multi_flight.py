@@ -11,9 +11,9 @@ from vehicle_support import HOME, sim_running
 
 from independent import collisions
 from pso_mission.cli import main
-from pso_mission.flightlog import read_csv
+from pso_mission.vehicle.flightlog import read_csv
 from pso_mission.multi.flightservice import flown_service
-from pso_mission.world import World
+from pso_mission.model.world import World
 
 # Three users 150-250 m from home, apart enough that no hover point serves them all at 40 m.
 USERS = [(HOME.lat_deg + 1.6e-3, HOME.lon_deg + 0.4e-3), (HOME.lat_deg + 0.6e-3, HOME.lon_deg + 3.2e-3),

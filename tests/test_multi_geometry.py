@@ -8,13 +8,13 @@ import pytest
 import shapely
 from shapely.geometry import Point
 
-from pso_mission import channel as ch
-from pso_mission.endpoint import Requirement
+from pso_mission.model import channel as ch
+from pso_mission.model.endpoint import Requirement
 from pso_mission.multi.discs import nearest_point_of_discs
 from pso_mission.multi.serve import ServeProblem, common_hover_point
 from pso_mission.multi.tour import TourProblem, solve_tour, tour_lengths_m
 from pso_mission.multi.users import GroundUser
-from pso_mission.world import World
+from pso_mission.model.world import World
 
 clarabel = pytest.importorskip("clarabel", reason="the exact tour reference needs clarabel (pip install '.[test]')")
 from pso_mission.multi.reference import exact_tour, socp_points  # noqa: E402

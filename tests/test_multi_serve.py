@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from pso_mission import channel as ch
-from pso_mission.citygen import random_city
-from pso_mission.endpoint import Requirement
+from pso_mission.model import channel as ch
+from pso_mission.model.citygen import random_city
+from pso_mission.model.endpoint import Requirement
 from pso_mission.multi.fleet import plan_fleet, timeline
 from pso_mission.multi.serve import ServeProblem, plan_tour
 from pso_mission.multi.users import GroundUser
-from pso_mission.world import Clearance
+from pso_mission.model.world import Clearance
 
 from independent import collisions
 

@@ -13,8 +13,8 @@ import pso_mission.planners as planners
 from pso_mission.errors import PlanningTimeout
 from pso_mission.planners import DEFAULT_PLANNER, plan
 from pso_mission.planners import pso
-from pso_mission.scenario import load_scenario
-from pso_mission.world import Clearance
+from pso_mission.planning.scenario import load_scenario
+from pso_mission.model.world import Clearance
 
 from independent import collisions
 

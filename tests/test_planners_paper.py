@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from pso_mission.planners import plan
-from pso_mission.scenario import load_scenario
-from pso_mission.world import Clearance
+from pso_mission.planning.scenario import load_scenario
+from pso_mission.model.world import Clearance
 
 from independent import collisions
 

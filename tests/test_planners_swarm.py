@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from pso_mission.citygen import random_city
+from pso_mission.model.citygen import random_city
 from pso_mission.errors import InfeasibleError, InputError
 from pso_mission.planners import plan, planner_names
 from pso_mission.planners.base import PlanProblem
 from pso_mission.planners.reference import reference_solution
-from pso_mission.scenario import load_scenario
-from pso_mission.world import Clearance
+from pso_mission.planning.scenario import load_scenario
+from pso_mission.model.world import Clearance
 
 from independent import collisions
 
@@ -115,9 +115,9 @@ def test_endpoint_stays_in_the_area_when_the_disc_crosses_its_edge():
 
 def test_dense_district_plan_feasible_by_shapely_and_no_longer_than_a_grid_route():
     """A dense map takes the local-graph branch; its path is checked independently."""
-    from pso_mission import channel as ch
-    from pso_mission.citygen import dense_district
-    from pso_mission.endpoint import Requirement
+    from pso_mission.model import channel as ch
+    from pso_mission.model.citygen import dense_district
+    from pso_mission.model.endpoint import Requirement
 
     start, user = (20.0, 20.0, 10.0), (880.0, 860.0, 0.0)
     world = dense_district(np.random.default_rng(5), 400, 900.0, keep_clear_m=[(20, 20, 20), (880, 860, 20)],

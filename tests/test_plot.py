@@ -13,12 +13,12 @@ from hypothesis import given, settings, strategies as st
 from independent import footprints
 from pso_mission import plot
 from pso_mission.cli import main
-from pso_mission.contract import Plan
-from pso_mission.endpoint import Requirement
-from pso_mission.flightlog import FlightLogger, read_csv
+from pso_mission.planning.contract import Plan
+from pso_mission.model.endpoint import Requirement
+from pso_mission.vehicle.flightlog import FlightLogger, read_csv
 from pso_mission.planners import plan
-from pso_mission.report import build_report, read_report, write_report
-from pso_mission.scenario import load_scenario
+from pso_mission.planning.report import build_report, read_report, write_report
+from pso_mission.planning.scenario import load_scenario
 
 pytest.importorskip("matplotlib")
 
@@ -77,7 +77,7 @@ def test_report_round_trips_with_its_obstacles(report3, report_file):
     assert len(obstacles) == len(scenario.problem.world.obstacles) == 12
     rng = np.random.default_rng(1)
     points = np.column_stack([rng.uniform(0, 2000, (2000, 2)), rng.uniform(0, 1800, 2000)])
-    from pso_mission.world import World
+    from pso_mission.model.world import World
 
     assert np.array_equal(World(obstacles).points_blocked(points), scenario.problem.world.points_blocked(points))
     assert json.loads(report_file.read_text())["plan"]["problem"]["area_m"] == [[0.0, 2000.0], [0.0, 2000.0]]
@@ -154,7 +154,7 @@ def test_obstacle_height_under_agrees_with_shapely():
 
 def write_flight(path, report, *, n=40):
     """A synthetic flight along the report's path, logged and written as ``fly`` does."""
-    from pso_mission.geodesy import enu_to_geodetic
+    from pso_mission.model.geodesy import enu_to_geodetic
 
     problem = report.plan.problem
     points, s_m, _ = plot.densify(report.plan.path_enu, 50.0)
@@ -272,7 +272,7 @@ def test_core_package_does_not_import_matplotlib():
 
     code = (
         "import sys; from pso_mission.cli import build_parser; build_parser();"
-        "import pso_mission.plot, pso_mission.sweep, pso_mission.progress;"
+        "import pso_mission.plot, pso_mission.planning.sweep, pso_mission.progress;"
         "assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

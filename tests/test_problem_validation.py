@@ -4,8 +4,8 @@ import pytest
 
 from pso_mission.errors import InfeasibleError, InputError
 from pso_mission.planners import plan
-from pso_mission.scenario import load_scenario
-from pso_mission.world import World
+from pso_mission.planning.scenario import load_scenario
+from pso_mission.model.world import World
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,7 @@ def test_user_inside_obstacle(scenario):
 
 
 def test_unreachable_requirement(scenario):
-    from pso_mission.endpoint import Requirement
+    from pso_mission.model.endpoint import Requirement
 
     problem = replace(scenario.problem, requirement=Requirement("min_plos", 0.95))
     with pytest.raises(InfeasibleError, match="raise the altitude or relax"):
@@ -40,7 +40,7 @@ def test_region_outside_area(scenario):
 
 
 def test_user_beside_a_wall_within_the_uav_clearance_is_fine(scenario):
-    from pso_mission.world import Clearance
+    from pso_mission.model.world import Clearance
 
     world = scenario.problem.world.with_clearance(Clearance(10.0, 10.0))
     # obstacle 7 spans x 1500..1900; the user stands 3 m east of its wall

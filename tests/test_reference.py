@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from pso_mission.planners.reference import reference_solution, shortest_path_2d
-from pso_mission.scenario import load_scenario
-from pso_mission.world import Clearance, Cylinder, World, rectangle, square
+from pso_mission.planning.scenario import load_scenario
+from pso_mission.model.world import Clearance, Cylinder, World, rectangle, square
 
 from independent import collisions
 
@@ -82,7 +82,7 @@ def test_paper_references_are_feasible_and_bracketed(name, clearance):
 
 
 def test_size_guard_refuses_a_map_too_large_with_one_line():
-    from pso_mission.citygen import random_city
+    from pso_mission.model.citygen import random_city
     from pso_mission.errors import InputError
 
     world = random_city(np.random.default_rng(0), 300, keep_clear_m=[(50, 50, 30), (1950, 1950, 30)],

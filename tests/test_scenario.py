@@ -4,8 +4,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pso_mission.errors import FileFormatError, InputError, PsoMissionError
-from pso_mission.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_to_dict
-from pso_mission.world import Cylinder
+from pso_mission.planning.scenario import load_scenario, scenario_from_dict, scenario_names, scenario_to_dict
+from pso_mission.model.world import Cylinder
 
 from strategies import json_values
 

@@ -12,7 +12,7 @@ from vehicle_support import HOME, free_udp_port
 
 from pso_mission.cli import main
 from pso_mission.errors import InputError
-from pso_mission.mission import Autopilot, MavCmd, MavFrame, deg_to_e7
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, deg_to_e7
 from pso_mission.sim import SimConfig, SimVehicle, parse_udp_url
 from pso_mission.sim.physics import StoredItem as _Item
 from pso_mission.sim.udp import UdpLink as _Link

@@ -6,8 +6,8 @@ import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 from vehicle_support import HOME
 
-from pso_mission.autopilot import model_for
-from pso_mission.mission import Autopilot, MavCmd, MavFrame, MissionResult, MissionType
+from pso_mission.mavlink.autopilot import model_for
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, MissionResult, MissionType
 from pso_mission.sim.mission_protocol import MissionServer
 
 GROUND = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)

@@ -3,10 +3,10 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-import pso_mission.world as world_mod
-from pso_mission.citygen import random_city
-from pso_mission.spatial import GridIndex
-from pso_mission.world import Clearance, World
+import pso_mission.model.world as world_mod
+from pso_mission.model.citygen import random_city
+from pso_mission.model.spatial import GridIndex
+from pso_mission.model.world import Clearance, World
 
 from independent import collisions
 
@@ -79,7 +79,7 @@ def test_penetration_is_zero_exactly_where_free():
 
 
 def test_penetration_of_a_segment_through_a_cylinder():
-    from pso_mission.world import Cylinder
+    from pso_mission.model.world import Cylinder
 
     world = World.of([Cylinder((0.0, 0.0), 10.0, 100.0)])
     inside = world.segments_penetration_m(np.array([[-50.0, 0.0, 50.0]]), np.array([[50.0, 0.0, 50.0]]))

@@ -9,11 +9,11 @@ import shapely
 from hypothesis import given, settings, strategies as st
 
 from independent import footprints
-from pso_mission import sweep
+from pso_mission.planning import sweep
 from pso_mission.cli import main
 from pso_mission.errors import InfeasibleError, InputError
 from pso_mission.planners import PLANNERS, register
-from pso_mission.scenario import load_scenario
+from pso_mission.planning.scenario import load_scenario
 
 # paper-1 plans in ~0.3 s, and (1950, 1500) / (1500, 1950) are clear of obstacles.
 USERS = np.array([[1950.0, 1950.0], [1500.0, 1950.0]])
@@ -230,7 +230,7 @@ def test_dask_bad_address_is_a_clear_input_error(scenario):
 
 
 def test_user_within_the_clearance_margin_is_not_skipped(scenario):
-    from pso_mission.world import Clearance
+    from pso_mission.model.world import Clearance
 
     wide = scenario.with_problem(world=scenario.problem.world.with_clearance(Clearance(horizontal_m=30.0)))
     # 10 m east of obstacle 0's east face (x = 425): inside the UAV's margin, outside the building

@@ -12,17 +12,17 @@ import numpy as np
 import pytest
 from terrain_support import IndependentGround, clearance_violation_m, write_dem
 
-from pso_mission import channel as ch
+from pso_mission.model import channel as ch
 from pso_mission.cli import main
-from pso_mission.contract import Plan, PlanProblem
-from pso_mission.endpoint import Requirement
+from pso_mission.planning.contract import Plan, PlanProblem
+from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import InputError
-from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame
-from pso_mission.missionbuild import MissionOptions
-from pso_mission.pipeline import plan_mission, problem_over_terrain
-from pso_mission.report import read_report
-from pso_mission.terrain import TerrainGrid, load_dem
-from pso_mission.world import Clearance, World, rectangle
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.mavlink.missionbuild import MissionOptions
+from pso_mission.planning.pipeline import plan_mission, problem_over_terrain
+from pso_mission.planning.report import read_report
+from pso_mission.model.terrain import TerrainGrid, load_dem
+from pso_mission.model.world import Clearance, World, rectangle
 
 HOME = GeoPoint(47.3977, 8.5456, 0.0)
 SOUTH_HOME = GeoPoint(-35.363261, 149.165230, 0.0)  # ArduPilot's SITL home, southern and eastern hemisphere
@@ -252,7 +252,7 @@ def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, 
     """``plan --terrain`` to a mission, flown on the built-in vehicle; the log carries the ground."""
     from vehicle_support import HOME as SIM_HOME, sim_running
 
-    from pso_mission.flightlog import read_csv
+    from pso_mission.vehicle.flightlog import read_csv
 
     path = tmp_path / "hill.tif"
     write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0),
@@ -296,7 +296,7 @@ def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
 
     matplotlib.use("Agg")
     from pso_mission import plot
-    from pso_mission.report import Report
+    from pso_mission.planning.report import Report
 
     path = tmp_path / "hill.tif"
     write_dem(path, HOME, hill(), pixel_m=20.0)

@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from independent import collisions
-from pso_mission.trajectory import TrajectoryOptions, altitude_ramp, build_trajectory, simplify
-from pso_mission.world import Clearance, Cylinder, World, rectangle
+from pso_mission.planning.trajectory import TrajectoryOptions, altitude_ramp, build_trajectory, simplify
+from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 
 OPEN = World()
 
@@ -91,7 +91,7 @@ def test_simplify_keeps_every_point_within_tolerance():
     pts = np.cumsum(rng.normal(size=(300, 3)), axis=0)
     keep = simplify(pts, 0.7)
     kept = pts[keep]
-    from pso_mission.trajectory import max_deviation_m
+    from pso_mission.planning.trajectory import max_deviation_m
     assert keep[0] == 0 and keep[-1] == len(pts) - 1
     assert max_deviation_m(kept, pts) <= 0.7 + 1e-9
 
@@ -160,8 +160,8 @@ def test_level_legs_sit_at_exactly_the_serving_altitude(offsets, tol, limit_deg,
 
 def test_the_city_mission_has_no_centimetre_steps(tmp_path):
     from pso_mission.cli import main
-    from pso_mission.files import read_mission
-    from pso_mission.mission import MavCmd
+    from pso_mission.mavlink.files import read_mission
+    from pso_mission.mavlink.mission import MavCmd
 
     out = tmp_path / "city.plan"
     code = main(["plan", "--home", "47.397742,8.545594,488", "--user", "47.4008448,8.5499654",
@@ -198,7 +198,7 @@ def _independent_corner_hits(world, path, radii):
 
 
 def test_corners_that_would_be_cut_into_the_clearance_are_stops():
-    from pso_mission.trajectory import corner_radii
+    from pso_mission.planning.trajectory import corner_radii
 
     # An L around a block's corner, 0.5 m outside its 1 m clearance band: a 2 m cut
     # enters the band; the right-angle turn in the open (second corner) has room.
@@ -227,9 +227,9 @@ def test_every_rounded_corner_of_a_trajectory_is_clear_independently(offsets, ra
 
 
 def test_stop_corners_become_waypoints_with_a_hold():
-    from pso_mission.mission import GeoPoint, MavCmd
-    from pso_mission.missionbuild import MissionOptions, build_mission
-    from pso_mission.trajectory import CORNER_STOP_S, corner_radii
+    from pso_mission.mavlink.mission import GeoPoint, MavCmd
+    from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
+    from pso_mission.planning.trajectory import CORNER_STOP_S, corner_radii
 
     world = World.of([rectangle((-0.75, 100.75), (198.5, 198.5), 200)], Clearance(1, 1))
     path = np.array([[-50, 0, 0.0], [-50, 0, 60], [100, 0, 60], [100, 250, 60], [200, 250, 60], [200, 300, 60]])

@@ -8,10 +8,10 @@ import pytest
 from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running
 
 from pso_mission.cli import main
-from pso_mission.endpoint import Requirement
+from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import VehicleError
-from pso_mission.flightlog import read_csv
-from pso_mission.mission import Autopilot
+from pso_mission.vehicle.flightlog import read_csv
+from pso_mission.mavlink.mission import Autopilot
 
 USER = {"lat_deg": HOME.lat_deg + 9e-4, "lon_deg": HOME.lon_deg + 2e-4, "alt_m": HOME.alt_m}
 
@@ -85,7 +85,7 @@ def test_fly_logs_rate_and_obstacle_blocking_from_the_plan(tmp_path, capsys):
     import numpy as np
     import pymap3d
 
-    from pso_mission.world import Cylinder
+    from pso_mission.model.world import Cylinder
 
     # Local frame at home; the user 100 m north; a 12 m tower half way, on the ray's path.
     lat, lon, alt = pymap3d.enu2geodetic(0.0, 100.0, 0.0, HOME.lat_deg, HOME.lon_deg, HOME.alt_m)

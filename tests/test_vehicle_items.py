@@ -8,7 +8,7 @@ from dataclasses import replace
 import pytest
 
 from pso_mission.errors import InputError
-from pso_mission.mission import (
+from pso_mission.mavlink.mission import (
     Autopilot,
     FenceZone,
     GeoPoint,
@@ -175,9 +175,9 @@ def test_ardupilot_fence_store_keeps_type_count_and_position_only():
 
 
 def test_px4_takeoff_without_position_takes_off_at_home():
-    from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+    from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
     from pso_mission.vehicle import adapt_items
-    from pso_mission.mission import Autopilot as AP
+    from pso_mission.mavlink.mission import Autopilot as AP
 
     home = GeoPoint(47.397742, 8.545594, 488.0)
     mission = Mission(items=(MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=10.0),), home=home)

@@ -14,7 +14,7 @@ import pytest
 from vehicle_support import free_udp_port, line_mission
 
 from pso_mission.errors import VehicleError
-from pso_mission.mission import Autopilot
+from pso_mission.mavlink.mission import Autopilot
 from pso_mission.sim import SimConfig
 from pso_mission.sim.relay import DOWN, UP, ScriptedRelay
 from pso_mission.sim.thread import SimThread

@@ -18,8 +18,8 @@ import pytest
 from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running, wait_until
 
 from pso_mission.cli import main
-from pso_mission.files import read_mission
-from pso_mission.mission import Autopilot, MavCmd
+from pso_mission.mavlink.files import read_mission
+from pso_mission.mavlink.mission import Autopilot, MavCmd
 
 ROUNDS = 20
 SPEEDUP = 40.0

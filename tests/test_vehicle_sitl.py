@@ -20,8 +20,8 @@ import pytest
 from vehicle_support import free_udp_port, line_mission, mission_file, plan_metadata
 
 from pso_mission.cli import main
-from pso_mission.flightlog import read_csv
-from pso_mission.mission import FenceZone, GeoPoint, Mission
+from pso_mission.vehicle.flightlog import read_csv
+from pso_mission.mavlink.mission import FenceZone, GeoPoint, Mission
 
 ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
 PX4_DIR = os.environ.get("PSO_MISSION_PX4_DIR")
@@ -221,7 +221,7 @@ SITL_KINDS = [
 @pytest.mark.parametrize("kind", SITL_KINDS)
 def test_sitl_lossy_uploads_verify_or_fail_cleanly(kind, tmp_path):
     """A few uploads at 20 % loss each way; a clean download after each is the judge."""
-    from pso_mission.mission import Autopilot
+    from pso_mission.mavlink.mission import Autopilot
     from pso_mission.sim.relay import LossyRelay
     from pso_mission.sim.trials import sitl_upload_trial
     from pso_mission.vehicle import LinkOptions
@@ -256,7 +256,7 @@ def test_sitl_a_stalled_upload_is_read_back_and_sent_again_never_falsely_verifie
     protocol time-outs end it first; the DENIED/ignored case is tested on the built-in
     vehicle, tests/test_vehicle_lossy.py.)
     """
-    from pso_mission.mission import Autopilot
+    from pso_mission.mavlink.mission import Autopilot
     from pso_mission.sim.relay import DOWN, UP, ScriptedRelay
     from pso_mission.sim.trials import echoes_exactly
     from pso_mission.vehicle import LinkOptions, adapt_items, upload_mission

@@ -5,10 +5,10 @@ import math
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from pso_mission.citygen import random_city
+from pso_mission.model.citygen import random_city
 from pso_mission.planners import visgraph
 from pso_mission.planners.reference import shortest_path_2d
-from pso_mission.world import Clearance, Cylinder, World
+from pso_mission.model.world import Clearance, Cylinder, World
 
 from independent import collisions
 

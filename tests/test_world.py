@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
 from pso_mission.errors import InputError
-from pso_mission.world import Clearance, Cylinder, Prism, World, rectangle, square
+from pso_mission.model.world import Clearance, Cylinder, Prism, World, rectangle, square
 
 from independent import footprints
 

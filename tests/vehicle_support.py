@@ -6,7 +6,7 @@ import contextlib
 import socket
 import time
 
-from pso_mission.mission import GeoPoint
+from pso_mission.mavlink.mission import GeoPoint
 from pso_mission.sim import SimConfig
 from pso_mission.sim.relay import LossyRelay, ScriptedRelay  # noqa: F401  (re-exported for the tests)
 from pso_mission.sim.thread import SimThread
@@ -27,11 +27,11 @@ def plan_metadata(user: dict, requirement=None, *, obstacles=(), altitude_m: flo
     """
     import numpy as np
 
-    from pso_mission import channel as ch
-    from pso_mission.contract import Plan, PlanProblem, PlanResult
-    from pso_mission.endpoint import Requirement
-    from pso_mission.geodesy import geodetic_to_enu
-    from pso_mission.world import World
+    from pso_mission.model import channel as ch
+    from pso_mission.planning.contract import Plan, PlanProblem, PlanResult
+    from pso_mission.model.endpoint import Requirement
+    from pso_mission.model.geodesy import geodetic_to_enu
+    from pso_mission.model.world import World
 
     user_enu = geodetic_to_enu(np.array([[user["lat_deg"], user["lon_deg"], user["alt_m"]]]), home)[0]
     problem = PlanProblem(
@@ -62,7 +62,7 @@ def wait_until(predicate, timeout_s: float, period_s: float = 0.05) -> bool:
 
 def mission_file(directory, mission: Mission, name: str = "m.plan") -> str:
     """Write ``mission`` to ``directory/name`` (.plan or .waypoints) as a user would have it; the path."""
-    from pso_mission.files import write_mission
+    from pso_mission.mavlink.files import write_mission
 
     path = directory / name
     write_mission(path, mission)

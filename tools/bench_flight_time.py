@@ -4,7 +4,7 @@ Flies a set of planned missions -- flat (one level leg), climbing (the climb ram
 80 m), corners (a spline through a zig-zag: many waypoints), and the shipped city
 mission -- on the built-in vehicle imitating ArduCopter and PX4, and on real ArduCopter
 and PX4 SITL where a binary is given. For each flight it prints the mission, the
-vehicle, the prediction of :mod:`pso_mission.flighttime` with the vehicle's own
+vehicle, the prediction of :mod:`pso_mission.mavlink.flighttime` with the vehicle's own
 parameters (read over MAVLink), the time flown, and the error; and, as the named peer,
 the paper's time ``distance / speed``.
 
@@ -43,15 +43,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pso_mission import flighttime as ft  # noqa: E402
-from pso_mission.contract import plan_from_metadata  # noqa: E402
-from pso_mission.files import read_mission  # noqa: E402
-from pso_mission.mission import Autopilot, GeoPoint  # noqa: E402
-from pso_mission.missionbuild import MissionOptions, build_mission  # noqa: E402
-from pso_mission.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
+from pso_mission.mavlink import flighttime as ft  # noqa: E402
+from pso_mission.planning.contract import plan_from_metadata  # noqa: E402
+from pso_mission.mavlink.files import read_mission  # noqa: E402
+from pso_mission.mavlink.mission import Autopilot, GeoPoint  # noqa: E402
+from pso_mission.mavlink.missionbuild import MissionOptions, build_mission  # noqa: E402
+from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
 from pso_mission.vehicle import LinkOptions, VehicleLink, fly, quiet_mavsdk  # noqa: E402
 from pso_mission.vehicle.items import adapt_items, serving_index  # noqa: E402
-from pso_mission.world import World  # noqa: E402
+from pso_mission.model.world import World  # noqa: E402
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 SPEED_M_S = 10.0
@@ -74,7 +74,7 @@ def _ardupilot_items(mission):
     centimetres exactly. The flight is the same within 12.5 cm."""
     from dataclasses import replace
 
-    from pso_mission.mission import MavCmd
+    from pso_mission.mavlink.mission import MavCmd
 
     items = tuple(
         replace(i, param2=0.0 if i.command == MavCmd.NAV_WAYPOINT else i.param2, z=round(i.z * 4.0) / 4.0)

@@ -5,9 +5,9 @@ U-shapes with many vertices, MultiPolygons with courtyards, heights as ``height`
 numbers and strings, ``building:levels``, ``min_height``; like an OSM export converted
 with osmtogeojson / ogr2ogr), writes it to a temporary file and times, in one run:
 
-- ``pso_mission.geojson.load_obstacles_for_flight`` (what ``plan --obstacles`` does:
+- ``pso_mission.model.geojson.load_obstacles_for_flight`` (what ``plan --obstacles`` does:
   checks, conversion to local metres, keeping the obstacles within the planning area);
-- ``pso_mission.geojson.load_obstacles`` (every obstacle, no area);
+- ``pso_mission.model.geojson.load_obstacles`` (every obstacle, no area);
 - the peer: ``json.load`` + ``shapely.geometry.shape`` per feature + ``pyproj``-free
   ``pymap3d.geodetic2enu`` of every vertex at once (the usual hand-written loader).
 
@@ -33,8 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pso_mission.geodesy import enu_to_geodetic  # noqa: E402
-from pso_mission.mission import GeoPoint  # noqa: E402
+from pso_mission.model.geodesy import enu_to_geodetic  # noqa: E402
+from pso_mission.mavlink.mission import GeoPoint  # noqa: E402
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 
@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     parser.add_argument("--keep", metavar="FILE.geojson", help="also write the district here")
     args = parser.parse_args(argv)
 
-    from pso_mission.geojson import load_obstacles, load_obstacles_for_flight
+    from pso_mission.model.geojson import load_obstacles, load_obstacles_for_flight
 
     district = make_district(args.buildings, args.seed)
     text = json.dumps(district)

@@ -32,7 +32,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pso_mission.mission import Autopilot  # noqa: E402
+from pso_mission.mavlink.mission import Autopilot  # noqa: E402
 from pso_mission.sim import SimConfig  # noqa: E402
 from pso_mission.sim.trials import line_mission, sim_upload_trial, summarize_trials  # noqa: E402
 from pso_mission.vehicle import LinkOptions, quiet_mavsdk  # noqa: E402

@@ -34,10 +34,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pso_mission import channel as ch  # noqa: E402
-from pso_mission.citygen import random_city  # noqa: E402
-from pso_mission.endpoint import Requirement  # noqa: E402
-from pso_mission.energy import path_metrics  # noqa: E402
+from pso_mission.model import channel as ch  # noqa: E402
+from pso_mission.model.citygen import random_city  # noqa: E402
+from pso_mission.model.endpoint import Requirement  # noqa: E402
+from pso_mission.model.energy import path_metrics  # noqa: E402
 from pso_mission.multi.fleet import plan_fleet  # noqa: E402
 from pso_mission.multi.legs import plan_leg  # noqa: E402
 from pso_mission.multi.reference import exact_tour, socp_points  # noqa: E402
@@ -45,7 +45,7 @@ from pso_mission.multi.serve import ServeProblem, plan_tour, route_path  # noqa:
 from pso_mission.multi.tour import TourProblem, solve_tour, tour_lengths_m  # noqa: E402
 from pso_mission.multi.users import GroundUser  # noqa: E402
 from pso_mission.planners import PlanProblem, plan  # noqa: E402
-from pso_mission.world import Clearance  # noqa: E402
+from pso_mission.model.world import Clearance  # noqa: E402
 
 ALT_M = 80.0
 START = (50.0, 50.0, 10.0)

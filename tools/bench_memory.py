@@ -5,7 +5,7 @@
 Each case runs in a fresh Python process and reports its peak resident set size
 (``ru_maxrss``) above a bare-import baseline, so the figures do not mix. Cases:
 
-- ``world``: build a seeded random city (pso_mission.citygen), compile it, answer
+- ``world``: build a seeded random city (pso_mission.model.citygen), compile it, answer
   ``--segments`` exact segment queries (World.segments_blocked, grid index).
 - ``shapely``: the same footprints in a shapely 2 STRtree, the same segments as
   LineStrings, ``query(..., predicate="intersects")`` (2-D only: the peer).
@@ -26,8 +26,8 @@ CASE = r'''
 import json, resource, sys, time
 sys.path.insert(0, {root!r})
 import numpy as np
-from pso_mission.citygen import random_city
-from pso_mission.world import Clearance
+from pso_mission.model.citygen import random_city
+from pso_mission.model.world import Clearance
 case, n_obs, n_seg = {case!r}, {n_obs}, {n_seg}
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 rng = np.random.default_rng(0)
@@ -43,7 +43,7 @@ if case == "world":
 elif case == "shapely":
     import shapely
     from shapely.geometry import Point, Polygon
-    from pso_mission.world import Cylinder
+    from pso_mission.model.world import Cylinder
     geoms = [Point(o.center_m).buffer(o.radius_m + 5.0, quad_segs=16) if isinstance(o, Cylinder)
              else Polygon(o.vertices_m).buffer(5.0, quad_segs=16) for o in world.obstacles]
     tree = shapely.STRtree(geoms)
@@ -51,8 +51,8 @@ elif case == "shapely":
     pairs = tree.query(lines, predicate="intersects")
     extra = {{"pairs_2d": int(pairs.shape[1])}}
 else:
-    from pso_mission import channel as ch
-    from pso_mission.endpoint import Requirement
+    from pso_mission.model import channel as ch
+    from pso_mission.model.endpoint import Requirement
     from pso_mission.planners import PlanProblem, plan
     # start above the tallest building (300 m): the case measures memory, not a take-off puzzle
     problem = PlanProblem(world=world, start_enu=(20.0, 20.0, 320.0), user_enu=(1980.0, 1980.0, 0.0),

@@ -21,18 +21,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pso_mission import flighttime as ft  # noqa: E402
-from pso_mission.geojson import load_obstacles  # noqa: E402
+from pso_mission.mavlink import flighttime as ft  # noqa: E402
+from pso_mission.model.geojson import load_obstacles  # noqa: E402
 from pso_mission.planners import plan  # noqa: E402
-from pso_mission.scenario import load_scenario  # noqa: E402
-from pso_mission.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
+from pso_mission.planning.scenario import load_scenario  # noqa: E402
+from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
 
 
 def _city_problem():
     """The city example's problem, as ``plan --home ... --user ... --obstacles city.geojson`` builds it."""
-    from pso_mission.mission import Autopilot, GeoPoint, Mission  # noqa: F401
-    from pso_mission.contract import plan_from_metadata
-    from pso_mission.files import read_mission
+    from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission  # noqa: F401
+    from pso_mission.planning.contract import plan_from_metadata
+    from pso_mission.mavlink.files import read_mission
 
     mission = read_mission(ROOT / "missions" / "city" / "city-px4.plan")
     return plan_from_metadata(mission.metadata).problem

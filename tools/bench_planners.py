@@ -39,15 +39,15 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from pso_mission.citygen import random_city  # noqa: E402
+from pso_mission.model.citygen import random_city  # noqa: E402
 from pso_mission.errors import InfeasibleError, PsoMissionError  # noqa: E402
-from pso_mission.mission import GeoPoint  # noqa: E402
+from pso_mission.mavlink.mission import GeoPoint  # noqa: E402
 from pso_mission.planners import plan  # noqa: E402
 from pso_mission.planners.base import check_path  # noqa: E402
 from pso_mission.planners.reference import reference_solution  # noqa: E402
 from pso_mission.planners.swarm import _bounds, _cost, _decode, _Setup  # noqa: E402
-from pso_mission.scenario import Scenario, load_scenario, scenario_to_dict  # noqa: E402
-from pso_mission.world import Clearance  # noqa: E402
+from pso_mission.planning.scenario import Scenario, load_scenario, scenario_to_dict  # noqa: E402
+from pso_mission.model.world import Clearance  # noqa: E402
 
 MEALPY_ALGOS = ["GWO", "DE", "SSA", "CSO", "PSO"]
 

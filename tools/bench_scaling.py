@@ -51,12 +51,12 @@ CASE = r'''
 import json, math, resource, sys, time
 sys.path.insert(0, {root!r})
 import numpy as np
-from pso_mission import channel as ch
-from pso_mission.citygen import dense_district
-from pso_mission.endpoint import Requirement
+from pso_mission.model import channel as ch
+from pso_mission.model.citygen import dense_district
+from pso_mission.model.endpoint import Requirement
 from pso_mission.planners import PlanProblem, plan
 from pso_mission.planners.base import check_path
-from pso_mission.world import Clearance
+from pso_mission.model.world import Clearance
 kind, n, method, budget, grid_m = {kind!r}, {n}, {method!r}, {budget}, {grid_m}
 base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 if kind == "dense":
@@ -120,7 +120,7 @@ elif method == "long":
 elif method == "grid8":
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import dijkstra
-    from pso_mission.world import Clearance as C
+    from pso_mission.model.world import Clearance as C
     h = grid_m
     nx = int(math.ceil(side / h))
     g = (np.arange(nx) + 0.5) * h

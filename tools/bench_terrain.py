@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 
 from bench_geojson_load import HOME, make_district  # noqa: E402
 
-from pso_mission.geodesy import enu_to_geodetic  # noqa: E402
+from pso_mission.model.geodesy import enu_to_geodetic  # noqa: E402
 
 USER_ENU = (600.0, 450.0)
 
@@ -73,7 +73,7 @@ def run_variant(folder: Path, terrain: bool) -> dict:
             "--obstacles", str(folder / "district.geojson"), "--out", str(folder / "m.plan"), "--report", str(report)]
     if terrain:
         argv += ["--terrain", str(folder / "dem.tif")]
-    import pso_mission.pipeline as pipeline
+    import pso_mission.planning.pipeline as pipeline
 
     spent = {"terrain_s": 0.0}
     original = pipeline.problem_over_terrain
@@ -101,7 +101,7 @@ def run_variant(folder: Path, terrain: bool) -> dict:
     if terrain:
         import rasterio
 
-        from pso_mission.contract import Plan
+        from pso_mission.planning.contract import Plan
 
         plan = Plan.from_dict(data["plan"])
         path = plan.path_enu

@@ -97,8 +97,8 @@ def mutate_text(text: str, rng: np.random.Generator) -> str:
 
 def targets(workdir: Path) -> dict[str, Callable[[np.random.Generator], None]]:
     """Name -> a function that runs one fuzz case (raises whatever the reader raises)."""
-    from pso_mission.geodesy import parse_lat_lon
-    from pso_mission.scenario import load_scenario, scenario_from_dict, scenario_to_dict
+    from pso_mission.model.geodesy import parse_lat_lon
+    from pso_mission.planning.scenario import load_scenario, scenario_from_dict, scenario_to_dict
 
     base_scenario = scenario_to_dict(load_scenario("paper-3"))
     scenario_text = json.dumps(base_scenario)
@@ -125,7 +125,8 @@ def targets(workdir: Path) -> dict[str, Callable[[np.random.Generator], None]]:
 
 def _optional_targets(workdir: Path) -> dict[str, Callable[[np.random.Generator], None]]:
     """Readers of the example files (missions, GeoJSON), when the checkout has examples."""
-    from pso_mission import files, geojson
+    from pso_mission.mavlink import files
+    from pso_mission.model import geojson
 
     out: dict[str, Callable[[np.random.Generator], None]] = {}
     examples = sorted((ROOT / "missions").glob("**/*.plan")) + sorted((ROOT / "missions").glob("**/*.waypoints"))
@@ -146,7 +147,7 @@ def _optional_targets(workdir: Path) -> dict[str, Callable[[np.random.Generator]
     city = sorted((ROOT / "missions").glob("**/*.geojson"))
     if city:
         base = json.loads(city[0].read_text())
-        from pso_mission.mission import GeoPoint
+        from pso_mission.mavlink.mission import GeoPoint
 
         coords = base["features"][0]["geometry"]["coordinates"]
         while isinstance(coords[0], list):

@@ -21,10 +21,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a source checkout
 
 from pso_mission.cli import main
-from pso_mission.flightlog import FlightLogger
-from pso_mission.geodesy import enu_to_geodetic
+from pso_mission.vehicle.flightlog import FlightLogger
+from pso_mission.model.geodesy import enu_to_geodetic
 from pso_mission.plot import densify
-from pso_mission.report import read_report
+from pso_mission.planning.report import read_report
 
 
 def synthetic_flight_csv(report_path: Path, csv_path: Path, dt_s: float = 1.0) -> None:

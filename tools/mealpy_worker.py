@@ -26,7 +26,7 @@ from mealpy import CSO, DE, GWO, PSO, SSA, FloatVar
 from pso_mission.planners.base import check_path
 from pso_mission.planners.swarm import _bounds, _cost, _decode, _Setup
 from pso_mission.errors import InfeasibleError
-from pso_mission.scenario import scenario_from_dict
+from pso_mission.planning.scenario import scenario_from_dict
 
 ALGORITHMS = {
     "GWO": lambda epochs, pop: GWO.OriginalGWO(epoch=epochs, pop_size=pop),

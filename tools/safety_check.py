@@ -3,7 +3,7 @@
     python tools/safety_check.py [--maps 1000] [--planners swarm,paper] [--clearance 5]
 
 For each map: every planner either returns a path that shapely (tests/independent.py,
-no code shared with pso_mission.world) finds collision-free with the clearance, or
+no code shared with pso_mission.model.world) finds collision-free with the clearance, or
 raises InfeasibleError with a message. A colliding path, or any other exception,
 is a failure: exit status 1.
 """
@@ -23,15 +23,15 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from independent import collisions  # noqa: E402
-from pso_mission import channel as ch  # noqa: E402
-from pso_mission.endpoint import Requirement  # noqa: E402
+from pso_mission.model import channel as ch  # noqa: E402
+from pso_mission.model.endpoint import Requirement  # noqa: E402
 from pso_mission.errors import InfeasibleError, InputError  # noqa: E402
 from pso_mission.planners import PlanProblem, plan, planner_names  # noqa: E402
-from pso_mission.world import Clearance, World  # noqa: E402
+from pso_mission.model.world import Clearance, World  # noqa: E402
 
 
 def random_problem(rng: np.random.Generator, clearance_m: float, n_obstacles: int) -> PlanProblem:
-    from pso_mission.citygen import random_city
+    from pso_mission.model.citygen import random_city
 
     start = np.array([*rng.uniform(0, 2000, 2), float(rng.choice([0.0, 120.0]))])
     user = np.array([*rng.uniform(0, 2000, 2), 0.0])

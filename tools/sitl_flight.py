@@ -111,7 +111,7 @@ def logged_clearance_m(log: Path, mission_file: Path) -> float:
     import shapely
     from shapely.geometry import Point, Polygon
 
-    from pso_mission.files import read_mission
+    from pso_mission.mavlink.files import read_mission
 
     mission = read_mission(mission_file)
     meta = mission.metadata

@@ -5,7 +5,7 @@
   such a value as a value, not as an option.
 - Vehicle link: :func:`add_connection_arguments` gives every vehicle command the same
   ``--connect``, ``--baud`` and ``--connect-timeout``; :func:`connection_from_args`
-  maps what was typed to MAVSDK's URL (:mod:`pso_mission.connection`) and echoes it;
+  maps what was typed to MAVSDK's URL (:mod:`pso_mission.vehicle.connection`) and echoes it;
   :func:`link_options` prints the waiting line while no heartbeat has come.
 - Output: :class:`Output` sends the human lines to stdout, or to stderr when stdout
   carries data (``--json``, or a ``-`` file name); :meth:`Output.emit` prints the one
@@ -21,7 +21,7 @@ import sys
 from typing import Any, Iterable
 
 from ..atomic import is_stdout
-from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_CONNECT_URL, Connection, check_device, parse_connection
+from ..vehicle.connection import DEFAULT_BAUD, DEFAULT_CONNECT_TIMEOUT_S, DEFAULT_CONNECT_URL, Connection, check_device, parse_connection
 from ..errors import InputError
 
 __all__ = [

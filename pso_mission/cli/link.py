@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 
-from ..scenario import load_scenario
+from ..planning.scenario import load_scenario
 from .common import add_json_argument, parse_xyz
 
 

@@ -16,21 +16,21 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import channel as ch
-from ..contract import PlanProblem
-from ..endpoint import Requirement
+from ..model import channel as ch
+from ..planning.contract import PlanProblem
+from ..model.endpoint import Requirement
 from ..errors import InputError, VehicleError
-from ..geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
-from ..geojson import load_obstacles_for_flight, planning_area_m
-from ..mission import Autopilot, GeoPoint, MavCmd
-from ..missionbuild import AltitudeFrame, MissionOptions
-from ..pipeline import plan_mission, problem_over_terrain
-from ..terrain import load_dem
+from ..model.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
+from ..model.geojson import load_obstacles_for_flight, planning_area_m
+from ..mavlink.mission import Autopilot, GeoPoint, MavCmd
+from ..mavlink.missionbuild import AltitudeFrame, MissionOptions
+from ..planning.pipeline import plan_mission, problem_over_terrain
+from ..model.terrain import load_dem
 from ..planners import DEFAULT_PLANNER, planner_names
-from ..scenario import Scenario, load_scenario
-from ..trajectory import Trajectory, TrajectoryOptions
-from ..world import Clearance, World
-from ..connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
+from ..planning.scenario import Scenario, load_scenario
+from ..planning.trajectory import Trajectory, TrajectoryOptions
+from ..model.world import Clearance, World
+from ..vehicle.connection import DEFAULT_BAUD, DEFAULT_CONNECT_URL
 from . import multi as multi_cli
 from ..atomic import is_stdout
 from .common import (

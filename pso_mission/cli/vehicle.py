@@ -9,8 +9,8 @@ import sys
 from dataclasses import replace
 
 from pso_mission.errors import InputError
-from pso_mission.geodesy import parse_lat_lon
-from pso_mission.mission import Autopilot, GeoPoint, Mission
+from pso_mission.model.geodesy import parse_lat_lon
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission
 
 from .common import (
     Output, add_connection_arguments, add_json_argument, announce, connection_from_args, link_options, non_negative_float,
@@ -24,7 +24,7 @@ __all__ = ["register"]
 
 
 def _read_mission(path: str) -> Mission:
-    from pso_mission.files import read_mission
+    from pso_mission.mavlink.files import read_mission
 
     return read_mission(path)
 
@@ -277,11 +277,11 @@ def _print_status_lines(status, stream=None, prefix: str = "") -> None:
 def run_fly(args: argparse.Namespace) -> int:
     import signal
 
-    from pso_mission import flightlog
-    from pso_mission.clearance_watch import ClearanceWatch
+    from pso_mission.vehicle import flightlog
+    from pso_mission.vehicle.clearance_watch import ClearanceWatch
     from pso_mission.errors import VehicleError
     from pso_mission.vehicle import VehicleLink
-    from pso_mission.service import DEFAULT_MIN_SHARE
+    from pso_mission.vehicle.service import DEFAULT_MIN_SHARE
     from pso_mission.vehicle.flight import FlightOptions, fly
 
     from pso_mission.atomic import check_writable
@@ -403,7 +403,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
 async def _flight_limits(link):
     """The flight-time model's limits from the vehicle's parameters, printed (issue #17); None if unreadable."""
-    from pso_mission.flighttime import format_limits
+    from pso_mission.mavlink.flighttime import format_limits
 
     try:
         limits = await link.flight_limits()
@@ -416,8 +416,8 @@ async def _flight_limits(link):
 
 def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_m: float, say=print) -> None:
     """Predicted vs flown time to the serving point, both from the mission start (issue #17)."""
-    from pso_mission.contract import plan_from_metadata
-    from pso_mission.flighttime import predict_from_mission_start
+    from pso_mission.planning.contract import plan_from_metadata
+    from pso_mission.mavlink.flighttime import predict_from_mission_start
 
     plan = plan_from_metadata(mission.metadata)
     if plan is None or limits is None:
@@ -439,10 +439,10 @@ def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_
 
 def _flight_problem(args: argparse.Namespace, mission: Mission):
     """The problem the flight is judged by: ``--scenario``'s, else the mission's plan contract (or None)."""
-    from pso_mission.contract import plan_from_metadata
+    from pso_mission.planning.contract import plan_from_metadata
 
     if args.scenario:
-        from pso_mission.scenario import load_scenario
+        from pso_mission.planning.scenario import load_scenario
 
         return load_scenario(args.scenario).problem
     plan = plan_from_metadata(mission.metadata)
@@ -528,7 +528,7 @@ def run_status(args: argparse.Namespace) -> int:
 
 
 def run_download(args: argparse.Namespace) -> int:
-    from pso_mission.files import write_mission
+    from pso_mission.mavlink.files import write_mission
     from pso_mission.vehicle.download import download_mission
 
     if args.file != "-" and not args.file.endswith((".plan", ".waypoints")):

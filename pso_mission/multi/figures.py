@@ -12,9 +12,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import channel as ch
-from ..endpoint import Requirement, ServingRegion
-from ..world import Cylinder
+from ..model import channel as ch
+from ..model.endpoint import Requirement, ServingRegion
+from ..model.world import Cylinder
 
 __all__ = ["tour_figure", "UAV_COLOURS"]
 
@@ -22,7 +22,7 @@ UAV_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf",
 
 
 def _obstacles(report: Mapping[str, Any]):
-    from ..contract import obstacle_from_dict
+    from ..planning.contract import obstacle_from_dict
 
     return [obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(report.get("obstacles") or [])]
 
@@ -134,8 +134,8 @@ def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[s
     matplotlib.use("Agg", force=False)
     from matplotlib.figure import Figure
 
-    from ..geodesy import geodetic_to_enu
-    from ..mission import GeoPoint
+    from ..model.geodesy import geodetic_to_enu
+    from ..mavlink.mission import GeoPoint
     from .flightservice import flown_service
 
     origin = GeoPoint(**report["origin"])

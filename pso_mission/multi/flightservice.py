@@ -15,10 +15,10 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import channel as ch
-from ..endpoint import Requirement, ServingRegion
-from ..geodesy import geodetic_to_enu
-from ..mission import GeoPoint
+from ..model import channel as ch
+from ..model.endpoint import Requirement, ServingRegion
+from ..model.geodesy import geodetic_to_enu
+from ..mavlink.mission import GeoPoint
 
 __all__ = ["FlownService", "flown_service"]
 

@@ -14,12 +14,12 @@ import math
 
 import numpy as np
 
-from .. import channel as ch
-from ..endpoint import Requirement
-from ..energy import EnergyParams
+from ..model import channel as ch
+from ..model.endpoint import Requirement
+from ..model.energy import EnergyParams
 from ..errors import InfeasibleError
 from ..planners import PlanProblem, plan
-from ..world import World
+from ..model.world import World
 
 __all__ = ["straight_leg_ok", "plan_leg", "LEG_PLANNER"]
 

@@ -17,9 +17,9 @@ from typing import Any
 
 import numpy as np
 
-from ..contract import obstacle_to_dict
-from ..energy import path_metrics
-from ..mission import GeoPoint
+from ..planning.contract import obstacle_to_dict
+from ..model.energy import path_metrics
+from ..mavlink.mission import GeoPoint
 from .fleet import FleetPlan
 from .serve import HoverChoice, ServeProblem, TourPlan
 

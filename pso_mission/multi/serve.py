@@ -21,12 +21,12 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .. import channel as ch
-from ..endpoint import Requirement, ServingRegion
-from ..energy import EnergyParams, PathMetrics, path_metrics
+from ..model import channel as ch
+from ..model.endpoint import Requirement, ServingRegion
+from ..model.energy import EnergyParams, PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
-from ..trajectory import TrajectoryOptions, build_trajectory
-from ..world import World
+from ..planning.trajectory import TrajectoryOptions, build_trajectory
+from ..model.world import World
 from .discs import nearest_point_of_discs
 from .legs import plan_leg, straight_leg_ok
 from .tour import TourProblem, TourResult, optimise_points, polish, solve_tour

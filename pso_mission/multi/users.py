@@ -18,7 +18,7 @@ hold_s            no        this user's hold in seconds, > 0 (overrides the weig
 ================  ========  ==============================================================
 
 Users stand on the ground level of the home (local z = 0), like ``--user``. A user in
-local metres is the contract's :class:`~pso_mission.contract.GroundUser`.
+local metres is the contract's :class:`~pso_mission.planning.contract.GroundUser`.
 """
 
 from __future__ import annotations
@@ -33,11 +33,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from ..contract import GroundUser
-from ..endpoint import Requirement, RequirementKind
+from ..planning.contract import GroundUser
+from ..model.endpoint import Requirement, RequirementKind
 from ..errors import FileFormatError, InputError
-from ..geodesy import check_lat_lon, geodetic_to_enu, parse_lat_lon
-from ..mission import GeoPoint
+from ..model.geodesy import check_lat_lon, geodetic_to_enu, parse_lat_lon
+from ..mavlink.mission import GeoPoint
 
 __all__ = ["GroundUser", "UserRecord", "read_users", "users_from_records", "parse_user_args", "hold_times_s"]
 

@@ -2,7 +2,7 @@
 
 Planners import this module; the registry and :func:`pso_mission.planners.plan` live
 in the package (``planners/__init__.py``), which imports the planners: one direction.
-:class:`PlanProblem` and :class:`PlanResult` are defined in :mod:`pso_mission.contract`.
+:class:`PlanProblem` and :class:`PlanResult` are defined in :mod:`pso_mission.planning.contract`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..contract import PlanProblem, PlanResult
+from ..planning.contract import PlanProblem, PlanResult
 from ..errors import InfeasibleError, InputError
 
 __all__ = ["PlanProblem", "PlanResult", "check_path", "merge_options"]

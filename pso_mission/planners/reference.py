@@ -49,7 +49,7 @@ from scipy.sparse.csgraph import dijkstra
 from shapely.geometry import LineString, Point, Polygon
 
 from ..errors import InputError
-from ..world import Cylinder, World
+from ..model.world import Cylinder, World
 from .base import PlanProblem
 
 __all__ = ["Reference", "shortest_path_2d", "reference_solution"]
@@ -174,7 +174,7 @@ def shortest_path_2d(
     circumscribed polygons (feasible path, upper bound), else inscribed ones (lower
     bound). Returns (length in metres, path (k, 2)), or (inf, None) if unreachable.
 
-    >>> from pso_mission.world import Cylinder
+    >>> from pso_mission.model.world import Cylinder
     >>> w = World.of([Cylinder((50.0, 0.0), 10.0, 100.0)])
     >>> round(shortest_path_2d(w, (0, 0), (200, 0), 20.0, 50.0)[0], 1)  # around the tower
     181.2

@@ -4,7 +4,7 @@ Method. Each particle encodes a whole path, ``n_waypoints`` interior waypoints
 (x, y, and z unless the problem is flat) plus the endpoint inside the serving region
 (angle and radius fraction around B, and its altitude when ``altitude_limits_m`` is a
 range). The cost of the whole swarm is evaluated at once with numpy: the energy of
-docs/model.md §4 (:func:`pso_mission.energy.batch_energy_j`) plus penalties for the length
+docs/model.md §4 (:func:`pso_mission.model.energy.batch_energy_j`) plus penalties for the length
 flown inside obstacles (``World.segments_penetration_m``, exact), for climbing steeper
 than ``climb_limit_deg`` and for leaving the area, plus a constant that makes every
 infeasible path lose against every feasible one. The swarm is split into
@@ -40,7 +40,7 @@ max_routes        3        routes refined (the cheapest after shortcutting, with
 objective         energy   what to minimise: ``energy`` (the paper's, from distance),
                            ``time`` (predicted flight time) or ``profile-energy``
                            (energy along the predicted speed profile); issue #17,
-                           :func:`pso_mission.flighttime.batch_time_s`
+                           :func:`pso_mission.mavlink.flighttime.batch_time_s`
 autopilot         px4      whose default limits the predicted objectives use
 ================  =======  ==========================================================
 
@@ -60,7 +60,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..energy import batch_energy_j
+from ..model.energy import batch_energy_j
 from ..errors import InfeasibleError, InputError, PlanningTimeout
 from . import pso, visgraph
 from .base import PlanProblem, PlanResult, merge_options
@@ -99,7 +99,7 @@ def _options(options: Mapping[str, Any]) -> dict[str, Any]:
     for key in ("n_particles", "n_swarms", "n_iterations", "n_waypoints", "refine_rounds"):
         if not (isinstance(merged[key], (int, np.integer)) and merged[key] >= (0 if key == "n_iterations" else 1)):
             raise InputError(f"swarm option {key}={merged[key]!r} must be a positive integer")
-    from ..flighttime import OBJECTIVES
+    from ..mavlink.flighttime import OBJECTIVES
 
     if merged["objective"] not in OBJECTIVES:
         raise InputError(f"swarm option objective={merged['objective']!r} is unknown: use one of {', '.join(OBJECTIVES)}")
@@ -143,7 +143,7 @@ class _Setup:
         flat = hi <= lo and abs(start[2] - lo) < 1e-9
         limits = None
         if objective != "energy":
-            from ..flighttime import autopilot_defaults
+            from ..mavlink.flighttime import autopilot_defaults
 
             limits = autopilot_defaults(autopilot)
         return _Setup(
@@ -197,11 +197,11 @@ class _Setup:
     def energy_j(self, paths: np.ndarray) -> np.ndarray:
         """The cost minimised: the paper's energy, or the predicted time / profile energy (option ``objective``)."""
         if self.objective == "time":
-            from ..flighttime import batch_time_s
+            from ..mavlink.flighttime import batch_time_s
 
             return batch_time_s(paths, self.limits, self.problem.speed_m_s)
         if self.objective == "profile-energy":
-            from ..flighttime import batch_profile_energy_j
+            from ..mavlink.flighttime import batch_profile_energy_j
 
             return batch_profile_energy_j(paths, self.limits, self.problem.speed_m_s)
         return batch_energy_j(paths, self.problem.energy)

@@ -32,8 +32,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..spatial import GridIndex
-from ..world import World
+from ..model.spatial import GridIndex
+from ..model.world import World
 
 __all__ = ["Polygons", "Blockers", "obstacle_polygons", "Route", "shortest_route", "skyline_profile", "lift"]
 

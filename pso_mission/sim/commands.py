@@ -10,7 +10,7 @@ import math
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from pso_mission.mission import Autopilot
+from pso_mission.mavlink.mission import Autopilot
 
 from .config import SimConfig
 from .modes import mode_from_custom

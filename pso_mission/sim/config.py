@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 
-from pso_mission.flighttime import FlightLimits, autopilot_defaults, limits_from_params
-from pso_mission.mission import Autopilot, GeoPoint
+from pso_mission.mavlink.flighttime import FlightLimits, autopilot_defaults, limits_from_params
+from pso_mission.mavlink.mission import Autopilot, GeoPoint
 
 __all__ = ["SimConfig", "DEFAULT_SIM_URL", "DEFAULT_HOME"]
 
@@ -30,7 +30,7 @@ class SimConfig:
     model's, PX4 5 s / 0.25 s, ArduPilot 8 s / 1 s; tests shorten them).
 
     The vehicle flies within the navigation limits of the autopilot it imitates
-    (:func:`pso_mission.flighttime.autopilot_defaults`, or ``limits``): climb and descent
+    (:func:`pso_mission.mavlink.flighttime.autopilot_defaults`, or ``limits``): climb and descent
     speeds, acceleration, jerk while speeding up, braking, slowing at waypoints to turn
     within the acceptance radius. A field left None takes the autopilot's value;
     ``accel_m_s2 = jerk_m_s3 = inf`` gives the old instantaneous speed changes.

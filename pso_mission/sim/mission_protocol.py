@@ -2,7 +2,7 @@
 
 Upload (MISSION_COUNT, item requests, MISSION_ACK), download (MISSION_REQUEST_LIST,
 MISSION_COUNT, items), clear and set-current, for missions, fences and rally points,
-with the autopilot's timeouts and refusals (:class:`~pso_mission.autopilot.AutopilotModel`):
+with the autopilot's timeouts and refusals (:class:`~pso_mission.mavlink.autopilot.AutopilotModel`):
 
 - PX4 receives into a staging list and replaces its store only when the last item
   arrived and was accepted; a time-out, a cancel or a refused item leave the store as
@@ -25,8 +25,8 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from pso_mission.autopilot import AutopilotModel
-from pso_mission.mission import GeoPoint, MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from pso_mission.mavlink.autopilot import AutopilotModel
+from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 
 __all__ = ["MissionServer", "MISSION_MESSAGES"]
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pso_mission.mission import Autopilot, CopterMode, Px4AutoMode, Px4MainMode
+from pso_mission.mavlink.mission import Autopilot, CopterMode, Px4AutoMode, Px4MainMode
 
 from .physics import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_READY, MODE_RTL, MODE_TAKEOFF
 

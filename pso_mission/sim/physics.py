@@ -2,10 +2,10 @@
 
 It flies the stored mission item by item toward each position, within the navigation
 limits of the autopilot it imitates (:meth:`SimConfig.flight_limits`, the same values and
-rules :mod:`pso_mission.flighttime` predicts with): horizontal speed from
+rules :mod:`pso_mission.mavlink.flighttime` predicts with): horizontal speed from
 ``DO_CHANGE_SPEED``, climb and descent limits, acceleration (jerk-limited while speeding
 up), braking so as to arrive at the next waypoint no faster than the speed at which the
-autopilot turns there (:func:`~pso_mission.flighttime.corner_speed_m_s`), and the switch
+autopilot turns there (:func:`~pso_mission.mavlink.flighttime.corner_speed_m_s`), and the switch
 to the next item within the acceptance radius, turning within the acceleration limit. It
 holds at ``NAV_LOITER_UNLIM``, returns and lands.
 
@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pymap3d
 
-from pso_mission.flighttime import (
+from pso_mission.mavlink.flighttime import (
     FlightLimits,
     braking_speed_m_s,
     corner_speed_m_s,
@@ -31,7 +31,7 @@ from pso_mission.flighttime import (
     overlap_corner,
     stop_ahead_speed_m_s,
 )
-from pso_mission.mission import Autopilot, MavCmd
+from pso_mission.mavlink.mission import Autopilot, MavCmd
 
 from .config import SimConfig
 

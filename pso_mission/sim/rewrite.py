@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from pso_mission.mission import Autopilot
+from pso_mission.mavlink.mission import Autopilot
 
 from .config import SimConfig
 from .modes import custom_mode

@@ -22,9 +22,9 @@ from typing import Callable
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from pso_mission.autopilot import model_for
+from pso_mission.mavlink.autopilot import model_for
 from pso_mission.errors import InputError
-from pso_mission.mission import Autopilot, MavCmd, MissionItem, MissionType
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MissionItem, MissionType
 
 from . import commands, physics
 from .config import SimConfig

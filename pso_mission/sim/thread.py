@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 import threading
 
-from pso_mission.mission import MissionItem, MissionType
+from pso_mission.mavlink.mission import MissionItem, MissionType
 
 from .config import SimConfig
 from .simulator import SimVehicle

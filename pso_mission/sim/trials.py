@@ -13,9 +13,9 @@ import time
 from dataclasses import dataclass, replace
 from typing import Callable, Sequence
 
-from pso_mission.autopilot import model_for
+from pso_mission.mavlink.autopilot import model_for
 from pso_mission.errors import VehicleError
-from pso_mission.mission import Autopilot, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
 
 from .config import DEFAULT_HOME, SimConfig
 from .relay import LossyRelay

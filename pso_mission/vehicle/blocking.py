@@ -5,7 +5,7 @@ from __future__ import annotations
 import asyncio
 
 from pso_mission.errors import VehicleError
-from pso_mission.mission import GeoPoint, Mission
+from pso_mission.mavlink.mission import GeoPoint, Mission
 
 from .link import LinkOptions, UploadReport, VehicleLink
 

@@ -1,8 +1,8 @@
-"""Conversion between :class:`~pso_mission.mission.MissionItem` and MAVSDK's ``mission_raw`` items."""
+"""Conversion between :class:`~pso_mission.mavlink.mission.MissionItem` and MAVSDK's ``mission_raw`` items."""
 
 from __future__ import annotations
 
-from pso_mission.mission import MavCmd, MavFrame, MissionItem, MissionType
+from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem, MissionType
 
 __all__ = ["to_mavsdk", "from_mavsdk"]
 

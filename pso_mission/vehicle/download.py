@@ -1,4 +1,4 @@
-"""The mission on the vehicle as a :class:`~pso_mission.mission.Mission` a ground station can load.
+"""The mission on the vehicle as a :class:`~pso_mission.mavlink.mission.Mission` a ground station can load.
 
 What an autopilot reports is its own storage (AUTOPILOT-NOTES): ArduPilot's seq 0 is its
 home; PX4 reports frame 3 as 6 (GLOBAL_RELATIVE_ALT_INT) and frame 0 as 5. The mission
@@ -13,7 +13,7 @@ from dataclasses import replace
 from typing import Sequence
 
 from pso_mission.errors import VehicleError
-from pso_mission.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem
 
 __all__ = ["download_mission", "mission_from_items", "zones_from_fence_items"]
 

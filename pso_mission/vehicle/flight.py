@@ -12,9 +12,9 @@
    the time-out.
 4. **Serve**: stay for the hold (``serve_s`` of vehicle time; default the mission's
    NAV_LOITER_TIME, else 30 s) and measure the share of it during which the requirement
-   held, from the samples ``on_sample`` judged (:func:`pso_mission.service.held_share`).
+   held, from the samples ``on_sample`` judged (:func:`pso_mission.vehicle.service.held_share`).
 5. **Watch** every position against the obstacles (a
-   :class:`~pso_mission.clearance_watch.ClearanceWatch`): closer than its margin, the
+   :class:`~pso_mission.vehicle.clearance_watch.ClearanceWatch`): closer than its margin, the
    vehicle is told to hold and the flight ends there.
 6. **Interruption**: when ``stop`` is set, the vehicle is left as ``on_interrupt``
    says (hold, rtl, land or continue) and the flight ends.
@@ -30,8 +30,8 @@ from typing import Callable, Sequence
 
 
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
-from pso_mission.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
+from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.vehicle.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
 
 from .commands import VehicleCommand, send_command
 from .items import is_positional as _positional
@@ -51,7 +51,7 @@ class FlightOptions:
     """How :func:`fly` runs. Wall-clock seconds unless a name says vehicle seconds.
 
     serve_s: hold measured at the serving point, vehicle seconds (None: the mission's
-      NAV_LOITER_TIME, else :data:`~pso_mission.service.DEFAULT_SERVE_S`).
+      NAV_LOITER_TIME, else :data:`~pso_mission.vehicle.service.DEFAULT_SERVE_S`).
     min_share: the flight succeeds only if the requirement held this share of the hold.
     time_scale: vehicle seconds per wall second (a simulator's speed-up).
     home_tolerance_m, in_air: preflight (:class:`~.preflight.PreflightOptions`).
@@ -187,7 +187,7 @@ async def fly(
     whether the requirement held there (None: unknown); those answers are what the hold
     is measured from. ``on_status`` gets the preflight status, ``on_event`` one line
     per event worth telling (a hold commanded, an interruption). ``watch`` is a
-    :class:`~pso_mission.clearance_watch.ClearanceWatch` (None: no obstacles known).
+    :class:`~pso_mission.vehicle.clearance_watch.ClearanceWatch` (None: no obstacles known).
     ``verify_before_start(link, upload_report)`` is awaited right before the mission
     starts and raises :class:`VehicleError` if the vehicle's mission changed (default:
     :meth:`VehicleLink.verify_unchanged`).

@@ -1,6 +1,6 @@
 """Item adaptation: an autopilot-neutral mission as the exact item list one autopilot accepts.
 
-:func:`adapt_items` turns a :class:`~pso_mission.mission.Mission` into the
+:func:`adapt_items` turns a :class:`~pso_mission.mavlink.mission.Mission` into the
 MISSION_ITEM_INT list to upload (ArduPilot: seq 0 is home, takeoff first; PX4:
 ``DO_CHANGE_SPEED``/RTL in frame 2, no splines, hold in frame 3); :func:`fence_items`
 does the same for the geofence; :func:`serving_index` finds the serving point.
@@ -11,9 +11,9 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence
 
-from pso_mission.autopilot import model_for
+from pso_mission.mavlink.autopilot import model_for
 from pso_mission.errors import InputError
-from pso_mission.mission import (
+from pso_mission.mavlink.mission import (
     Autopilot,
     FenceZone,
     MavCmd,
@@ -50,7 +50,7 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
     waypoints, an unlimited loiter in frame 2 gets frame 3 and the previous position.
     Terrain frames are refused (``InputError``): neither autopilot is given terrain data.
 
-    >>> from pso_mission.mission import GeoPoint, Mission
+    >>> from pso_mission.mavlink.mission import GeoPoint, Mission
     >>> adapt_items(Mission(items=(), home=GeoPoint(0, 0)), Autopilot.PX4)
     ()
     """

@@ -19,16 +19,16 @@ import time
 from dataclasses import dataclass, field
 from typing import AsyncIterator, Callable
 
-from pso_mission.connection import DEFAULT_CONNECT_URL  # where MAVSDK apps listen for PX4 SITL (re-exported)
+from pso_mission.vehicle.connection import DEFAULT_CONNECT_URL  # where MAVSDK apps listen for PX4 SITL (re-exported)
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mission import Autopilot, GeoPoint, Mission, MissionItem
+from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission, MissionItem
 
 from .convert import from_mavsdk as _from_mavsdk
 from .convert import to_mavsdk as _to_mavsdk
 from .items import adapt_items, fence_items
 from .mavsdk_setup import set_message_timeout
 from .udp_ground import GroundUdp, udp_address
-from pso_mission.autopilot import model_for
+from pso_mission.mavlink.autopilot import model_for
 
 __all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "VehicleLink"]
 
@@ -55,7 +55,7 @@ class LinkOptions:
     mode_timeout_s: float = 10.0
     message_timeout_s: float | None = None
     #: Called once with a "waiting for a vehicle on URL ..." line when no heartbeat came
-    #: within :data:`pso_mission.connection.WAITING_AFTER_S` (the CLI prints it on stderr).
+    #: within :data:`pso_mission.vehicle.connection.WAITING_AFTER_S` (the CLI prints it on stderr).
     on_waiting: Callable[[str], None] | None = field(default=None, compare=False)
     vehicle_timeout_s: float | None = None
 
@@ -171,12 +171,12 @@ class VehicleLink:
 
     @classmethod
     async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
-        """Open ``url`` (any form :func:`pso_mission.connection.parse_connection` reads) and wait for a heartbeat."""
+        """Open ``url`` (any form :func:`pso_mission.vehicle.connection.parse_connection` reads) and wait for a heartbeat."""
         from mavsdk import Autopilot as MavsdkAutopilot
         from mavsdk import ComponentType
         from mavsdk.asyncio import Configuration, Mavsdk
 
-        from pso_mission.connection import (
+        from pso_mission.vehicle.connection import (
             Connection, check_device, first_autopilot, no_heartbeat_message, open_error_message, parse_connection,
         )
 
@@ -509,7 +509,7 @@ class VehicleLink:
 
         A parameter the vehicle does not have, or does not answer within ``timeout_s``,
         is left out: the caller falls back on its defaults (issue #17: the flight-time
-        model reads the navigation limits this way, :data:`pso_mission.flighttime.PARAM_NAMES`).
+        model reads the navigation limits this way, :data:`pso_mission.mavlink.flighttime.PARAM_NAMES`).
         """
         from mavsdk.asyncio.plugins.param import ParamAsync
 
@@ -537,7 +537,7 @@ class VehicleLink:
 
     async def flight_limits(self):
         """The flight-time model's limits from this vehicle's own parameters (defaults where missing)."""
-        from pso_mission.flighttime import PARAM_NAMES, limits_from_params
+        from pso_mission.mavlink.flighttime import PARAM_NAMES, limits_from_params
 
         params = await self.read_params(PARAM_NAMES[self.autopilot])
         source = "vehicle" if params else "defaults: the vehicle answered no parameter"

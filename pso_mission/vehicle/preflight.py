@@ -16,7 +16,7 @@ from typing import Sequence
 
 import numpy as np
 
-from pso_mission.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
 
 from .status import VehicleStatus
 
@@ -45,7 +45,7 @@ def home_offset_m(a: GeoPoint, b: GeoPoint) -> float:
 def preflight_problems(status: VehicleStatus, mission: Mission, options: PreflightOptions = PreflightOptions()) -> list[str]:
     """Reasons not to arm, one line each naming what to do; empty when ``fly`` may go.
 
-    >>> from pso_mission.mission import GeoPoint, Mission
+    >>> from pso_mission.mavlink.mission import GeoPoint, Mission
     >>> home = GeoPoint(47.0, 8.0, 400.0)
     >>> ok = VehicleStatus("px4", "udpin://x", armed=False, landed_state="ON_GROUND", position=home, home=home, gps_fix="FIX_3D")
     >>> preflight_problems(ok, Mission(items=(), home=home))
@@ -90,7 +90,7 @@ def route_from_here(position_enu: np.ndarray, items: Sequence[MissionItem], home
 
     ``items`` are the uploaded items (relative-altitude frames are above ``home``).
     """
-    from pso_mission.geodesy import geodetic_to_enu
+    from pso_mission.model.geodesy import geodetic_to_enu
 
     points = [np.asarray(position_enu, dtype=float).reshape(3)]
     for item in items:

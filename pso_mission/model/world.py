@@ -2,7 +2,7 @@
 
 An obstacle stands on its ``base_m`` (0: the flat ground at the origin's altitude; with
 a DEM, the highest ground under it, relative to the origin) and rises ``height_m``
-above it; its top is ``base_m + height_m``. With a :class:`~pso_mission.terrain.TerrainGrid`
+above it; its top is ``base_m + height_m``. With a :class:`~pso_mission.model.terrain.TerrainGrid`
 the ground's cells block like boxes (docs/model.md §6a), except for the vertical
 take-off column, which starts on the ground.
 
@@ -24,7 +24,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .spatial import GridIndex
 from .terrain import TerrainGrid
 
@@ -97,7 +97,7 @@ class Prism:
                    base_m: float = 0.0) -> "Prism":
         """A prism whose footprint the caller has already checked as ``__post_init__`` would.
 
-        For bulk readers (:mod:`pso_mission.geojson` checks 10,000 footprints at once with
+        For bulk readers (:mod:`pso_mission.model.geojson` checks 10,000 footprints at once with
         shapely); the per-prism check costs about half a millisecond each.
         """
         prism = object.__new__(cls)

@@ -43,9 +43,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import FileFormatError, InputError
+from ..errors import FileFormatError, InputError
 from .geodesy import geodetic_to_enu, great_circle_m
-from .mission import GeoPoint
+from ..mavlink.mission import GeoPoint
 from .world import Cylinder, Prism
 
 __all__ = [

@@ -1,16 +1,16 @@
 """Flight log and summary: the link quality the user saw along the flown track.
 
 Every telemetry sample becomes one :class:`LogRow`: position, distance and elevation to
-the user, P_LoS and expected rate (docs/model.md §2, through :mod:`pso_mission.channel`),
+the user, P_LoS and expected rate (docs/model.md §2, through :mod:`pso_mission.model.channel`),
 whether the requirement held there and whether the straight UAV–user ray crosses a
 known obstacle. :func:`summarize` reduces the rows to time flown, distance, energy
 (E = λ·d, docs/model.md §4), mean and minimum rate, the fraction of time the
 requirement held and the time to serve.
 
-What the user needs comes from the plan contract (:class:`~pso_mission.contract.PlanProblem`):
+What the user needs comes from the plan contract (:class:`~pso_mission.planning.contract.PlanProblem`):
 the requirement held at a sample when :meth:`ServingRegion.satisfied
-<pso_mission.endpoint.ServingRegion.satisfied>` of the problem's
-:attr:`~pso_mission.contract.PlanProblem.service_region` says so, the same test the
+<pso_mission.model.endpoint.ServingRegion.satisfied>` of the problem's
+:attr:`~pso_mission.planning.contract.PlanProblem.service_region` says so, the same test the
 planner uses, without the serving margin (the margin is the planner's buffer so that a
 vehicle holding near the endpoint still meets the requirement; docs/model.md §3).
 Positions are converted to the problem's local ENU frame (x east, y north, z up,
@@ -33,14 +33,14 @@ from typing import Callable, Iterable, Mapping, Sequence
 import numpy as np
 import pymap3d
 
-from . import channel as ch
-from .atomic import atomic_write_text
-from .contract import PlanProblem
-from .endpoint import Requirement
-from .errors import FileFormatError, InputError
-from .geodesy import geodetic_to_enu
-from .mission import GeoPoint
-from .world import Clearance, World
+from ..model import channel as ch
+from ..atomic import atomic_write_text
+from ..planning.contract import PlanProblem
+from ..model.endpoint import Requirement
+from ..errors import FileFormatError, InputError
+from ..model.geodesy import geodetic_to_enu
+from ..mavlink.mission import GeoPoint
+from ..model.world import Clearance, World
 
 __all__ = [
     "LogRow",
@@ -210,7 +210,7 @@ class FlightLogger:
 
 
 def world_ray_check(world: World) -> RayCheck:
-    """A :data:`RayCheck` from a :class:`~pso_mission.world.World` (its ``segments_blocked``).
+    """A :data:`RayCheck` from a :class:`~pso_mission.model.world.World` (its ``segments_blocked``).
 
     The obstacles as they are, without the planning clearance: this is about the radio
     path, not about flying safely.

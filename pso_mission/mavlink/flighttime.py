@@ -53,7 +53,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .mission import Autopilot
 
 __all__ = [

@@ -4,11 +4,11 @@ Three frozen values cross every stage boundary (docs/model.md §7):
 
 - :class:`PlanProblem`: what to plan (the local frame's geodetic ``origin``, the
   world with its area, obstacles and clearance, start, user, serving altitude,
-  channel, the one :class:`~pso_mission.endpoint.Requirement`, serving margin,
+  channel, the one :class:`~pso_mission.model.endpoint.Requirement`, serving margin,
   speed, climb limit, energy model);
 - :class:`PlanResult`: what a planner returned (cf. scipy's ``OptimizeResult``);
 - :class:`Plan`: a problem, its result and the
-  :class:`~pso_mission.trajectory.Trajectory` (the exact path flown), or None before a
+  :class:`~pso_mission.planning.trajectory.Trajectory` (the exact path flown), or None before a
   trajectory was built.
 
 :meth:`Plan.to_dict` / :meth:`Plan.from_dict` are the only (de)serialisation of a
@@ -52,14 +52,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import channel as ch
-from .endpoint import Requirement, ServingRegion
-from .energy import EnergyParams, PathMetrics, path_metrics
-from .errors import FileFormatError, InfeasibleError, InputError
-from .mission import GeoPoint
-from .terrain import TerrainGrid
+from ..model import channel as ch
+from ..model.endpoint import Requirement, ServingRegion
+from ..model.energy import EnergyParams, PathMetrics, path_metrics
+from ..errors import FileFormatError, InfeasibleError, InputError
+from ..mavlink.mission import GeoPoint
+from ..model.terrain import TerrainGrid
 from .trajectory import Trajectory
-from .world import Clearance, Cylinder, Prism, World, rectangle, square
+from ..model.world import Clearance, Cylinder, Prism, World, rectangle, square
 
 __all__ = [
     "FORMAT",

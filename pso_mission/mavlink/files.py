@@ -1,7 +1,7 @@
 """Mission files: QGroundControl ``.plan`` and Mission Planner ``.waypoints``.
 
 The format follows the extension. Both writers are exact: reading a written file
-gives back the same :class:`~pso_mission.mission.Mission` (items, home, fence, rally,
+gives back the same :class:`~pso_mission.mavlink.mission.Mission` (items, home, fence, rally,
 autopilot, speeds, metadata).
 
 ``.plan`` (QGroundControl's JSON, as its loader checks it): plan ``version`` 1,
@@ -26,8 +26,8 @@ import math
 from pathlib import Path
 from typing import Any, Mapping
 
-from .atomic import atomic_write_text, is_stdout
-from .errors import FileFormatError, InputError
+from ..atomic import atomic_write_text, is_stdout
+from ..errors import FileFormatError, InputError
 from .mission import (
     Autopilot,
     FenceZone,

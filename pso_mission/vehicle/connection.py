@@ -39,7 +39,7 @@ import time
 from dataclasses import dataclass
 from typing import Callable
 
-from .errors import InputError, VehicleError
+from ..errors import InputError, VehicleError
 
 __all__ = [
     "DEFAULT_CONNECT_URL",

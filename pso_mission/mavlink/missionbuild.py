@@ -1,4 +1,4 @@
-"""Trajectory -> :class:`~pso_mission.mission.Mission`: the MAVLink items and the fence.
+"""Trajectory -> :class:`~pso_mission.mavlink.mission.Mission`: the MAVLink items and the fence.
 
 Item order: NAV_TAKEOFF (vertical, at home), DO_CHANGE_SPEED (cruise speed), one
 NAV_WAYPOINT (or NAV_SPLINE_WAYPOINT) per waypoint, the hold at the serving point
@@ -37,12 +37,12 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from .autopilot import model_for
-from .contract import Plan
-from .errors import InputError
-from .geodesy import enu_to_geodetic
+from ..planning.contract import Plan
+from ..errors import InputError
+from ..model.geodesy import enu_to_geodetic
 from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
-from .trajectory import CORNER_STOP_S
-from .world import Cylinder, World
+from ..planning.trajectory import CORNER_STOP_S
+from ..model.world import Cylinder, World
 
 __all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
 
@@ -50,7 +50,7 @@ __all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "fe
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
 #: waypoint inside an exclusion zone invalid).
 FENCE_GROWTH_FRACTION = 0.9
-#: Fence items an autopilot can store, from its model (:mod:`pso_mission.autopilot`; a
+#: Fence items an autopilot can store, from its model (:mod:`pso_mission.mavlink.autopilot`; a
 #: 39-zone city fence of 475 items was refused with TOO_MANY_MISSION_ITEMS on ArduCopter SITL).
 FENCE_MAX_ITEMS = {a: model_for(a).fence_max_items for a in Autopilot}
 #: PX4's geofence predicts where the vehicle would stop and fails safe (HOLD) when that
@@ -200,7 +200,7 @@ def build_mission(
     holds_s: Mapping[int, float] | None = None,
     corner_radius_m: np.ndarray | None = None,
 ) -> Mission:
-    """The mission that flies ``path_enu`` (k, 3) of a :class:`~pso_mission.trajectory.Trajectory`.
+    """The mission that flies ``path_enu`` (k, 3) of a :class:`~pso_mission.planning.trajectory.Trajectory`.
 
     ``path_enu[0]`` is home (on the ground), ``path_enu[1]`` the top of the vertical
     take-off, the last point the hold position. ``world`` gives the fence zones (with
@@ -402,7 +402,7 @@ def mission_metadata(plan: Plan, **extra: Any) -> dict[str, Any]:
     """The metadata a mission file keeps (in the ``.plan`` or the ``.waypoints`` sidecar).
 
     ``{"plan": plan.to_dict()}``: the plan contract, unchanged, which ``fly`` reads back
-    with :func:`pso_mission.contract.plan_from_metadata`; ``extra`` adds facts the
+    with :func:`pso_mission.planning.contract.plan_from_metadata`; ``extra`` adds facts the
     contract does not hold yet (the several users of :mod:`pso_mission.multi`).
     """
     return {"plan": plan.to_dict(), **extra}

@@ -42,8 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import splev, splprep
 
-from .errors import InfeasibleError, InputError
-from .world import World
+from ..errors import InfeasibleError, InputError
+from ..model.world import World
 
 __all__ = [
     "TrajectoryOptions",

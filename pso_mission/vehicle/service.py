@@ -2,7 +2,7 @@
 
 One function for ``fly``'s summary and the flight plot alike, over the same logged
 samples: each sample's ``requirement_met`` holds until the next sample (zero-order hold,
-as :func:`pso_mission.flightlog.summarize` weighs them), and the share is the part of
+as :func:`pso_mission.vehicle.flightlog.summarize` weighs them), and the share is the part of
 the window ``[start_s, end_s]`` it covers.
 """
 

@@ -1,8 +1,8 @@
 """Scenario files: everything one planning problem needs, as JSON.
 
-A scenario is a name and a :class:`~pso_mission.contract.PlanProblem`. Its file is the
+A scenario is a name and a :class:`~pso_mission.planning.contract.PlanProblem`. Its file is the
 problem's dict of the plan contract (:meth:`PlanProblem.to_dict
-<pso_mission.contract.PlanProblem.to_dict>`, read by the same reader) with a format,
+<pso_mission.planning.contract.PlanProblem.to_dict>`, read by the same reader) with a format,
 version, name and description beside it. Format (version 1), all lengths in metres in
 the local ENU frame (x east, y north, z up) whose (0, 0, 0) is ``origin``::
 
@@ -40,8 +40,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from .contract import PlanProblem
-from .errors import FileFormatError, InputError
-from .jsonfile import read_json_file
+from ..errors import FileFormatError, InputError
+from ..jsonfile import read_json_file
 
 __all__ = ["Scenario", "load_scenario", "scenario_names", "scenario_from_dict", "scenario_to_dict"]
 

@@ -1,6 +1,6 @@
 """Local ENU metres <-> WGS84, through pymap3d (a well-tested geodesy library).
 
-The origin is always explicit: a :class:`~pso_mission.mission.GeoPoint` whose
+The origin is always explicit: a :class:`~pso_mission.mavlink.mission.GeoPoint` whose
 position is local (0, 0, 0). Altitudes are metres above mean sea level (WGS84
 ellipsoid heights; the difference does not matter for the short local frames used).
 """
@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pymap3d
 
-from .errors import InputError
-from .mission import GeoPoint
+from ..errors import InputError
+from ..mavlink.mission import GeoPoint
 
 __all__ = ["enu_to_geodetic", "geodetic_to_enu", "great_circle_m", "check_lat_lon", "parse_lat_lon", "EARTH_RADIUS_M"]
 

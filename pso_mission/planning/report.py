@@ -3,12 +3,12 @@
 Layout (version 2)::
 
     {"format": "pso-mission-report", "version": 2, "scenario": NAME | null,
-     "plan": {...},                      # the plan contract, pso_mission.contract.Plan.to_dict()
+     "plan": {...},                      # the plan contract, pso_mission.planning.contract.Plan.to_dict()
      "point_b_enu", "endpoint_enu",      # [x, y, z] metres
      "distance_m", "energy_j", "energy_path_j", "energy_curve_j", "time_s",
                                          # the paper's figures: E from distance, time = d / v
      "predicted_<ardupilot|px4>_flight_time_s", "..._time_to_serving_s", "..._takeoff_s",
-     "..._energy_profile_j",             # what the vehicle will take (pso_mission.flighttime)
+     "..._energy_profile_j",             # what the vehicle will take (pso_mission.mavlink.flighttime)
      "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "rate_mbps_b",
      "serving_radius_m",                 # of the region without margin, at the serving altitude
      "planning_time_s",                  # how long the planner ran (not part of the plan)
@@ -33,11 +33,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .atomic import atomic_write_text
+from ..atomic import atomic_write_text
 from .contract import Plan
-from .errors import FileFormatError
-from .flighttime import predicted_figures
-from .jsonfile import read_json_file
+from ..errors import FileFormatError
+from ..mavlink.flighttime import predicted_figures
+from ..jsonfile import read_json_file
 
 __all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
 
@@ -85,7 +85,7 @@ def report_figures(plan: Plan) -> dict[str, Any]:
     ``distance_m``, ``energy_j`` and ``time_s`` are the paper's (distance-based energy,
     ``time = distance / speed``, as in its Table 5); ``predicted_*`` are the flight time, time
     to the serving point and energy along the predicted speed profile on each autopilot
-    with its default parameters (:func:`pso_mission.flighttime.predicted_figures`).
+    with its default parameters (:func:`pso_mission.mavlink.flighttime.predicted_figures`).
     """
     problem = plan.problem
     path = plan.path_enu

@@ -19,7 +19,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .world import Clearance, Cylinder, Prism, World
 
 __all__ = ["random_city", "dense_district"]

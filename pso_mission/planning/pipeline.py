@@ -1,14 +1,14 @@
 """The whole pipeline as one function: problem -> plan -> trajectory -> mission items -> files.
 
->>> from pso_mission.pipeline import plan_mission          # doctest: +SKIP
+>>> from pso_mission.planning.pipeline import plan_mission          # doctest: +SKIP
 >>> outcome = plan_mission(problem, seed=0, mission=MissionOptions(autopilot="px4"),
 ...                        mission_path="serve.plan", report_path="serve.json")  # doctest: +SKIP
 
 Each stage hands the next one typed values of the plan contract
-(:mod:`pso_mission.contract`): the :class:`~pso_mission.contract.PlanProblem`, the
-planner's :class:`~pso_mission.contract.PlanResult`, the
-:class:`~pso_mission.trajectory.Trajectory`; together a
-:class:`~pso_mission.contract.Plan`, embedded unchanged in the mission's metadata
+(:mod:`pso_mission.planning.contract`): the :class:`~pso_mission.planning.contract.PlanProblem`, the
+planner's :class:`~pso_mission.planning.contract.PlanResult`, the
+:class:`~pso_mission.planning.trajectory.Trajectory`; together a
+:class:`~pso_mission.planning.contract.Plan`, embedded unchanged in the mission's metadata
 and the report. Errors are the package's (:mod:`pso_mission.errors`) and name the
 fields of these values, never a command-line flag.
 """
@@ -21,17 +21,17 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .atomic import check_writable
+from ..atomic import check_writable
 from .contract import Plan, PlanProblem
-from .errors import InputError
-from .files import write_mission
-from .mission import Mission
-from .missionbuild import MissionOptions, build_mission, mission_metadata
-from .planners import plan
+from ..errors import InputError
+from ..mavlink.files import write_mission
+from ..mavlink.mission import Mission
+from ..mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
+from ..planners import plan
 from .report import Report, build_report, write_report
-from .terrain import Dem, terrain_grid
+from ..model.terrain import Dem, terrain_grid
 from .trajectory import TrajectoryOptions, build_trajectory
-from .world import Prism, World
+from ..model.world import Prism, World
 
 __all__ = ["PlannedMission", "plan_mission", "problem_over_terrain", "terrain_area_m"]
 

@@ -2,7 +2,7 @@
 
 The plan keeps its path a clearance away from every obstacle, sideways (outside the
 footprint grown by ``horizontal_m``) or above (over the top plus ``vertical_m``): the
-band of :class:`~pso_mission.world.Clearance`. A flown position keeps
+band of :class:`~pso_mission.model.world.Clearance`. A flown position keeps
 
     clearance = max(d_sideways, z - height)
 
@@ -27,10 +27,10 @@ import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
 
-from .errors import InputError
-from .geodesy import geodetic_to_enu
-from .mission import GeoPoint
-from .world import Cylinder, World
+from ..errors import InputError
+from ..model.geodesy import geodetic_to_enu
+from ..mavlink.mission import GeoPoint
+from ..model.world import Cylinder, World
 
 __all__ = ["ClearanceWatch", "ClearanceReading"]
 
@@ -53,7 +53,7 @@ class ClearanceWatch:
     world's (planned) clearance. Only obstacles within ``search_m`` horizontally are
     measured; farther ones read as an infinite clearance.
 
-    >>> from pso_mission.world import Clearance, World, rectangle
+    >>> from pso_mission.model.world import Clearance, World, rectangle
     >>> w = World.of([rectangle((0.0, 0.0), (10.0, 10.0), 20.0)], Clearance(5, 5))
     >>> watch = ClearanceWatch(w, GeoPoint(47.0, 8.0, 400.0))
     >>> watch.margin_m

@@ -15,7 +15,7 @@ Two values (docs/model.md §6a):
   for reports, flight logs and plots). It travels with the plan in the contract, so
   nothing downstream needs the DEM file.
 
-The world (:mod:`pso_mission.world`) turns the cells into obstacles: a cell whose top
+The world (:mod:`pso_mission.model.world`) turns the cells into obstacles: a cell whose top
 plus the vertical clearance rises above ``floor_m`` is a box the UAV keeps the
 clearance from (sideways and above); below ``floor_m`` (the lowest altitude any planner
 flies: the take-off top or the serving altitude) a single floor stands for all the
@@ -32,9 +32,9 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .errors import FileFormatError, InputError
+from ..errors import FileFormatError, InputError
 from .geodesy import enu_to_geodetic, geodetic_to_enu
-from .mission import GeoPoint
+from ..mavlink.mission import GeoPoint
 
 __all__ = ["Dem", "TerrainGrid", "load_dem", "terrain_grid", "MAX_CELLS"]
 

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import channel as ch
-from .errors import InfeasibleError, InputError
+from ..errors import InfeasibleError, InputError
 
 __all__ = ["RequirementKind", "Requirement", "ServingRegion"]
 
@@ -157,7 +157,7 @@ class ServingRegion:
 
         The margin is taken off: a region narrower than the margin is empty.
 
-        >>> from pso_mission.channel import preset
+        >>> from pso_mission.model.channel import preset
         >>> r = ServingRegion((0, 0, 0), preset("paper"), Requirement("min_plos", 0.83), 800)
         >>> round(r.radius_at(800.0), 1), r.radius_at(0.0)
         (316.8, -1.0)

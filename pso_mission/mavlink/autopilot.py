@@ -4,7 +4,7 @@ Written once from the autopilots' sources (PX4 ``mavlink_mission.cpp``, ArduPilo
 ``AP_Mission.cpp`` and ``MissionItemProtocol.cpp``) and what their SITLs showed
 (AUTOPILOT-NOTES.md, docs/bridge.md), and used by all three parties that need it:
 
-- the mission builder (:mod:`pso_mission.missionbuild`, :mod:`pso_mission.vehicle.items`):
+- the mission builder (:mod:`pso_mission.mavlink.missionbuild`, :mod:`pso_mission.vehicle.items`):
   the frame of each command, spline support, seq 0 home, fence storage limits;
 - the upload verifier (:func:`compare_items`): a read-back is compared field by field
   with :meth:`AutopilotModel.echo` of what was sent, skipping only the fields the model
@@ -13,7 +13,7 @@ Written once from the autopilots' sources (PX4 ``mavlink_mission.cpp``, ArduPilo
   refuses and answers a download with :meth:`AutopilotModel.echo` of what it stored, so it
   is not a second hand-written copy of these rules.
 
->>> from pso_mission.mission import MavCmd, MavFrame, MissionItem
+>>> from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem
 >>> wp = MissionItem(1, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, param2=2.0, z=16.3)
 >>> echo = model_for(Autopilot.ARDUPILOT).echo(wp)
 >>> echo.item.param2, round(echo.item.z, 4)   # Copter keeps only param1; whole centimetres
@@ -29,7 +29,7 @@ import struct
 from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
-from pso_mission.mission import (
+from pso_mission.mavlink.mission import (
     Autopilot,
     GeoPoint,
     MavCmd,
@@ -249,7 +249,7 @@ class AutopilotModel:
         Each read-back item must equal :meth:`echo` of the item sent, as MAVLink carries
         it (float32, NaN equal to NaN), in every field the model predicts.
 
-        >>> from pso_mission.mission import MavCmd, MavFrame, MissionItem
+        >>> from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem
         >>> a = MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, current=1, z=10.0)
         >>> model_for(Autopilot.PX4).compare([a], [replace(a, frame=MavFrame.GLOBAL_RELATIVE_ALT_INT)])
         ()
