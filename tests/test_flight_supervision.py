@@ -101,6 +101,9 @@ def _status(**kw):
     (dict(position=None), "reports no position"),
     (dict(home=None), "no home position yet"),
     (dict(home=GeoPoint(HOME.lat_deg, HOME.lon_deg + 1e-4, HOME.alt_m)), "8 m from the mission's planned home"),
+    # landed away from home (a land at the serving point) with the old home still set: it would
+    # take off where it stands, a place the mission was never checked from
+    (dict(position=GeoPoint(HOME.lat_deg, HOME.lon_deg + 1e-4, HOME.alt_m)), "stands 8 m from the mission's planned home"),
 ])
 def test_preflight_refuses_with_one_line_naming_the_fix(change, needle):
     mission = Mission(items=(), home=HOME)

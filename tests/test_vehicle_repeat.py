@@ -62,6 +62,7 @@ def test_twenty_rounds_of_every_vehicle_command_on_one_vehicle(tmp_path, autopil
                     status = json.loads(out)
                     assert status["armed"] is True and status["in_air"] is True and status["flight_mode"] == "MISSION"
                     assert status["autopilot"] == autopilot.value and status["has_fix"] is True
+                    assert 0.0 <= status["battery_remaining_pct"] <= 100.0  # a percentage, not an int8 overflow
                 if argv[0] == "download":
                     back = read_mission(argv[1])
                     cmds = [i.command for i in back.items]

@@ -520,7 +520,9 @@ def run_status(args: argparse.Namespace) -> int:
     if status.mission_total is None:
         print("mission:           not reported")
     elif status.mission_total == 0:
-        print("mission:           none on the vehicle")
+        # MAVSDK counts the items it transferred itself: a fresh process sees 0 even while the
+        # vehicle flies a mission, so 0 is no proof of an empty mission.
+        print(f"mission:           item {status.mission_current}, count not reported (pso-mission download FILE reads it)")
     else:
         print(f"mission:           item {status.mission_current} of {status.mission_total}")
     _print_status_lines(status, sys.stdout, prefix="")

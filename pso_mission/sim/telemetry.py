@@ -43,7 +43,9 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
                 await telemetry.publish_extended_sys_state(VtolState.UNDEFINED, landed)
                 await telemetry.publish_home(home_pos)
                 remaining = max(0.0, 100.0 * (1.0 - s.sim_time_s / cfg.battery_capacity_s))
-                battery = Battery(16.0, remaining)
+                # MAVSDK's telemetry_server takes the remaining charge as a fraction (0..1) and
+                # sends it as percent; 0..100 here overflowed SYS_STATUS's int8 (status showed -37 %).
+                battery = Battery(16.0, remaining / 100.0)
                 await telemetry.publish_sys_status(battery, True, True, True, True, True)
                 await telemetry.publish_battery(battery)
                 # GPS_RAW_INT: the fix a ground station checks before flying (a 3-D fix, 10 satellites).

@@ -85,7 +85,7 @@ class ClearanceWatch:
                 geoms.append(Point(obstacle.center_m).buffer(obstacle.radius_m, quad_segs=32))
             else:
                 geoms.append(Polygon(obstacle.vertices_m))
-            heights.append(obstacle.height_m)
+            heights.append(obstacle.top_m)
         self._footprints = np.array(geoms, dtype=object)
         self._heights = np.array(heights, dtype=float)
         self._cylinders = [

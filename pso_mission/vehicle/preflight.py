@@ -80,6 +80,17 @@ def preflight_problems(status: VehicleStatus, mission: Mission, options: Preflig
                 f"{options.home_tolerance_m:g} m): the mission was checked from the planned home; move the "
                 "vehicle there, or re-plan from where it is with plan --connect URL (or widen --home-tolerance)"
             )
+    if status.position is not None and not flying:
+        # The take-off climbs where the vehicle stands, and PX4 and ArduPilot reset home to the
+        # arming position: a vehicle landed elsewhere (after a land at the serving point, say)
+        # would fly the mission from a place it was never checked from, even if its old home fits.
+        offset = home_offset_m(status.position, mission.home)
+        if offset > options.home_tolerance_m:
+            problems.append(
+                f"the vehicle stands {offset:.0f} m from the mission's planned home (tolerance "
+                f"{options.home_tolerance_m:g} m), and it takes off where it stands: bring it back "
+                "(pso-mission rtl before landing), or re-plan from where it is with plan --connect URL"
+            )
     return problems
 
 
