@@ -53,7 +53,9 @@ def test_twenty_rounds_of_every_vehicle_command_on_one_vehicle(tmp_path, autopil
                 steps += [["hold"], ["hold"]]
             else:
                 steps.append(["status"])
-            steps.append(["rtl"] if k % 2 else ["land"])
+            # RTL lands at home, where the next round's fly starts; a plain land (the last round)
+            # leaves the vehicle at the serving point, from where fly must refuse (below).
+            steps.append(["land"] if k == ROUNDS - 1 else ["rtl"])
             for argv in steps:
                 code, out, err = run(argv + link)
                 log.append((k, argv[0], code))
@@ -73,6 +75,12 @@ def test_twenty_rounds_of_every_vehicle_command_on_one_vehicle(tmp_path, autopil
             assert wait_until(lambda: sim.sim.state_snapshot()[3] == "ready" and abs(sim.sim.state_snapshot()[2]) < 0.05, 30.0)
             with sim.sim._lock:
                 assert not sim.sim._state.armed
+        # Landed away from home with its old home still set: fly refuses in one line (it would take
+        # off where it stands, a place the mission was never checked from) and leaves it on the ground.
+        code, _, err = run(["fly", path, "--time-scale", str(SPEEDUP), "--serve-s", "1"] + link)
+        assert code == 4 and "from the mission's planned home" in err and len(err.strip().splitlines()) >= 1
+        with sim.sim._lock:
+            assert not sim.sim._state.armed
     assert len({k for k, _, _ in log}) == ROUNDS and all(code == 0 for _, _, code in log)
 
 
