@@ -32,6 +32,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
 CITY = ROOT / "missions" / "city" / "city.geojson"
 USER = "47.4008448,8.5499654"
 HOME = (47.397742, 8.545594, 488.0)
@@ -113,21 +114,20 @@ def logged_clearance_m(log: Path, mission_file: Path) -> float:
 
     from pso_mission.mavlink.files import read_mission
 
+    from pso_mission.planning.contract import plan_from_metadata
+    from pso_mission.model.world import Cylinder
+
     mission = read_mission(mission_file)
-    meta = mission.metadata
-    plan = meta.get("plan", meta)
-    origin = plan.get("origin") or meta.get("origin")
-    obstacles = plan.get("obstacles") or meta.get("obstacles") or plan.get("problem", {}).get("obstacles", [])
+    problem = plan_from_metadata(mission.metadata).problem
+    o = problem.origin
+    origin = {"lat_deg": o.lat_deg, "lon_deg": o.lon_deg, "alt_m": o.alt_m}
     shapes, heights = [], []
-    for o in obstacles:
-        if o.get("type") in ("circle", "cylinder"):
-            shapes.append(Point(o["center"]).buffer(o["radius"], quad_segs=64))
-        elif o.get("type") == "rectangle":
-            (cx, cy), (sx, sy) = o["center"], o["size"]
-            shapes.append(Polygon([(cx - sx / 2, cy - sy / 2), (cx + sx / 2, cy - sy / 2), (cx + sx / 2, cy + sy / 2), (cx - sx / 2, cy + sy / 2)]))
+    for ob in problem.world.obstacles:
+        if isinstance(ob, Cylinder):
+            shapes.append(Point(ob.center_m).buffer(ob.radius_m, quad_segs=64))
         else:
-            shapes.append(Polygon(o["vertices"]))
-        heights.append(float(o["height"]))
+            shapes.append(Polygon(ob.vertices_m))
+        heights.append(float(ob.height_m))
     with open(log, newline="") as fh:
         rows = [r for r in csv.DictReader(line for line in fh if not line.startswith("#"))]
     best = float("inf")
@@ -163,8 +163,9 @@ def main(argv=None) -> int:
     figures: dict[str, object] = {"autopilot": args.autopilot, "speedup": args.speedup}
     scale = ["--time-scale", str(args.speedup)]
     link = ["--connect", url, "--connect-timeout", "60", "--retries", "15", "--timeout", "30"]
+    cmd = ["--connect", url, "--connect-timeout", "60"]  # status, hold, rtl, land take no transfer options
     try:
-        ready = wait_for(url, lambda s: s.get("home") and s.get("position"), 180.0, "ready (home and position)")
+        ready = wait_for(url, lambda s: s.get("home") and s.get("position") and s.get("has_fix") is not False, 180.0, "ready (home, position, fix)")
         home = ready["home"]
         print(f"vehicle ready: home {home['lat_deg']:.7f},{home['lon_deg']:.7f} ({home['alt_m']:.1f} m)", flush=True)
         ext = "waypoints" if args.autopilot == "ardupilot" else "plan"
@@ -196,7 +197,7 @@ def main(argv=None) -> int:
         # 1b. preflight: a second fly while the vehicle holds at the serving point
         code, _, err = run(["fly", city, *link, *scale, "--flight-timeout", "300"])
         figures["refused_in_air"] = (code, err.strip().splitlines()[-1] if err.strip() else "")
-        code, _, _ = run(["rtl", *link])
+        code, _, _ = run(["rtl", *cmd])
         wait_for(url, lambda s: s.get("armed") is False and s.get("on_ground"), 600.0, "landed")
 
         # 3. rounds on the same vehicle
@@ -206,8 +207,8 @@ def main(argv=None) -> int:
         codes: list[tuple[int, str, int]] = []
         for k in range(args.rounds):
             steps = [["upload", line, *link], ["fly", line, *link, *scale, "--serve-s", "3", "--flight-timeout", "300"],
-                     ["status", *link], ["download", work / f"back{k}.{ext}", *link], ["hold", *link],
-                     ["rtl" if k % 2 else "land", *link]]
+                     ["status", *cmd], ["download", work / f"back{k}.{ext}", *link], ["hold", *cmd],
+                     ["rtl" if k % 2 else "land", *cmd]]
             for step in steps:
                 code, _, _ = run(step)
                 codes.append((k, step[0], code))
