@@ -17,7 +17,7 @@ machine slowing a lock-stepped simulator changes nothing; the built-in vehicle's
 wall seconds times its speed-up.
 
     python tools/bench_flight_time.py                       # built-in vehicle only
-    flock /work/wt/.sitl.lock python tools/bench_flight_time.py \\
+    python tools/bench_flight_time.py \\
         --ardupilot-bin PATH/arducopter --px4-dir PATH/build/px4_sitl_default
 
 Real SITL runs must hold the SITL lock (PX4 binds fixed ports).

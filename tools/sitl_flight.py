@@ -13,8 +13,8 @@ each as its own ``python -m pso_mission`` process, printing every command and it
 
 Examples (run real SITL only under the team's SITL lock)::
 
-    flock /work/wt/.sitl.lock python tools/sitl_flight.py px4 --px4-dir PX4/build/px4_sitl_default
-    flock /work/wt/.sitl.lock python tools/sitl_flight.py ardupilot --ardupilot-bin ARDUPILOT/build/sitl/bin/arducopter
+    python tools/sitl_flight.py px4 --px4-dir PX4/build/px4_sitl_default
+    python tools/sitl_flight.py ardupilot --ardupilot-bin ARDUPILOT/build/sitl/bin/arducopter
 """
 
 from __future__ import annotations
