@@ -5,10 +5,10 @@ never through ``pyplot``: no GUI backend, no global figure state, so it runs hea
 and in worker processes. matplotlib is imported lazily (``pip install
 "pso-mission[plot]"``): the rest of the package does not need it.
 
-The figures draw what the plan contract says (a :class:`~pso_mission.planning.report.Report`'s
+The figures draw what the plan contract says (a :class:`~pso_mission.report.Report`'s
 ``plan``) and what a flight log holds; the files are read by their own modules,
-beside their writers (:func:`pso_mission.planning.report.read_report`,
-:func:`pso_mission.vehicle.flightlog.read_csv`, :func:`pso_mission.planning.sweep.read_rows_csv`).
+beside their writers (:func:`pso_mission.report.read_report`,
+:func:`pso_mission.vehicle.flightlog.read_csv`, :func:`pso_mission.sweep.read_rows_csv`).
 :func:`path_link_profile` needs only numpy, so it is testable without matplotlib.
 """
 
@@ -28,7 +28,7 @@ from .planning.contract import PlanProblem
 from .model.endpoint import Requirement, RequirementKind, ServingRegion
 from .errors import FileFormatError, InputError
 from .vehicle.flightlog import FlightLog
-from .planning.report import Report
+from .report import Report
 from .model.world import Cylinder, Prism, World
 
 __all__ = [
@@ -464,7 +464,7 @@ def report_figure(source: Report, *, spacing_m: float = 5.0):
 def _flight_enu(log: FlightLog, report: Mapping[str, Any] | None) -> tuple[np.ndarray, str]:
     """Local east/north/up of the track: in the report's frame, else around the first fix."""
     from .model.geodesy import geodetic_to_enu
-    from .mavlink.mission import GeoPoint
+    from .model.geodesy import GeoPoint
 
     lat, lon, alt = log["lat_deg"], log["lon_deg"], log["alt_rel_m"]
     if report is not None and report["origin"] is not None:
@@ -577,7 +577,7 @@ SWEEP_METRICS = (
 def sweep_figure(rows: Sequence[Mapping[str, Any]], *, title: str = "sweep"):
     """Energy, distance, time and rate against user location, one colour per planner (cf. Figs 7–8).
 
-    ``rows`` are :func:`pso_mission.planning.sweep.run_sweep` rows (or the CSV read back). With
+    ``rows`` are :func:`pso_mission.sweep.run_sweep` rows (or the CSV read back). With
     several seeds per point, bars show the mean and whiskers the min-max.
     """
     planners = list(dict.fromkeys(str(r["planner"]) for r in rows))

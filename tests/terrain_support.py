@@ -16,7 +16,7 @@ from affine import Affine
 from rasterio.warp import transform as warp_transform
 from scipy.interpolate import RegularGridInterpolator
 
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 
 
 def write_dem(path, home: GeoPoint, ground, *, half_size_m=(900.0, 600.0), pixel_m: float = 10.0,

@@ -19,7 +19,7 @@ from independent import collisions
 from pso_mission.cli import build_parser, main
 from pso_mission.planning.contract import Plan
 from pso_mission.model.geojson import load_obstacles
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.model.world import Clearance, World
 
 COORDINATE_METAVARS = ("LAT,LON", "X,Y,Z")

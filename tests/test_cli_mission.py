@@ -10,9 +10,9 @@ from independent import collisions
 from pso_mission.cli import main
 from pso_mission.planning.contract import Plan, plan_from_metadata
 from pso_mission.mavlink.files import read_mission, sidecar_path
-from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu
 from pso_mission.model.geojson import load_obstacles
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame
 from pso_mission.model.world import Clearance, World
 
 ROOT = Path(__file__).resolve().parent.parent

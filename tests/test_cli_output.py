@@ -19,9 +19,9 @@ import pso_mission.cli.plan as cli_plan
 from pso_mission.mavlink.files import write_mission
 from pso_mission.cli import main
 from pso_mission.mavlink.files import read_mission
-from pso_mission.model.geodesy import enu_to_geodetic
-from pso_mission.mavlink.mission import GeoPoint, MavCmd
-from pso_mission.planning.report import read_report
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic
+from pso_mission.mavlink.mission import MavCmd
+from pso_mission.report import read_report
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 HOME_ARG = "47.397742,8.545594,488"

@@ -14,7 +14,7 @@ from pso_mission.cli import main
 from pso_mission.planning.contract import FORMAT, SCHEMA_VERSION, Plan, PlanProblem, PlanResult, obstacle_from_dict, obstacle_to_dict
 from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import FileFormatError, InputError, PsoMissionError
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.planners import plan
 from pso_mission.planning.scenario import load_scenario, scenario_to_dict
 from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory

@@ -12,10 +12,9 @@ from pso_mission.cli import main
 from pso_mission.planning.contract import plan_from_metadata
 from pso_mission.mavlink.files import read_mission
 from pso_mission.vehicle.flightlog import read_csv
-from pso_mission.model.geodesy import enu_to_geodetic
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic
 from pso_mission.model.geojson import load_obstacles
-from pso_mission.mavlink.mission import GeoPoint
-from pso_mission.planning.report import read_report
+from pso_mission.report import read_report
 from pso_mission.model.world import Clearance, World
 
 CITY = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"

@@ -18,7 +18,8 @@ from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim
 
 from pso_mission.cli import main
 from pso_mission.vehicle.clearance_watch import ClearanceWatch
-from pso_mission.mavlink.mission import GeoPoint, Mission
+from pso_mission.mavlink.mission import Mission
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle.service import held_share
 from pso_mission.vehicle.preflight import preflight_problems, PreflightOptions
 from pso_mission.vehicle.status import VehicleStatus

@@ -14,7 +14,7 @@ from pso_mission.planning.contract import PlanProblem
 from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import FileFormatError, InputError
 from pso_mission.vehicle.flightlog import FlightLogger, problem_for_user, read_csv, summarize, world_ray_check, write_csv
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.model.world import Clearance, Cylinder, World
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)

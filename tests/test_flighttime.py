@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from pso_mission.mavlink import flighttime as ft
 from pso_mission.errors import InputError
-from pso_mission.mavlink.mission import Autopilot, GeoPoint
+from pso_mission.mavlink.mission import Autopilot
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
 from pso_mission.sim import SimConfig, physics
 from pso_mission.vehicle.items import adapt_items, serving_index

@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from pso_mission.errors import PsoMissionError
 from pso_mission.mavlink.files import mission_from_plan_dict, mission_from_waypoints_text, read_mission
 from pso_mission.model.geojson import load_obstacles, obstacles_from_geojson
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 
 from strategies import json_values, mutated
 

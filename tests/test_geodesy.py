@@ -7,8 +7,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from pso_mission.errors import InputError
-from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
-from pso_mission.mavlink.mission import GeoPoint, deg_to_e7
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu, parse_lat_lon
+from pso_mission.mavlink.mission import deg_to_e7
 
 origins = st.builds(GeoPoint, st.floats(-80, 80), st.floats(-179.9, 179.9), st.floats(-400, 4000))
 local = st.tuples(st.floats(-5000, 5000), st.floats(-5000, 5000), st.floats(-100, 1000))

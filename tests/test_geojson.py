@@ -9,9 +9,8 @@ from hypothesis import given, settings, strategies as st
 from shapely.geometry import Polygon
 
 from pso_mission.errors import FileFormatError, InputError
-from pso_mission.model.geodesy import enu_to_geodetic
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic
 from pso_mission.model.geojson import LEVEL_HEIGHT_M, load_obstacles, obstacles_from_geojson
-from pso_mission.mavlink.mission import GeoPoint
 from pso_mission.model.world import Cylinder, Prism
 
 ORIGIN = GeoPoint(47.397742, 8.545594, 488.0)

@@ -22,7 +22,7 @@ from shapely.geometry import Polygon, box
 
 from pso_mission.errors import FileFormatError
 from pso_mission.model.geojson import AREA_MARGIN_M, load_obstacles, load_obstacles_for_flight
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 
 ROOT = Path(__file__).resolve().parent.parent
 CITY = ROOT / "missions" / "city" / "city.geojson"

@@ -9,8 +9,8 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 
 from pso_mission.errors import InputError
-from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame, e7_to_deg
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, e7_to_deg
 from pso_mission.mavlink.missionbuild import FENCE_GROWTH_FRACTION, MissionOptions, build_mission, fence_zones
 from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 

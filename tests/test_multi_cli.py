@@ -9,7 +9,8 @@ import pytest
 
 from pso_mission.cli import main
 from pso_mission.mavlink.files import read_mission
-from pso_mission.mavlink.mission import GeoPoint, MavCmd
+from pso_mission.mavlink.mission import MavCmd
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.multi.users import read_users, users_from_records
 from pso_mission.model.world import Clearance, World
 

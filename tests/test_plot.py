@@ -17,7 +17,7 @@ from pso_mission.planning.contract import Plan
 from pso_mission.model.endpoint import Requirement
 from pso_mission.vehicle.flightlog import FlightLogger, read_csv
 from pso_mission.planners import plan
-from pso_mission.planning.report import build_report, read_report, write_report
+from pso_mission.report import build_report, read_report, write_report
 from pso_mission.planning.scenario import load_scenario
 
 pytest.importorskip("matplotlib")
@@ -272,7 +272,7 @@ def test_core_package_does_not_import_matplotlib():
 
     code = (
         "import sys; from pso_mission.cli import build_parser; build_parser();"
-        "import pso_mission.plot, pso_mission.planning.sweep, pso_mission.progress;"
+        "import pso_mission.plot, pso_mission.sweep, pso_mission.progress;"
         "assert 'matplotlib' not in sys.modules, 'matplotlib imported'"
     )
     subprocess.run([sys.executable, "-c", code], check=True)

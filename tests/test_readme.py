@@ -8,7 +8,7 @@ from pathlib import Path
 from independent import collisions
 from pso_mission.planning.contract import plan_from_metadata
 from pso_mission.mavlink.files import read_mission
-from pso_mission.planning.report import read_report
+from pso_mission.report import read_report
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 

@@ -9,7 +9,7 @@ import shapely
 from hypothesis import given, settings, strategies as st
 
 from independent import footprints
-from pso_mission.planning import sweep
+from pso_mission import sweep
 from pso_mission.cli import main
 from pso_mission.errors import InfeasibleError, InputError
 from pso_mission.planners import PLANNERS, register

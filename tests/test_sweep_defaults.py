@@ -8,7 +8,7 @@ import shapely
 from independent import footprints
 from pso_mission.cli import main
 from pso_mission.planning.scenario import load_scenario
-from pso_mission.planning.sweep import default_grid, read_rows_csv
+from pso_mission.sweep import default_grid, read_rows_csv
 
 
 def test_default_sweep_reports_users_inside_obstacles_distinctly(capsys, tmp_path):

@@ -17,10 +17,11 @@ from pso_mission.cli import main
 from pso_mission.planning.contract import Plan, PlanProblem
 from pso_mission.model.endpoint import Requirement
 from pso_mission.errors import InputError
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.mavlink.missionbuild import MissionOptions
-from pso_mission.planning.pipeline import plan_mission, problem_over_terrain
-from pso_mission.planning.report import read_report
+from pso_mission.pipeline import plan_mission, problem_over_terrain
+from pso_mission.report import read_report
 from pso_mission.model.terrain import TerrainGrid, load_dem
 from pso_mission.model.world import Clearance, World, rectangle
 
@@ -296,7 +297,7 @@ def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
 
     matplotlib.use("Agg")
     from pso_mission import plot
-    from pso_mission.planning.report import Report
+    from pso_mission.report import Report
 
     path = tmp_path / "hill.tif"
     write_dem(path, HOME, hill(), pixel_m=20.0)

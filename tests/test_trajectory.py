@@ -227,7 +227,8 @@ def test_every_rounded_corner_of_a_trajectory_is_clear_independently(offsets, ra
 
 
 def test_stop_corners_become_waypoints_with_a_hold():
-    from pso_mission.mavlink.mission import GeoPoint, MavCmd
+    from pso_mission.mavlink.mission import MavCmd
+    from pso_mission.model.geodesy import GeoPoint
     from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
     from pso_mission.planning.trajectory import CORNER_STOP_S, corner_radii
 

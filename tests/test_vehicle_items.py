@@ -175,7 +175,8 @@ def test_ardupilot_fence_store_keeps_type_count_and_position_only():
 
 
 def test_px4_takeoff_without_position_takes_off_at_home():
-    from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+    from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+    from pso_mission.model.geodesy import GeoPoint
     from pso_mission.vehicle import adapt_items
     from pso_mission.mavlink.mission import Autopilot as AP
 

@@ -21,7 +21,8 @@ from vehicle_support import free_udp_port, line_mission, mission_file, plan_meta
 
 from pso_mission.cli import main
 from pso_mission.vehicle.flightlog import read_csv
-from pso_mission.mavlink.mission import FenceZone, GeoPoint, Mission
+from pso_mission.mavlink.mission import FenceZone, Mission
+from pso_mission.model.geodesy import GeoPoint
 
 ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
 PX4_DIR = os.environ.get("PSO_MISSION_PX4_DIR")

@@ -10,7 +10,8 @@ from vehicle_support import HOME, free_udp_port, line_mission, mission_file, sim
 
 from pso_mission.cli import main
 from pso_mission.errors import VehicleError
-from pso_mission.mavlink.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MissionType, deg_to_e7
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MissionType, deg_to_e7
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle import LinkOptions, VehicleLink, adapt_items, read_home, upload_mission
 
 FAST = LinkOptions(connect_timeout_s=10.0, transfer_timeout_s=10.0, retries=2, retry_delay_s=0.2)

@@ -6,7 +6,7 @@ import contextlib
 import socket
 import time
 
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.sim import SimConfig
 from pso_mission.sim.relay import LossyRelay, ScriptedRelay  # noqa: F401  (re-exported for the tests)
 from pso_mission.sim.thread import SimThread

@@ -46,7 +46,8 @@ sys.path.insert(0, str(ROOT))
 from pso_mission.mavlink import flighttime as ft  # noqa: E402
 from pso_mission.planning.contract import plan_from_metadata  # noqa: E402
 from pso_mission.mavlink.files import read_mission  # noqa: E402
-from pso_mission.mavlink.mission import Autopilot, GeoPoint  # noqa: E402
+from pso_mission.mavlink.mission import Autopilot  # noqa: E402
+from pso_mission.model.geodesy import GeoPoint  # noqa: E402
 from pso_mission.mavlink.missionbuild import MissionOptions, build_mission  # noqa: E402
 from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
 from pso_mission.vehicle import LinkOptions, VehicleLink, fly, quiet_mavsdk  # noqa: E402

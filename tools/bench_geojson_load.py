@@ -33,8 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from pso_mission.model.geodesy import enu_to_geodetic  # noqa: E402
-from pso_mission.mavlink.mission import GeoPoint  # noqa: E402
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic  # noqa: E402
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 

@@ -30,7 +30,8 @@ from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory 
 
 def _city_problem():
     """The city example's problem, as ``plan --home ... --user ... --obstacles city.geojson`` builds it."""
-    from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission  # noqa: F401
+    from pso_mission.mavlink.mission import Autopilot, Mission  # noqa: F401
+    from pso_mission.model.geodesy import GeoPoint  # noqa: F401
     from pso_mission.planning.contract import plan_from_metadata
     from pso_mission.mavlink.files import read_mission
 

@@ -41,7 +41,7 @@ sys.path.insert(0, str(ROOT))
 
 from pso_mission.model.citygen import random_city  # noqa: E402
 from pso_mission.errors import InfeasibleError, PsoMissionError  # noqa: E402
-from pso_mission.mavlink.mission import GeoPoint  # noqa: E402
+from pso_mission.model.geodesy import GeoPoint  # noqa: E402
 from pso_mission.planners import plan  # noqa: E402
 from pso_mission.planners.base import check_path  # noqa: E402
 from pso_mission.planners.reference import reference_solution  # noqa: E402

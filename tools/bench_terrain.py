@@ -73,7 +73,7 @@ def run_variant(folder: Path, terrain: bool) -> dict:
             "--obstacles", str(folder / "district.geojson"), "--out", str(folder / "m.plan"), "--report", str(report)]
     if terrain:
         argv += ["--terrain", str(folder / "dem.tif")]
-    import pso_mission.planning.pipeline as pipeline
+    import pso_mission.pipeline as pipeline
 
     spent = {"terrain_s": 0.0}
     original = pipeline.problem_over_terrain

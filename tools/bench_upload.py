@@ -23,7 +23,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pymavlink import mavutil  # noqa: E402
 
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7  # noqa: E402
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7  # noqa: E402
+from pso_mission.model.geodesy import GeoPoint  # noqa: E402
 from pso_mission.sim import SimConfig, SimVehicle  # noqa: E402
 from pso_mission.vehicle import LinkOptions, VehicleLink, adapt_items, compare_items, quiet_mavsdk  # noqa: E402
 

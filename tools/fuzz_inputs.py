@@ -147,7 +147,7 @@ def _optional_targets(workdir: Path) -> dict[str, Callable[[np.random.Generator]
     city = sorted((ROOT / "missions").glob("**/*.geojson"))
     if city:
         base = json.loads(city[0].read_text())
-        from pso_mission.mavlink.mission import GeoPoint
+        from pso_mission.model.geodesy import GeoPoint
 
         coords = base["features"][0]["geometry"]["coordinates"]
         while isinstance(coords[0], list):

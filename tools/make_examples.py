@@ -22,8 +22,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from pso_mission.cli import main  # noqa: E402
-from pso_mission.model.geodesy import enu_to_geodetic  # noqa: E402
-from pso_mission.mavlink.mission import GeoPoint  # noqa: E402
+from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic  # noqa: E402
 
 CITY = ROOT / "missions" / "city"
 HOME = GeoPoint(47.397742, 8.545594, 488.0)  # PX4 SITL's default home (Zurich)

@@ -24,7 +24,7 @@ from pso_mission.cli import main
 from pso_mission.vehicle.flightlog import FlightLogger
 from pso_mission.model.geodesy import enu_to_geodetic
 from pso_mission.plot import densify
-from pso_mission.planning.report import read_report
+from pso_mission.report import read_report
 
 
 def synthetic_flight_csv(report_path: Path, csv_path: Path, dt_s: float = 1.0) -> None:

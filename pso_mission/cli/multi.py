@@ -17,8 +17,7 @@ import numpy as np
 from ..atomic import atomic_write_text, check_writable, is_stdout
 from ..errors import InfeasibleError, InputError
 from ..mavlink.files import write_mission
-from ..model.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..planning.contract import Plan, PlanResult
 from ..mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
 from ..multi import ServeProblem, common_hover_point, plan_fleet, plan_tour, read_users, users_from_records

@@ -20,11 +20,11 @@ from ..model import channel as ch
 from ..planning.contract import PlanProblem
 from ..model.endpoint import Requirement
 from ..errors import InputError, VehicleError
-from ..model.geodesy import enu_to_geodetic, geodetic_to_enu, parse_lat_lon
+from ..model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu, parse_lat_lon
 from ..model.geojson import load_obstacles_for_flight, planning_area_m
-from ..mavlink.mission import Autopilot, GeoPoint, MavCmd
+from ..mavlink.mission import Autopilot, MavCmd
 from ..mavlink.missionbuild import AltitudeFrame, MissionOptions
-from ..planning.pipeline import plan_mission, problem_over_terrain
+from ..pipeline import plan_mission, problem_over_terrain
 from ..model.terrain import load_dem
 from ..planners import DEFAULT_PLANNER, planner_names
 from ..planning.scenario import Scenario, load_scenario

@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from ..atomic import check_writable
     from ..model.endpoint import Requirement
     from ..vehicle.flightlog import read_csv
-    from ..planning.report import read_report
+    from ..report import read_report
 
     plot.require_matplotlib()
     source = Path(args.input)
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> int:
     elif kind == "report":
         figure = plot.report_figure(read_report(source))
     elif kind == "sweep":
-        from ..planning.sweep import read_rows_csv
+        from ..sweep import read_rows_csv
 
         rows = read_rows_csv(source)
         figure = plot.sweep_figure(rows, title=args.title or str(rows[0].get("scenario") or source.stem))

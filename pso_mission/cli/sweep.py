@@ -49,7 +49,7 @@ def _summary(rows: list[dict], planners: list[str]) -> str:
     Runs that were not planned because the user stands inside an obstacle are counted
     apart from those with no path.
     """
-    from ..planning.sweep import STATUS_TEXT
+    from ..sweep import STATUS_TEXT
 
     by_point: dict[tuple, dict[str, list[dict]]] = {}
     for row in rows:
@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
     from ..atomic import check_writable
     from ..progress import Progress
     from ..planning.scenario import load_scenario
-    from ..planning.sweep import available_workers, default_grid, default_planners, make_jobs, parse_grid, rows_to_csv, run_sweep
+    from ..sweep import available_workers, default_grid, default_planners, make_jobs, parse_grid, rows_to_csv, run_sweep
 
     if args.jobs is not None and args.jobs < 1:
         raise InputError(f"--jobs {args.jobs} must be at least 1")

@@ -9,8 +9,8 @@ import sys
 from dataclasses import replace
 
 from pso_mission.errors import InputError
-from pso_mission.model.geodesy import parse_lat_lon
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission
+from pso_mission.model.geodesy import GeoPoint, parse_lat_lon
+from pso_mission.mavlink.mission import Autopilot, Mission
 
 from .common import (
     Output, add_connection_arguments, add_json_argument, announce, connection_from_args, link_options, non_negative_float,

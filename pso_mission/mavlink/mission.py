@@ -10,6 +10,8 @@ import enum
 from dataclasses import dataclass, field, replace
 from typing import Mapping
 
+from ..model.geodesy import GeoPoint
+
 __all__ = [
     "MavCmd",
     "MavFrame",
@@ -22,7 +24,6 @@ __all__ = [
     "VehicleType",
     "MissionItem",
     "FenceZone",
-    "GeoPoint",
     "Mission",
     "deg_to_e7",
     "e7_to_deg",
@@ -194,15 +195,6 @@ class MissionItem:
 
     def with_seq(self, seq: int) -> "MissionItem":
         return replace(self, seq=seq)
-
-
-@dataclass(frozen=True)
-class GeoPoint:
-    """A WGS84 position; ``alt_m`` is AMSL (metres)."""
-
-    lat_deg: float
-    lon_deg: float
-    alt_m: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -39,8 +39,8 @@ from shapely.geometry import LineString, Point, Polygon
 from .autopilot import model_for
 from ..planning.contract import Plan
 from ..errors import InputError
-from ..model.geodesy import enu_to_geodetic
-from .mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
+from ..model.geodesy import GeoPoint, enu_to_geodetic
+from .mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
 from ..planning.trajectory import CORNER_STOP_S
 from ..model.world import Cylinder, World
 

@@ -1,6 +1,6 @@
 """Local ENU metres <-> WGS84, through pymap3d (a well-tested geodesy library).
 
-The origin is always explicit: a :class:`~pso_mission.mavlink.mission.GeoPoint` whose
+The origin is always explicit: a :class:`GeoPoint` whose
 position is local (0, 0, 0). Altitudes are metres above mean sea level (WGS84
 ellipsoid heights; the difference does not matter for the short local frames used).
 """
@@ -8,17 +8,26 @@ ellipsoid heights; the difference does not matter for the short local frames use
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pymap3d
 
 from ..errors import InputError
-from ..mavlink.mission import GeoPoint
 
-__all__ = ["enu_to_geodetic", "geodetic_to_enu", "great_circle_m", "check_lat_lon", "parse_lat_lon", "EARTH_RADIUS_M"]
+__all__ = ["GeoPoint", "enu_to_geodetic", "geodetic_to_enu", "great_circle_m", "check_lat_lon", "parse_lat_lon", "EARTH_RADIUS_M"]
 
 #: The mean Earth radius (IUGG), metres: for great-circle distances far beyond a local frame.
 EARTH_RADIUS_M = 6_371_008.8
+
+
+@dataclass(frozen=True)
+class GeoPoint:
+    """A WGS84 position; ``alt_m`` is AMSL (metres)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 0.0
 
 
 def enu_to_geodetic(enu_m: np.ndarray, origin: GeoPoint) -> np.ndarray:

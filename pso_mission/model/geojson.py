@@ -44,8 +44,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import FileFormatError, InputError
-from .geodesy import geodetic_to_enu, great_circle_m
-from ..mavlink.mission import GeoPoint
+from .geodesy import GeoPoint, geodetic_to_enu, great_circle_m
 from .world import Cylinder, Prism
 
 __all__ = [

@@ -33,8 +33,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ..errors import FileFormatError, InputError
-from .geodesy import enu_to_geodetic, geodetic_to_enu
-from ..mavlink.mission import GeoPoint
+from .geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu
 
 __all__ = ["Dem", "TerrainGrid", "load_dem", "terrain_grid", "MAX_CELLS"]
 

@@ -135,7 +135,7 @@ def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[s
     from matplotlib.figure import Figure
 
     from ..model.geodesy import geodetic_to_enu
-    from ..mavlink.mission import GeoPoint
+    from ..model.geodesy import GeoPoint
     from .flightservice import flown_service
 
     origin = GeoPoint(**report["origin"])

@@ -17,8 +17,7 @@ import numpy as np
 
 from ..model import channel as ch
 from ..model.endpoint import Requirement, ServingRegion
-from ..model.geodesy import geodetic_to_enu
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint, geodetic_to_enu
 
 __all__ = ["FlownService", "flown_service"]
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..planning.contract import obstacle_to_dict
 from ..model.energy import path_metrics
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint
 from .fleet import FleetPlan
 from .serve import HoverChoice, ServeProblem, TourPlan
 

@@ -36,8 +36,7 @@ import numpy as np
 from ..planning.contract import GroundUser
 from ..model.endpoint import Requirement, RequirementKind
 from ..errors import FileFormatError, InputError
-from ..model.geodesy import check_lat_lon, geodetic_to_enu, parse_lat_lon
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint, check_lat_lon, geodetic_to_enu, parse_lat_lon
 
 __all__ = ["GroundUser", "UserRecord", "read_users", "users_from_records", "parse_user_args", "hold_times_s"]
 

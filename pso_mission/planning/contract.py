@@ -56,7 +56,7 @@ from ..model import channel as ch
 from ..model.endpoint import Requirement, ServingRegion
 from ..model.energy import EnergyParams, PathMetrics, path_metrics
 from ..errors import FileFormatError, InfeasibleError, InputError
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint
 from ..model.terrain import TerrainGrid
 from .trajectory import Trajectory
 from ..model.world import Clearance, Cylinder, Prism, World, rectangle, square

@@ -6,7 +6,8 @@ import math
 from dataclasses import dataclass, replace
 
 from pso_mission.mavlink.flighttime import FlightLimits, autopilot_defaults, limits_from_params
-from pso_mission.mavlink.mission import Autopilot, GeoPoint
+from pso_mission.mavlink.mission import Autopilot
+from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["SimConfig", "DEFAULT_SIM_URL", "DEFAULT_HOME"]
 

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 from typing import Callable
 
 from pso_mission.mavlink.autopilot import AutopilotModel
-from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["MissionServer", "MISSION_MESSAGES"]
 

@@ -15,7 +15,8 @@ from typing import Callable, Sequence
 
 from pso_mission.mavlink.autopilot import model_for
 from pso_mission.errors import VehicleError
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, Mission, MissionItem, deg_to_e7
+from pso_mission.model.geodesy import GeoPoint
 
 from .config import DEFAULT_HOME, SimConfig
 from .relay import LossyRelay

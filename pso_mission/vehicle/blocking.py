@@ -5,7 +5,8 @@ from __future__ import annotations
 import asyncio
 
 from pso_mission.errors import VehicleError
-from pso_mission.mavlink.mission import GeoPoint, Mission
+from pso_mission.mavlink.mission import Mission
+from pso_mission.model.geodesy import GeoPoint
 
 from .link import LinkOptions, UploadReport, VehicleLink
 

@@ -28,8 +28,7 @@ import shapely
 from shapely.geometry import Point, Polygon
 
 from ..errors import InputError
-from ..model.geodesy import geodetic_to_enu
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint, geodetic_to_enu
 from ..model.world import Cylinder, World
 
 __all__ = ["ClearanceWatch", "ClearanceReading"]

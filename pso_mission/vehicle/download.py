@@ -13,7 +13,8 @@ from dataclasses import replace
 from typing import Sequence
 
 from pso_mission.errors import VehicleError
-from pso_mission.mavlink.mission import Autopilot, FenceZone, GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["download_mission", "mission_from_items", "zones_from_fence_items"]
 

@@ -30,7 +30,8 @@ from typing import Callable, Sequence
 
 
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
 
 from .commands import VehicleCommand, send_command

@@ -38,8 +38,7 @@ from ..atomic import atomic_write_text
 from ..planning.contract import PlanProblem
 from ..model.endpoint import Requirement
 from ..errors import FileFormatError, InputError
-from ..model.geodesy import geodetic_to_enu
-from ..mavlink.mission import GeoPoint
+from ..model.geodesy import GeoPoint, geodetic_to_enu
 from ..model.world import Clearance, World
 
 __all__ = [

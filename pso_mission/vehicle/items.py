@@ -50,7 +50,8 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
     waypoints, an unlimited loiter in frame 2 gets frame 3 and the previous position.
     Terrain frames are refused (``InputError``): neither autopilot is given terrain data.
 
-    >>> from pso_mission.mavlink.mission import GeoPoint, Mission
+    >>> from pso_mission.mavlink.mission import Mission
+    >>> from pso_mission.model.geodesy import GeoPoint
     >>> adapt_items(Mission(items=(), home=GeoPoint(0, 0)), Autopilot.PX4)
     ()
     """

@@ -21,7 +21,8 @@ from typing import AsyncIterator, Callable
 
 from pso_mission.vehicle.connection import DEFAULT_CONNECT_URL  # where MAVSDK apps listen for PX4 SITL (re-exported)
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mavlink.mission import Autopilot, GeoPoint, Mission, MissionItem
+from pso_mission.mavlink.mission import Autopilot, Mission, MissionItem
+from pso_mission.model.geodesy import GeoPoint
 
 from .convert import from_mavsdk as _from_mavsdk
 from .convert import to_mavsdk as _to_mavsdk

@@ -16,7 +16,8 @@ from typing import Sequence
 
 import numpy as np
 
-from pso_mission.mavlink.mission import GeoPoint, MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.model.geodesy import GeoPoint
 
 from .status import VehicleStatus
 
@@ -45,7 +46,8 @@ def home_offset_m(a: GeoPoint, b: GeoPoint) -> float:
 def preflight_problems(status: VehicleStatus, mission: Mission, options: PreflightOptions = PreflightOptions()) -> list[str]:
     """Reasons not to arm, one line each naming what to do; empty when ``fly`` may go.
 
-    >>> from pso_mission.mavlink.mission import GeoPoint, Mission
+    >>> from pso_mission.mavlink.mission import Mission
+    >>> from pso_mission.model.geodesy import GeoPoint
     >>> home = GeoPoint(47.0, 8.0, 400.0)
     >>> ok = VehicleStatus("px4", "udpin://x", armed=False, landed_state="ON_GROUND", position=home, home=home, gps_fix="FIX_3D")
     >>> preflight_problems(ok, Mission(items=(), home=home))

@@ -12,7 +12,7 @@ import asyncio
 import math
 from dataclasses import asdict, dataclass
 
-from pso_mission.mavlink.mission import GeoPoint
+from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["VehicleStatus", "read_status"]
 

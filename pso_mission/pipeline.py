@@ -1,6 +1,6 @@
 """The whole pipeline as one function: problem -> plan -> trajectory -> mission items -> files.
 
->>> from pso_mission.planning.pipeline import plan_mission          # doctest: +SKIP
+>>> from pso_mission.pipeline import plan_mission          # doctest: +SKIP
 >>> outcome = plan_mission(problem, seed=0, mission=MissionOptions(autopilot="px4"),
 ...                        mission_path="serve.plan", report_path="serve.json")  # doctest: +SKIP
 
@@ -21,17 +21,17 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..atomic import check_writable
-from .contract import Plan, PlanProblem
-from ..errors import InputError
-from ..mavlink.files import write_mission
-from ..mavlink.mission import Mission
-from ..mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
-from ..planners import plan
+from .atomic import check_writable
+from .planning.contract import Plan, PlanProblem
+from .errors import InputError
+from .mavlink.files import write_mission
+from .mavlink.mission import Mission
+from .mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
+from .planners import plan
 from .report import Report, build_report, write_report
-from ..model.terrain import Dem, terrain_grid
-from .trajectory import TrajectoryOptions, build_trajectory
-from ..model.world import Prism, World
+from .model.terrain import Dem, terrain_grid
+from .planning.trajectory import TrajectoryOptions, build_trajectory
+from .model.world import Prism, World
 
 __all__ = ["PlannedMission", "plan_mission", "problem_over_terrain", "terrain_area_m"]
 

@@ -33,11 +33,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..atomic import atomic_write_text
-from .contract import Plan
-from ..errors import FileFormatError
-from ..mavlink.flighttime import predicted_figures
-from ..jsonfile import read_json_file
+from .atomic import atomic_write_text
+from .planning.contract import Plan
+from .errors import FileFormatError
+from .mavlink.flighttime import predicted_figures
+from .jsonfile import read_json_file
 
 __all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
 

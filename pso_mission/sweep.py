@@ -26,11 +26,11 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from ..atomic import atomic_write_text
-from ..errors import FileFormatError, InfeasibleError, InputError, PsoMissionError
-from ..planners import DEFAULT_PLANNER, plan, planner_names
-from .scenario import Scenario
-from ..model.world import Clearance
+from .atomic import atomic_write_text
+from .errors import FileFormatError, InfeasibleError, InputError, PsoMissionError
+from .planners import DEFAULT_PLANNER, plan, planner_names
+from .planning.scenario import Scenario
+from .model.world import Clearance
 
 __all__ = [
     "STATUS_TEXT",
