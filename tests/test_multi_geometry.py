@@ -115,7 +115,7 @@ def _users(xy):
 
 def test_hover_point_found_exactly_and_altitude_search_is_cheapest():
     # Two users 240 m apart: at 60 m (P_LoS 0.75: radius ~54 m) the discs do not meet.
-    problem = ServeProblem(World(), (0.0, 0.0, 10.0), _users([(100.0, 0.0), (340.0, 0.0)]), ch.preset("default"),
+    problem = ServeProblem.of(World(), (0.0, 0.0, 10.0), _users([(100.0, 0.0), (340.0, 0.0)]), ch.preset("default"),
                            Requirement("min_plos", 0.75), 60.0, altitude_limits_m=(10.0, 200.0), serving_margin_m=3.0)
     centres, radii = problem.discs(60.0)
     assert radii.sum() < 240.0
@@ -137,7 +137,7 @@ def test_hover_point_found_exactly_and_altitude_search_is_cheapest():
 
 
 def test_hover_point_impossible_says_so():
-    problem = ServeProblem(World(), (0.0, 0.0, 10.0), _users([(0.0, 100.0), (2000.0, 0.0)]), ch.preset("default"),
+    problem = ServeProblem.of(World(), (0.0, 0.0, 10.0), _users([(0.0, 100.0), (2000.0, 0.0)]), ch.preset("default"),
                            Requirement("min_plos", 0.75), 60.0, altitude_limits_m=(10.0, 120.0))
     choice = common_hover_point(problem)
     assert choice.point_enu is None and "--serve sequential" in choice.reason
@@ -147,7 +147,7 @@ def test_hover_point_impossible_says_so():
 def test_hover_point_is_nearest_common_point(k):
     rng = np.random.default_rng(k)
     xy = 200 + rng.uniform(-30, 30, (k, 2))
-    problem = ServeProblem(World(), (0.0, 0.0, 10.0), _users(xy), ch.preset("default"), Requirement("min_plos", 0.75), 60.0)
+    problem = ServeProblem.of(World(), (0.0, 0.0, 10.0), _users(xy), ch.preset("default"), Requirement("min_plos", 0.75), 60.0)
     choice = common_hover_point(problem)
     centres, radii = problem.discs(60.0)
     region = _shapely_intersection(centres, radii)

@@ -27,7 +27,7 @@ def _city_problem(seed, k, then="rtl", hold_s=10.0, requirement=None):
                         clearance=Clearance(5, 5), height_range_m=(20, 120))
     users = tuple(GroundUser((float(x), float(y), 0.0), f"u{i + 1}", requirement if i == 0 else None)
                   for i, (x, y) in enumerate(xy))
-    return ServeProblem(world, (50.0, 50.0, 10.0), users, ch.preset("default"), Requirement("min_plos", 0.75), 80.0,
+    return ServeProblem.of(world, (50.0, 50.0, 10.0), users, ch.preset("default"), Requirement("min_plos", 0.75), 80.0,
                         altitude_limits_m=(10.0, 150.0), climb_limit_deg=CLIMB_DEG, serving_margin_m=3.0, hold_s=hold_s,
                         then=then)
 

@@ -58,7 +58,7 @@ def city(seed: int, k: int, n_obstacles: int = 40) -> ServeProblem:
                         keep_clear_m=[(50, 50, 40)] + [(x, y, 12) for x, y in xy], clearance=Clearance(5, 5),
                         height_range_m=(20, 150))
     users = tuple(GroundUser((float(x), float(y), 0.0), f"u{i + 1}") for i, (x, y) in enumerate(xy))
-    return ServeProblem(world, START, users, ch.preset("default"), Requirement("min_plos", 0.75), ALT_M,
+    return ServeProblem.of(world, START, users, ch.preset("default"), Requirement("min_plos", 0.75), ALT_M,
                         climb_limit_deg=30.0, serving_margin_m=3.0, hold_s=10.0, then="rtl")
 
 

@@ -106,15 +106,11 @@ def _serve_problem(args: argparse.Namespace):
         if inside:
             raise InputError(f"user {u.name} is inside obstacle {inside[0]}: give the user's position on open ground")
     takeoff = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
-    problem = ServeProblem(
-        world=single.world, start_enu=single.start_enu, users=users, channel=single.channel,
-        requirement=single.requirement, altitude_m=single.altitude_m,
-        altitude_limits_m=_altitude_range(args, takeoff), energy=single.energy, speed_m_s=single.speed_m_s,
-        climb_limit_deg=single.climb_limit_deg, serving_margin_m=single.serving_margin_m, hold_s=args.hold_s,
-        then=args.then, takeoff_alt_m=takeoff,
-    )
     # The contract carries every user: mission metadata and reports say whom the plan serves.
-    return problem, replace(single, users=users), home
+    contract = replace(single, users=users)
+    problem = ServeProblem(replace(contract, altitude_limits_m=_altitude_range(args, takeoff)), hold_s=args.hold_s,
+                           then=args.then, takeoff_alt_m=takeoff)
+    return problem, contract, home
 
 
 def _geo(point_enu, origin: GeoPoint) -> str:
@@ -189,7 +185,7 @@ def run(args: argparse.Namespace) -> int:
         output.say(choice.reason)
         if choice.point_enu is None:
             raise InfeasibleError(choice.reason)
-        path, _ = route_path(replace(problem, altitude_m=choice.alt_m), choice.point_enu[None], rng=rng)
+        path, _ = route_path(problem.with_problem(altitude_m=choice.alt_m), choice.point_enu[None], rng=rng)
         report = hover_report(problem, choice, path, origin)
         output.say(f"hover point {_geo(choice.point_enu, origin)} at {choice.alt_m:.1f} m: flight "
               f"{report['distance_m']:.0f} m, {report['time_s']:.0f} s, {report['energy_j']:.0f} J")

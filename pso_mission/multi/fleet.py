@@ -31,7 +31,7 @@ least that long).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -247,7 +247,7 @@ def plan_fleet(
     giant = solve_tour(TourProblem(tuple(problem.start), centres, radii, base), rng=rng, options=options)
     order = giant.order
     runs = _estimate_runs(problem, order, giant.points_enu, n_uavs, objective)
-    uav_problems = [replace(problem, start_enu=tuple(float(v) for v in homes[u])) for u in range(n_uavs)]
+    uav_problems = [problem.with_problem(start_enu=tuple(float(v) for v in homes[u])) for u in range(n_uavs)]
 
     holds = problem.holds()
     cache: dict[tuple[int, tuple[int, ...]], tuple[float, float]] = {}

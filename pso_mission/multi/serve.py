@@ -16,15 +16,16 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..model import channel as ch
 from ..model.endpoint import Requirement, ServingRegion
-from ..model.energy import EnergyParams, PathMetrics, path_metrics
+from ..model.energy import PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
+from ..planning.contract import PlanProblem
 from ..planning.trajectory import TrajectoryOptions, build_trajectory
 from ..model.world import World
 from .discs import nearest_point_of_discs
@@ -36,40 +37,54 @@ __all__ = ["ServeProblem", "HoverChoice", "common_hover_point", "TourPlan", "Use
 
 ALTITUDE_STEP_M = 0.5
 _FREE_SAMPLES = 4096
+_PROBLEM_FIELDS = frozenset(f.name for f in fields(PlanProblem))
 
 
 @dataclass(frozen=True)
 class ServeProblem:
-    """Several users to serve from one start.
+    """Several users to serve from one start: the plan contract's problem and how to serve them.
 
-    start_enu: (3,) the top of the vertical take-off above home (home is below it).
-    users: the ground users (local ENU); a user without its own requirement gets
-    ``requirement``. altitude_m: serving altitude, local z (B is there above each user).
-    altitude_limits_m: (low, high) local z within which the altitude may be searched
-    (None: only ``altitude_m``). hold_s: the hold per user (times its weight) unless
-    the user has its own. then: None, "rtl" or "land".
+    problem: a :class:`~pso_mission.planning.contract.PlanProblem` whose ``users`` are the
+    ground users (local ENU; the first at ``user_enu``); a user without its own
+    requirement gets ``problem.requirement``. Its ``altitude_m`` is the serving altitude
+    (local z, B is there above each user), ``altitude_limits_m`` the (low, high) local z
+    within which the altitude may be searched (None: only ``altitude_m``), and
+    ``start_enu`` the top of the vertical take-off above home. hold_s: the hold per user
+    (times its weight) unless the user has its own. then: None, "rtl" or "land".
+    The problem's fields read through (``serve.world`` is ``serve.problem.world``).
     """
 
-    world: World
-    start_enu: tuple[float, float, float]
-    users: tuple[GroundUser, ...]
-    channel: ch.ChannelParams
-    requirement: Requirement
-    altitude_m: float
-    altitude_limits_m: tuple[float, float] | None = None
-    energy: EnergyParams = EnergyParams()
-    speed_m_s: float = 10.0
-    climb_limit_deg: float = 90.0
-    serving_margin_m: float = 0.0
+    problem: PlanProblem
     hold_s: float | None = None
     then: str | None = None
     takeoff_alt_m: float = 10.0
 
     def __post_init__(self) -> None:
-        if not self.users:
+        if not self.problem.users:
             raise InputError("no users to serve: give at least one user")
         if self.then not in (None, "rtl", "land"):
-            raise InputError(f"--then {self.then!r} is unknown: use rtl or land")
+            raise InputError(f"then {self.then!r} is unknown: use rtl or land", field="then")
+
+    @staticmethod
+    def of(world: World, start_enu, users, channel: ch.ChannelParams, requirement: Requirement, altitude_m: float, *,
+           hold_s: float | None = None, then: str | None = None, takeoff_alt_m: float = 10.0, **problem_fields) -> "ServeProblem":
+        """The problem for ``users`` (the first one is the contract's ``user_enu``); ``problem_fields``: other PlanProblem fields."""
+        users = tuple(users)
+        if not users:
+            raise InputError("no users to serve: give at least one user")
+        problem = PlanProblem(world=world, start_enu=start_enu, user_enu=users[0].position_enu, channel=channel,
+                              requirement=requirement, altitude_m=altitude_m, users=users, **problem_fields)
+        return ServeProblem(problem, hold_s=hold_s, then=then, takeoff_alt_m=takeoff_alt_m)
+
+    def __getattr__(self, name: str) -> Any:
+        # Only for names not found on the ServeProblem itself: the problem's fields.
+        if name in _PROBLEM_FIELDS:
+            return getattr(self.problem, name)
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+
+    def with_problem(self, **changes: Any) -> "ServeProblem":
+        """The same serving with some of the problem's fields changed (``dataclasses.replace`` on the problem)."""
+        return replace(self, problem=replace(self.problem, **changes))
 
     @property
     def start(self) -> np.ndarray:
