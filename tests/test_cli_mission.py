@@ -7,35 +7,16 @@ import numpy as np
 import pytest
 
 from independent import collisions
-from pso_mission.cli import main
+from cli_support import HOME, HOME_ARG, USER_ARG, run
 from pso_mission.planning.contract import Plan, plan_from_metadata
 from pso_mission.mavlink.files import read_mission, sidecar_path
-from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic, geodetic_to_enu
+from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
 from pso_mission.model.geojson import load_obstacles
 from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame
 from pso_mission.model.world import Clearance, World
 
 ROOT = Path(__file__).resolve().parent.parent
 CITY = ROOT / "missions" / "city"
-HOME = GeoPoint(47.397742, 8.545594, 488.0)
-HOME_ARG = "47.397742,8.545594,488"
-
-
-def user_arg(x, y):
-    lat, lon, _ = enu_to_geodetic(np.array([[x, y, 0.0]]), HOME)[0]
-    return f"{lat:.7f},{lon:.7f}"
-
-
-USER_ARG = user_arg(330, 345)
-
-
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def flown_enu(mission):

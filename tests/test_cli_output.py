@@ -17,37 +17,16 @@ from vehicle_support import free_udp_port, line_mission, sim_running
 
 import pso_mission.cli.plan as cli_plan
 from pso_mission.mavlink.files import write_mission
-from pso_mission.cli import main
+from cli_support import HOME, HOME_ARG, USER_ARG, run, user_arg
 from pso_mission.mavlink.files import read_mission
-from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic
 from pso_mission.mavlink.mission import MavCmd
 from pso_mission.report import read_report
-
-HOME = GeoPoint(47.397742, 8.545594, 488.0)
-HOME_ARG = "47.397742,8.545594,488"
 
 
 def _write_mission(monkeypatch, tmp_path, mission) -> None:
     """``mission`` as ./m.plan in a fresh working folder (the commands read a real file)."""
     write_mission(tmp_path / "m.plan", mission)
     monkeypatch.chdir(tmp_path)
-
-
-def user_arg(x, y):
-    lat, lon, _ = enu_to_geodetic(np.array([[x, y, 0.0]]), HOME)[0]
-    return f"{lat:.7f},{lon:.7f}"
-
-
-USER_ARG = user_arg(330, 345)
-
-
-def run(capsys, *argv):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_plan_json_is_one_object_and_agrees_with_the_files(capsys, tmp_path):

@@ -22,17 +22,8 @@ from pso_mission.mavlink.files import (
     sidecar_path,
     write_mission,
 )
-from pso_mission.mavlink.mission import (
-    Autopilot,
-    FenceZone,
-    GeoPoint,
-    MavCmd,
-    MavFrame,
-    Mission,
-    MissionItem,
-    VehicleType,
-    deg_to_e7,
-)
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, VehicleType, deg_to_e7
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
 from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 

@@ -137,3 +137,15 @@ def test_imports_go_only_down(path):
         if t_group != group and t_level >= level:
             wrong.append(f"{target} ({t_group}, level {t_level})")
     assert not wrong, f"{module} ({group}, level {level}) imports upward or sideways: {', '.join(wrong)}"
+
+
+def test_geopoint_is_imported_from_geodesy_only():
+    """``GeoPoint`` lives in ``model/geodesy.py``; ``mavlink.mission`` uses it but does not export it."""
+    root = PACKAGE.parent
+    wrong = []
+    for path in sorted([*PACKAGE.rglob("*.py"), *(root / "tests").glob("*.py"), *(root / "tools").glob("*.py")]):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and any(a.name == "GeoPoint" for a in node.names):
+                if not (node.module or "").endswith("geodesy"):
+                    wrong.append(f"{path.relative_to(root)}:{node.lineno} from {'.' * node.level}{node.module}")
+    assert not wrong, "import GeoPoint from pso_mission.model.geodesy: " + ", ".join(wrong)

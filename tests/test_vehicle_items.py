@@ -8,17 +8,8 @@ from dataclasses import replace
 import pytest
 
 from pso_mission.errors import InputError
-from pso_mission.mavlink.mission import (
-    Autopilot,
-    FenceZone,
-    GeoPoint,
-    MavCmd,
-    MavFrame,
-    Mission,
-    MissionItem,
-    MissionType,
-    deg_to_e7,
-)
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionType, deg_to_e7
+from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle import adapt_items, compare_items, fence_items, serving_index
 
 HOME = GeoPoint(-35.3632616, 149.1652298, 584.1)

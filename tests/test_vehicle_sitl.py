@@ -12,11 +12,10 @@ from __future__ import annotations
 
 import math
 import os
-import signal
-import subprocess
 from pathlib import Path
 
 import pytest
+from sitl_support import ardupilot_defaults, start_ardupilot, start_px4, stop
 from vehicle_support import free_udp_port, line_mission, mission_file, plan_metadata
 
 from pso_mission.cli import main
@@ -33,16 +32,6 @@ def haversine_m(lat1, lon1, lat2, lon2, radius_m=6371008.8):
     p1, p2 = math.radians(lat1), math.radians(lat2)
     a = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(lon2 - lon1) / 2) ** 2
     return 2 * radius_m * math.asin(math.sqrt(a))
-
-
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def fly_and_check(tmp_path, url: str, home: GeoPoint, capsys) -> None:
@@ -79,21 +68,10 @@ def fly_and_check(tmp_path, url: str, home: GeoPoint, capsys) -> None:
 
 def _ardupilot(tmp_path, home: GeoPoint, port: int | None = None):
     """Start ArduCopter SITL at ``home`` sending to ``port`` (default a fresh one); (process, ground URL)."""
-    binary = Path(ARDUPILOT_BIN).resolve()
-    defaults = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
-    if not defaults:
-        candidate = binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
-        defaults = str(candidate) if candidate.exists() else None
-    if not defaults:
+    given = os.environ.get("PSO_MISSION_ARDUPILOT_DEFAULTS")
+    if ardupilot_defaults(ARDUPILOT_BIN, given) is None:
         pytest.skip("no copter.parm found: set PSO_MISSION_ARDUPILOT_DEFAULTS")
-    port = port or free_udp_port()
-    cmd = [
-        str(binary), "--model", "quad", "--speedup", str(SPEEDUP), "-w", "--defaults", defaults,
-        "--home", f"{home.lat_deg},{home.lon_deg},{home.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
-        "--serial1", "none", "--serial2", "none", "-I", "6",
-    ]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return proc, f"udpin://127.0.0.1:{port}"
+    return start_ardupilot(ARDUPILOT_BIN, home, SPEEDUP, tmp_path, defaults=given, port=port)
 
 
 @pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
@@ -136,11 +114,7 @@ def _px4(tmp_path):
     SIH's home parameters changed type across PX4 versions (degrees vs 1e-7 degrees):
     the simulator keeps its own home, and the tests read it back from the vehicle.
     """
-    build = Path(PX4_DIR).resolve()
-    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(SPEEDUP))
-    console = open(tmp_path / "px4-console.log", "w")  # kept for diagnosis
-    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(tmp_path / "px4")],
-                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT)
+    proc, console, _url = start_px4(PX4_DIR, SPEEDUP, tmp_path)
     return proc, console
 
 

@@ -29,8 +29,6 @@ import argparse
 import asyncio
 import json
 import math
-import os
-import signal
 import subprocess
 import sys
 import tempfile
@@ -42,6 +40,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the SITL launcher the opt-in tests use
 
 from pso_mission.mavlink import flighttime as ft  # noqa: E402
 from pso_mission.planning.contract import plan_from_metadata  # noqa: E402
@@ -53,6 +52,8 @@ from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory 
 from pso_mission.vehicle import LinkOptions, VehicleLink, fly, quiet_mavsdk  # noqa: E402
 from pso_mission.vehicle.items import adapt_items, serving_index  # noqa: E402
 from pso_mission.model.world import World  # noqa: E402
+from sitl_support import start_ardupilot, start_px4, stop  # noqa: E402
+from vehicle_support import free_udp_port  # noqa: E402
 
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
 SPEED_M_S = 10.0
@@ -105,24 +106,6 @@ def _planned(name: str, autopilot: Autopilot, home: GeoPoint):
 
 
 # ------------------------------------------------------------------ vehicles
-def _stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Vehicle:
     """A vehicle process: ``start()`` -> (url, home or None = read it), ``stop()``."""
 
@@ -141,31 +124,22 @@ class Vehicle:
 
     def start(self) -> tuple[str, GeoPoint | None]:
         if self.kind == "sim":
-            port = _free_port()
+            port = free_udp_port()
             cmd = [sys.executable, "-m", "pso_mission", "sim", "--autopilot", self.autopilot.value,
                    "--speedup", str(self.speedup), "--connect", f"udpout://127.0.0.1:{port}"]
             self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             return f"udpin://127.0.0.1:{port}", HOME
         if self.kind == "ardupilot":
-            binary = Path(self.args.ardupilot_bin).resolve()
-            defaults = self.args.ardupilot_defaults or str(binary.parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm")
-            port = _free_port()
-            cmd = [str(binary), "--model", "quad", "--speedup", str(self.speedup), "-w", "--defaults", defaults,
-                   "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m},0", "--serial0", f"udpclient:127.0.0.1:{port}",
-                   "--serial1", "none", "--serial2", "none", "-I", "7"]
-            self.proc = subprocess.Popen(cmd, cwd=self.workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            return f"udpin://127.0.0.1:{port}", HOME
-        build = Path(self.args.px4_dir).resolve()
-        env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(int(self.speedup)))
-        self.console = open(self.workdir / "px4-console.log", "w")
-        work = self.workdir / f"px4-{time.monotonic_ns()}"
-        self.proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(work)],
-                                     cwd=build, env=env, stdout=self.console, stderr=subprocess.STDOUT)
-        return "udpin://127.0.0.1:14540", None
+            self.proc, url = start_ardupilot(self.args.ardupilot_bin, HOME, self.speedup, self.workdir,
+                                             defaults=self.args.ardupilot_defaults, instance=7)
+            return url, HOME
+        self.proc, self.console, url = start_px4(self.args.px4_dir, self.speedup, self.workdir,
+                                                 work=self.workdir / f"px4-{time.monotonic_ns()}")
+        return url, None
 
     def stop(self) -> None:
         if self.proc is not None:
-            _stop(self.proc)
+            stop(self.proc)
             self.proc = None
         if self.console is not None:
             self.console.close()

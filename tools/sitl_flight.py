@@ -22,9 +22,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
-import signal
-import socket
 import subprocess
 import sys
 import tempfile
@@ -33,15 +30,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tests"))  # the SITL launcher the opt-in tests use
+
+from pso_mission.model.geodesy import GeoPoint  # noqa: E402
+from sitl_support import start_ardupilot, start_px4, stop  # noqa: E402
+
 CITY = ROOT / "missions" / "city" / "city.geojson"
 USER = "47.4008448,8.5499654"
-HOME = (47.397742, 8.545594, 488.0)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+HOME = GeoPoint(47.397742, 8.545594, 488.0)
 
 
 def run(argv, *, quiet: bool = False, timeout_s: float = 900.0) -> tuple[int, str, str]:
@@ -57,34 +53,6 @@ def run(argv, *, quiet: bool = False, timeout_s: float = 900.0) -> tuple[int, st
         last = [line for line in proc.stderr.strip().splitlines() if line.startswith("pso-mission:")][-1:]
         print(f"  exit {proc.returncode} {last[0] if last else ''}", flush=True)
     return proc.returncode, proc.stdout, proc.stderr
-
-
-def start_px4(build: Path, speedup: float, workdir: Path):
-    env = dict(os.environ, PX4_SIM_MODEL="sihsim_quadx", PX4_SIM_SPEED_FACTOR=str(speedup))
-    console = open(workdir / "px4-console.log", "w")
-    proc = subprocess.Popen([str(build / "bin" / "px4"), "-d", str(build / "etc"), "-w", str(workdir / "px4")],
-                            cwd=build, env=env, stdout=console, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    return proc, "udpin://127.0.0.1:14540"
-
-
-def start_ardupilot(binary: Path, speedup: float, workdir: Path):
-    defaults = binary.resolve().parents[3] / "Tools" / "autotest" / "default_params" / "copter.parm"
-    port = free_udp_port()
-    cmd = [str(binary), "--model", "quad", "--speedup", str(speedup), "-w", "--defaults", str(defaults),
-           "--home", f"{HOME[0]},{HOME[1]},{HOME[2]},0", "--serial0", f"udpclient:127.0.0.1:{port}",
-           "--serial1", "none", "--serial2", "none", "-I", "6"]
-    proc = subprocess.Popen(cmd, cwd=workdir, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return proc, f"udpin://127.0.0.1:{port}"
-
-
-def stop(proc) -> None:
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
 
 
 def status(url: str) -> dict:
@@ -156,10 +124,11 @@ def main(argv=None) -> int:
     parser.add_argument("--rounds", type=int, default=20)
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix=f"sitl-{args.autopilot}-"))
+    console = None
     if args.autopilot == "px4":
-        proc, url = start_px4(args.px4_dir, args.speedup, work)
+        proc, console, url = start_px4(args.px4_dir, args.speedup, work)
     else:
-        proc, url = start_ardupilot(args.ardupilot_bin, args.speedup, work)
+        proc, url = start_ardupilot(args.ardupilot_bin, HOME, args.speedup, work)
     figures: dict[str, object] = {"autopilot": args.autopilot, "speedup": args.speedup}
     scale = ["--time-scale", str(args.speedup)]
     link = ["--connect", url, "--connect-timeout", "60", "--retries", "15", "--timeout", "30"]
@@ -218,6 +187,8 @@ def main(argv=None) -> int:
         figures["round_nonzero"] = [c for c in codes if c[2] != 0]
     finally:
         stop(proc)
+        if console is not None:
+            console.close()
     print("\nFIGURES " + json.dumps(figures, default=str, indent=1), flush=True)
     return 0
 

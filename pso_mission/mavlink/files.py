@@ -28,19 +28,8 @@ from typing import Any, Mapping
 
 from ..atomic import atomic_write_text, is_stdout
 from ..errors import FileFormatError, InputError
-from .mission import (
-    Autopilot,
-    FenceZone,
-    GeoPoint,
-    MavCmd,
-    MavFrame,
-    Mission,
-    MissionItem,
-    MissionType,
-    VehicleType,
-    deg_to_e7,
-    e7_to_deg,
-)
+from .mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionType, VehicleType, deg_to_e7, e7_to_deg
+from ..model.geodesy import GeoPoint
 
 __all__ = [
     "read_mission",

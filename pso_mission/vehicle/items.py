@@ -13,16 +13,7 @@ from typing import Sequence
 
 from pso_mission.mavlink.autopilot import model_for
 from pso_mission.errors import InputError
-from pso_mission.mavlink.mission import (
-    Autopilot,
-    FenceZone,
-    MavCmd,
-    MavFrame,
-    Mission,
-    MissionItem,
-    MissionType,
-    deg_to_e7,
-)
+from pso_mission.mavlink.mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionType, deg_to_e7
 
 __all__ = ["adapt_items", "fence_items", "serving_index", "is_positional"]
 
