@@ -107,3 +107,46 @@ def test_failed_run_keeps_the_good_file(capsys, tmp_path):
     assert code == 3
     assert out_file.read_bytes() == good
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.plan"]
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["plan", "--home", "-35.3,", "149.1", "--user", "-35.30,149.11"], "write -35.3,149.1 without spaces"),
+        (["plan", "--home", "-35.3", ",149.1", "--user", "-35.30,149.11"], "write -35.3,149.1 without spaces"),
+        (["plan", "--home=-35.3,", "149.1", "--user", "-35.30,149.11"], "write -35.3,149.1 without spaces"),
+        (["plan", "--home", "47.397742,", "8.545594", "--user", USER], "write 47.397742,8.545594 without spaces"),
+        (["plan", "--home", HOME, "--user", "-35.30,", "149.11"], "--user got '-35.30,'"),
+        (["plan", "--home", "-35.3,149.1,nan", "--user", "-35.30,149.11"], "--home altitude 'nan' is not a number"),
+        (["plan", "--home", "-35.3,abc", "--user", "-35.30,149.11"], "--home '-35.3,abc' is not LAT,LON"),
+    ],
+)
+def test_a_split_or_odd_coordinate_is_named_with_its_fix(capsys, tmp_path, argv, needle):
+    """Typed as a person would (a space after the comma, a southern latitude): not argparse's "expected one argument"."""
+    out_file = tmp_path / "m.plan"
+    code, out, err = run(capsys, [*argv, "--out", str(out_file)])
+    assert code == 2, err
+    assert needle in err and "expected one argument" not in err, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and not out
+    assert not out_file.exists()
+
+
+def test_a_negative_coordinate_without_spaces_still_plans(capsys, tmp_path):
+    code, _, err = run(capsys, ["plan", "--home", "-35.3632621,149.1652374,584", "--user", "-35.3605,149.1680",
+                                "--out", str(tmp_path / "m.plan")])
+    assert code == 0, err
+
+
+def test_a_scenario_user_outside_its_area_is_bad_input(capsys, tmp_path):
+    from pso_mission.planning.scenario import scenario_names
+
+    data = json.loads(scenario_names()["paper-1"].read_text())
+    (x0, x1), _ = data["area_m"]
+    data["user_enu"] = [x1 + 500.0, data["user_enu"][1], 0.0]
+    path = tmp_path / "s.json"
+    path.write_text(json.dumps(data))
+    report = tmp_path / "r.json"
+    code, out, err = run(capsys, ["plan", "--scenario", str(path), "--report", str(report)])
+    assert code == 2, err
+    assert "user_enu" in err and "outside the planning area" in err and "widen area_m" in err
+    assert len(err.strip().splitlines()) == 1 and not report.exists()

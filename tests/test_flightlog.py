@@ -237,6 +237,20 @@ def test_reader_names_missing_columns_and_bad_cells(tmp_path):
         read_csv(path)
 
 
+def test_reader_refuses_a_log_cut_short_naming_the_line(tmp_path):
+    text = _written(tmp_path).rstrip("\n")
+    last = text.rsplit("\n", 1)[1]
+    line_no = text.count("\n") + 1  # the last row's line in the file
+    path = tmp_path / "cut.csv"
+    for comma in [k for k, c in enumerate(last) if c == ","]:  # cut after each cell of the last row
+        path.write_text(text[: len(text) - len(last) + comma])
+        with pytest.raises(FileFormatError, match=rf"line {line_no} has \d+ of the header's \d+ columns.*cut short") as info:
+            read_csv(path)
+        assert "\n" not in str(info.value)
+    path.write_text(text + "\n")
+    assert len(read_csv(path)) == 4  # the whole log reads
+
+
 def test_reader_rejects_a_bad_requirement_header(tmp_path):
     path = tmp_path / "h.csv"
     path.write_text(_written(tmp_path).replace("# requirement: min_plos=0.8", "# requirement: min_plos=1.5"))

@@ -223,6 +223,13 @@ def drop_column(path, name):
     return path
 
 
+def cut_short(path):
+    """The CSV at ``path`` cut in the middle of its last row (a copy stopped early)."""
+    text = path.read_text().rstrip("\n")
+    path.write_text(text[: text.rindex(",") - 1])
+    return path
+
+
 def old_report(path):
     path.write_text(json.dumps({"format": "pso-mission-report", "version": 1, "path_enu": [[0, 0, 0]]}))
     return path
@@ -232,6 +239,7 @@ def old_report(path):
     "make,extra,needle",
     [
         (lambda d, r: drop_column(write_flight(d / "f.csv", r), "time_s"), [], "time_s"),
+        (lambda d, r: cut_short(write_flight(d / "f.csv", r)), [], "cut short"),
         (lambda d, r: old_report(d / "old.json"), [], "report version"),
         (lambda d, r: (d / "x.txt").write_text("hi") and d / "x.txt", [], "cannot tell"),
         (lambda d, r: (d / "b.json").write_text("{") and d / "b.json", [], "not valid JSON"),

@@ -33,10 +33,15 @@ def test_unreachable_requirement(scenario):
         plan(problem, "paper")
 
 
-def test_region_outside_area(scenario):
-    problem = replace(scenario.problem, user_enu=(3000.0, 3000.0, 0.0), world=World.of([], area_m=((0, 2000), (0, 2000))))
-    with pytest.raises(InfeasibleError, match="outside"):
-        plan(problem, "paper")
+def test_a_user_outside_the_area_is_bad_input(scenario):
+    """Like the start (and like a sweep, which does not plan such a user): not "infeasible"."""
+    world = World.of([], area_m=((0, 2000), (0, 2000)))
+    for user in [(3000.0, 1000.0, 0.0), (1000.0, -0.5, 0.0), (-1e-6, 2000.0, 0.0)]:
+        problem = replace(scenario.problem, user_enu=user, world=world)
+        with pytest.raises(InputError, match=r"user_enu .* lies outside the planning area .*widen area_m") as info:
+            plan(problem, "paper")
+        assert info.value.field == "user_enu" and not isinstance(info.value, InfeasibleError)
+    replace(scenario.problem, user_enu=(2000.0, 0.0, 0.0), world=world).validate()  # the area is closed
 
 
 def test_user_beside_a_wall_within_the_uav_clearance_is_fine(scenario):

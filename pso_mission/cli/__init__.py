@@ -33,11 +33,41 @@ class ExitCode(enum.IntEnum):
 COMMAND_MODULES = ("plan", "link", "vehicle", "plot", "sweep")
 
 
-#: A value that starts with "-" but is a number or a comma list of numbers
-#: (``-35.36,149.16``, ``-100,50,60``, ``-5``): argparse's own test takes only plain
-#: negative numbers, so ``--home -35.36,149.16`` would be read as an unknown option.
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-NEGATIVE_VALUE = re.compile(rf"^-(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?(?:\s*,\s*{_NUMBER})*\s*$")
+#: A value, not an option: it starts with "-" and a digit (``-35.36,149.16``,
+#: ``-100,50,60``, ``-5``, ``-35.3,149.1,nan``). argparse's own test takes only plain
+#: negative numbers, so ``--home -35.36,149.16`` would be read as an unknown option; no
+#: option of ours starts with a digit, and the option's own parser judges the value.
+NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+#: Where a value may go on after a comma: a number, a sign or a point.
+_GOES_ON = re.compile(r"^[-+.]?\d|^[-+]?\.")
+
+
+def split_value_error(argv: Sequence[str]) -> str | None:
+    """The problem and fix when a space around a comma split one option value in two
+    (``--home -35.3, 149.1``, ``--user 47.4 ,8.5``), else None.
+
+    >>> split_value_error(["plan", "--home", "-35.3,", "149.1"])
+    "--home got '-35.3,' and then '149.1': a space beside a comma split the value; write -35.3,149.1 without spaces, or quote it"
+    >>> split_value_error(["plan", "--home", "-35.3,149.1"]) is None
+    True
+    """
+    tokens = list(argv)
+    for k, token in enumerate(tokens[:-1]):
+        if not token.startswith("--"):
+            continue
+        option, eq, value = token.partition("=")
+        rest = tokens[k + 1:] if eq else tokens[k + 2:]
+        if not eq:
+            if k + 1 >= len(tokens):
+                continue
+            value = tokens[k + 1]
+        if not rest:
+            continue
+        after = rest[0]
+        if (value.endswith(",") and _GOES_ON.match(after)) or (after.startswith(",") and value and not value.startswith("--")):
+            return (f"{option} got {value!r} and then {after!r}: a space beside a comma split the value; "
+                    f"write {value}{after} without spaces, or quote it")
+    return None
 
 
 class _HelpFormatter(argparse.HelpFormatter):
@@ -64,6 +94,13 @@ class _Parser(argparse.ArgumentParser):
         kwargs.setdefault("formatter_class", _HelpFormatter)
         super().__init__(*args, **kwargs)
         self._negative_number_matcher = NEGATIVE_VALUE
+
+    def parse_known_args(self, args=None, namespace=None):  # type: ignore[override]
+        args = list(sys.argv[1:] if args is None else args)
+        problem = split_value_error(args)
+        if problem:
+            self.error(problem)
+        return super().parse_known_args(args, namespace)
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(ExitCode.BAD_INPUT, f"pso-mission: error: {message} (see '{self.prog} --help')\n")

@@ -248,8 +248,14 @@ class PlanProblem:
                 f"obstacle {_obstacle_name(self.world, near[0])}: move it or lower the clearance",
                 field="start_enu",
             )
-        if not self.world.points_in_area(start)[0]:
-            raise InputError("start_enu lies outside the planning area", field="start_enu")
+        for name, point in (("start_enu", start), ("user_enu", self.user)):
+            if not self.world.points_in_area(point)[0]:
+                (x0, x1), (y0, y1) = self.world.area_m
+                raise InputError(
+                    f"{name} ({point[0]:g}, {point[1]:g}) lies outside the planning area (x {x0:g}..{x1:g}, "
+                    f"y {y0:g}..{y1:g} m): move it inside or widen area_m",
+                    field=name,
+                )
         if self.world.terrain_blocked(start):
             terrain = self.world.terrain
             top = float(terrain.top_under(start[None, :])[0])

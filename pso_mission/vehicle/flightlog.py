@@ -355,13 +355,15 @@ def read_csv(path: str | Path) -> FlightLog:
         raise InputError(f"cannot read flight log {path}: {exc.strerror}") from exc
     headers: dict[str, str] = {}
     body: list[str] = []
-    for line in text.splitlines():
+    body_line_nos: list[int] = []  # the file's line number of each body line
+    for line_no, line in enumerate(text.splitlines(), start=1):
         if line.lstrip().startswith("#"):
             key, sep, value = line.lstrip()[1:].partition(":")
             if sep:
                 headers[key.strip().lower()] = value.strip()
         elif line.strip():
             body.append(line)
+            body_line_nos.append(line_no)
     try:
         rows = list(csv.reader(body))
     except csv.Error as exc:
@@ -374,6 +376,13 @@ def read_csv(path: str | Path) -> FlightLog:
         raise FileFormatError(f"flight log {path} lacks column(s) {', '.join(missing)}")
     if len(rows) < 2:
         raise FileFormatError(f"flight log {path} has no data rows")
+    if len(rows) != len(body_line_nos):
+        raise FileFormatError(f"flight log {path} has a quoted field across lines: each row is one line")
+    for line_no, row in zip(body_line_nos[1:], rows[1:]):
+        if len(row) != len(names):
+            # A log cut short (a crash, a full disk, a copy stopped early) ends in a partial row.
+            raise FileFormatError(f"flight log {path}: line {line_no} has {len(row)} of the header's {len(names)} "
+                                  "columns: the file is cut short or damaged; use the whole log")
     columns: dict[str, np.ndarray] = {}
     for index, name in enumerate(names):
         values = []
