@@ -123,6 +123,25 @@ def test_plan_user_alone_plans_from_the_vehicle_on_the_default_connection(capsys
     assert read_mission(tmp_path / "m.plan").home.alt_m == round(read_mission(tmp_path / "m.plan").home.alt_m, 2)
 
 
+def test_plan_connect_writes_the_vehicles_own_autopilot_and_says_so(capsys, tmp_path):
+    """An ArduPilot vehicle's heartbeat decides the items unless --autopilot is given (then both are said)."""
+    from pso_mission.mavlink.mission import Autopilot
+
+    with sim_running(autopilot=Autopilot.ARDUPILOT) as (url, _sim):
+        code, out, err = run(capsys, "plan", "--connect", url, "--user", USER_ARG, "--out", tmp_path / "a.plan", "--json")
+        assert code == 0, err
+        assert json.loads(out)["vehicle_autopilot"] == "ardupilot"
+        assert "autopilot: ArduPilot, detected from the vehicle's heartbeat" in err
+        code, out, err = run(capsys, "plan", "--connect", url, "--user", USER_ARG, "--out", tmp_path / "p.plan",
+                             "--autopilot", "px4")
+        assert code == 0, err
+        assert "heartbeat says ArduPilot, items written for PX4 as --autopilot px4 asks" in out
+    # QGroundControl's firmwareType is MAV_AUTOPILOT: 3 ArduPilot (ARDUPILOTMEGA), 12 PX4 (common.xml)
+    assert json.loads((tmp_path / "a.plan").read_text())["mission"]["firmwareType"] == 3
+    assert json.loads((tmp_path / "p.plan").read_text())["mission"]["firmwareType"] == 12
+    assert read_mission(tmp_path / "a.plan").autopilot is Autopilot.ARDUPILOT
+
+
 def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monkeypatch, tmp_path):
     url = f"udpin://127.0.0.1:{free_udp_port()}"
     monkeypatch.setattr(cli_plan, "DEFAULT_CONNECT_URL", url)

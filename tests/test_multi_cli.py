@@ -114,9 +114,12 @@ def test_bad_input_is_one_line_exit_2(capsys, argv, message):
 
 
 def test_no_common_point_anywhere_is_exit_3_and_suggests_a_tour(capsys):
-    code, out, err = run(capsys, "plan", "--home", HOME, "--user", USERS[0], "--user", "47.41,8.56")
+    code, out, err = run(capsys, "plan", "--home", HOME, "--user", USERS[0], "--user", "47.41,8.56", "--out", "-")
     assert code == 3
     assert "--serve sequential" in err
+    # said once, on the error line (it was printed as progress too), and nothing written
+    assert (out + err).count("serves all 2 users") == 1 and err.strip().splitlines()[-1].startswith("pso-mission: error: no point")
+    assert "<mission" not in out and "fileType" not in out
 
 
 @pytest.mark.parametrize("text,message", [

@@ -176,15 +176,20 @@ def run(args: argparse.Namespace) -> int:
         if path:
             check_writable(path)
     problem, single, origin = _serve_problem(args)
+    mission_options = _mission_options(args)  # again: plan --connect has read the vehicle's autopilot
+    from .plan import autopilot_line
+
+    if autopilot_line(args):
+        output.say(autopilot_line(args))
     rng = np.random.default_rng(args.seed)
     output.say(f"{len(problem.users)} users, requirement {problem.requirement.describe()} unless a user has its own, "
           f"altitude {problem.altitude_m:g} m, clearance {problem.world.clearance.horizontal_m:g} m, "
           f"speed {problem.speed_m_s:g} m/s, seed {args.seed}")
     if mode == "together":
         choice = common_hover_point(problem)
-        output.say(choice.reason)
         if choice.point_enu is None:
-            raise InfeasibleError(choice.reason)
+            raise InfeasibleError(choice.reason)  # said once, by the CLI's error line
+        output.say(choice.reason)
         path, _ = route_path(problem.with_problem(altitude_m=choice.alt_m), choice.point_enu[None], rng=rng)
         report = hover_report(problem, choice, path, origin)
         output.say(f"hover point {_geo(choice.point_enu, origin)} at {choice.alt_m:.1f} m: flight "

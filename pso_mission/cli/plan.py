@@ -240,17 +240,18 @@ def flag_message(text: str, flags: dict[str, str]) -> str:
 def _real_problem(args: argparse.Namespace) -> PlanProblem:
     """The PlanProblem of ``--home/--user``: origin = home, user on home's ground level."""
     if not args.home:
-        from ..vehicle import quiet_mavsdk, read_home  # only the vehicle link imports mavsdk
+        from ..vehicle import quiet_mavsdk, read_vehicle_home  # only the vehicle link imports mavsdk
 
         connection = connection_from_args(args, url=args.connect or DEFAULT_CONNECT_URL)
         quiet_mavsdk("ERROR")
         announce(connection)
         try:
-            vehicle_home = read_home(connection, options=link_options(args))
+            vehicle = read_vehicle_home(connection, options=link_options(args))
         except VehicleError as exc:
             if args.connect:
                 raise
             raise VehicleError(f"{exc}; or plan without a vehicle: --home LAT,LON[,ALT]") from None
+        vehicle_home, args.vehicle_autopilot = vehicle.home, vehicle.autopilot
         # The vehicle reports float32 metres (488.0000305...): centimetres are what it knows.
         home = GeoPoint(vehicle_home.lat_deg, vehicle_home.lon_deg, round(vehicle_home.alt_m, 2))
         args.home_source, args.home_alt_given = f"vehicle at {connection.url}", True
@@ -359,11 +360,32 @@ def _mission_summary(facts: dict) -> str:
 
 
 def _autopilot(args: argparse.Namespace) -> Autopilot:
+    """Whose items to write: ``--autopilot``, else the connected vehicle's (``plan --connect``),
+    else ArduPilot for a ``.waypoints`` file, else PX4."""
     if args.autopilot:
         return Autopilot(args.autopilot)
+    detected = getattr(args, "vehicle_autopilot", None)
+    if detected in (Autopilot.ARDUPILOT, Autopilot.PX4):
+        return detected
     if args.out and not is_stdout(args.out) and Path(args.out).suffix.lower() == ".waypoints":
         return Autopilot.ARDUPILOT
     return Autopilot.PX4
+
+
+def autopilot_line(args: argparse.Namespace) -> str | None:
+    """What ``plan --connect`` says of the vehicle's autopilot (its heartbeat's), or None without a vehicle."""
+    detected = getattr(args, "vehicle_autopilot", None)
+    if detected is None:
+        return None
+    names = {Autopilot.ARDUPILOT: "ArduPilot", Autopilot.PX4: "PX4", Autopilot.GENERIC: "neither PX4 nor ArduPilot"}
+    if args.autopilot and Autopilot(args.autopilot) is not detected:
+        return (f"autopilot: the vehicle's heartbeat says {names[detected]}, items written for "
+                f"{names[Autopilot(args.autopilot)]} as --autopilot {args.autopilot} asks")
+    if args.autopilot:
+        return f"autopilot: {names[detected]} (the vehicle's heartbeat and --autopilot agree)"
+    if detected is Autopilot.GENERIC:
+        return f"autopilot: the vehicle's heartbeat says {names[detected]}; items written for {names[_autopilot(args)]} (give --autopilot to choose)"
+    return f"autopilot: {names[detected]}, detected from the vehicle's heartbeat (--autopilot overrides)"
 
 
 #: Decimals kept in ``--json`` by key suffix: 1e-8 deg is a millimetre, altitudes to the
@@ -426,6 +448,8 @@ def _run(args: argparse.Namespace) -> int:
         scenario, name = None, None
         problem = _real_problem(args)
         takeoff_m = problem.start_enu[2]
+        if mission_options is not None and mission_options.autopilot is not _autopilot(args):
+            mission_options = replace(mission_options, autopilot=_autopilot(args))  # the vehicle's own
     if args.time_limit is not None:
         problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
@@ -473,7 +497,8 @@ def _run(args: argparse.Namespace) -> int:
         data.update(distance_m=report["distance_m"], time_s=report["time_s"], energy_j=report["energy_j"],
                     distance_includes=DISTANCE_INCLUDES,
                     home={**_geo(origin), "alt_given": args.home_alt_given,
-                          "source": "--home" if args.home_source == "--home" else "vehicle"})
+                          "source": "--home" if args.home_source == "--home" else "vehicle"},
+                    vehicle_autopilot=getattr(args, "vehicle_autopilot", None) and args.vehicle_autopilot.value)
         loaded = args.obstacle_set
         data["obstacles"] = None if loaded is None else {
             "file": str(args.obstacles), "within_area": len(loaded.obstacles), "ignored": loaded.n_ignored,
@@ -497,6 +522,9 @@ def _run(args: argparse.Namespace) -> int:
         elif args.home_source != "--home":
             output.say(f"home: {origin.lat_deg:.7f},{origin.lon_deg:.7f} at {origin.alt_m:.2f} m AMSL, from the "
                        f"{args.home_source}")
+        said = autopilot_line(args)
+        if said:
+            output.say(said)
         if loaded is not None:
             output.say(f"obstacles: {loaded.describe()} ({Path(args.obstacles).name})")
         user = np.asarray(problem.user_enu)

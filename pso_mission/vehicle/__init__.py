@@ -6,7 +6,7 @@
 - :mod:`.mavsdk_setup`: process-wide MAVSDK settings (message timeout, console log).
 - :mod:`.link`: the async link (connect, upload and verify, arm, start, telemetry).
 - :mod:`.flight`: the flight supervisor (:func:`fly`).
-- :mod:`.blocking`: blocking one-shot wrappers (:func:`upload_mission`, :func:`read_home`).
+- :mod:`.blocking`: blocking one-shot wrappers (:func:`upload_mission`, :func:`read_home`, :func:`read_vehicle_home`).
 - :mod:`.flightlog`: Flight log and summary: the link quality the user saw along the
   flown track.
 - :mod:`.connection`: Connection strings as people type them, mapped to the one MAVSDK
@@ -17,7 +17,7 @@
   during which the requirement held.
 """
 
-from .blocking import read_home, upload_mission
+from .blocking import VehicleHome, read_home, read_vehicle_home, upload_mission
 from .flight import FlightOutcome, distance_to_go_m, fly
 from .items import adapt_items, fence_items, serving_index
 from .link import DEFAULT_CONNECT_URL, LinkOptions, TelemetrySample, UploadReport, VehicleLink
@@ -41,4 +41,6 @@ __all__ = [
     "set_message_timeout",
     "upload_mission",
     "read_home",
+    "read_vehicle_home",
+    "VehicleHome",
 ]

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import asyncio
+from dataclasses import dataclass
 
 from pso_mission.errors import VehicleError
-from pso_mission.mavlink.mission import Mission
+from pso_mission.mavlink.mission import Autopilot, Mission
 from pso_mission.model.geodesy import GeoPoint
 
 from .link import LinkOptions, UploadReport, VehicleLink
 
-__all__ = ["upload_mission", "read_home"]
+__all__ = ["upload_mission", "read_home", "read_vehicle_home", "VehicleHome"]
 
 
 def upload_mission(
@@ -25,19 +26,33 @@ def upload_mission(
     return asyncio.run(run())
 
 
-def read_home(url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True) -> GeoPoint:
-    """The connected vehicle's home (or, failing that, current) position, blocking.
+@dataclass(frozen=True)
+class VehicleHome:
+    """Where a vehicle starts from, and which autopilot it is (from its heartbeat's autopilot field)."""
 
-    For ``pso-mission plan --connect``: the start of the path.
+    home: GeoPoint
+    autopilot: Autopilot
+
+
+def read_vehicle_home(url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True) -> VehicleHome:
+    """The connected vehicle's home (or, failing that, current) position and its autopilot, blocking.
+
+    For ``pso-mission plan --connect``: the start of the path, and whose items to write.
     """
 
-    async def run() -> GeoPoint:
+    async def run() -> VehicleHome:
         async with await VehicleLink.connect(url, options) as link:
             try:
-                return await link.home()
+                home = await link.home()
             except VehicleError:
                 if not current_if_no_home:
                     raise
-                return await link.position()
+                home = await link.position()
+            return VehicleHome(home, link.autopilot)
 
     return asyncio.run(run())
+
+
+def read_home(url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True) -> GeoPoint:
+    """The connected vehicle's home (or, failing that, current) position, blocking."""
+    return read_vehicle_home(url, options=options, current_if_no_home=current_if_no_home).home
