@@ -1,4 +1,4 @@
-"""The problem and result types every planner uses (the plan contract's) and the path check.
+"""What every planner shares: the contract's problem and result types, the path check, the options merge.
 
 Planners import this module; the registry and :func:`pso_mission.planners.plan` live
 in the package (``planners/__init__.py``), which imports the planners: one direction.

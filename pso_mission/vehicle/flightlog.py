@@ -1,4 +1,4 @@
-"""Flight log and summary: the link quality the user saw along the flown track.
+"""The flight log: the link quality the user saw along the flown track, summed up and kept as CSV.
 
 Every telemetry sample becomes one :class:`LogRow`: position, distance and elevation to
 the user, P_LoS and expected rate (docs/model.md §2, through :mod:`pso_mission.model.channel`),
