@@ -18,6 +18,7 @@ from vehicle_support import free_udp_port, line_mission, sim_running
 import pso_mission.cli.plan as cli_plan
 from pso_mission.mavlink.files import write_mission
 from cli_support import HOME, HOME_ARG, USER_ARG, run, user_arg
+from pso_mission.cli import main
 from pso_mission.mavlink.files import read_mission
 from pso_mission.mavlink.mission import MavCmd
 from pso_mission.report import read_report
@@ -140,6 +141,24 @@ def test_plan_connect_writes_the_vehicles_own_autopilot_and_says_so(capsys, tmp_
     assert json.loads((tmp_path / "a.plan").read_text())["mission"]["firmwareType"] == 3
     assert json.loads((tmp_path / "p.plan").read_text())["mission"]["firmwareType"] == 12
     assert read_mission(tmp_path / "a.plan").autopilot is Autopilot.ARDUPILOT
+
+
+def test_plan_connect_to_a_closed_tcp_port_prints_only_our_own_lines(capfd, tmp_path):
+    """MAVSDK's own (coloured, C++-side) connect errors stay off the terminal: capfd sees file descriptors."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]  # closed again: nothing listens there
+    code = main(["plan", "--connect", f"tcp:127.0.0.1:{port}", "--user", USER_ARG, "--connect-timeout", "2",
+                 "--out", str(tmp_path / "m.plan")])
+    out, err = capfd.readouterr()
+    assert code == 4 and out == ""
+    assert "\x1b[" not in err and "Connect error" not in err, err
+    lines = err.strip().splitlines()
+    assert all(line.startswith("pso-mission: ") for line in lines), err
+    assert lines[-1].startswith(f"pso-mission: error: no autopilot heartbeat on tcpout://127.0.0.1:{port}")
+    assert not (tmp_path / "m.plan").exists()
 
 
 def test_plan_user_alone_without_a_vehicle_waits_then_names_the_fix(capsys, monkeypatch, tmp_path):

@@ -243,7 +243,7 @@ def _real_problem(args: argparse.Namespace) -> PlanProblem:
         from ..vehicle import quiet_mavsdk, read_vehicle_home  # only the vehicle link imports mavsdk
 
         connection = connection_from_args(args, url=args.connect or DEFAULT_CONNECT_URL)
-        quiet_mavsdk("ERROR")
+        quiet_mavsdk("OFF")  # our own line says what failed
         announce(connection)
         try:
             vehicle = read_vehicle_home(connection, options=link_options(args))

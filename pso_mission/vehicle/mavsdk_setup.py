@@ -18,12 +18,17 @@ def set_message_timeout(mavsdk, timeout_s: float) -> None:
     lib.mavsdk_set_timeout_s(mavsdk._mavsdk._handle, float(timeout_s))
 
 
-def quiet_mavsdk(min_level: str = "ERROR") -> None:
-    """Keep MAVSDK's own console log below ``min_level`` (DEBUG, INFO, WARN, ERROR) quiet."""
+def quiet_mavsdk(min_level: str = "OFF") -> None:
+    """Keep MAVSDK's own console log below ``min_level`` (DEBUG, INFO, WARN, ERROR) quiet;
+    ``OFF`` (the default): keep all of it off the console, where pso-mission's own line says
+    what failed (MAVSDK's are coloured, repeated each second, and name its C++ sources)."""
     from mavsdk import LogLevel, log_subscribe
 
+    if min_level.upper() == "OFF":
+        log_subscribe(lambda _level, _message, _file, _line: True)
+        return
     try:
         floor = LogLevel[min_level.upper()]
     except KeyError:
-        raise InputError(f"unknown log level {min_level!r}: use DEBUG, INFO, WARN or ERROR") from None
+        raise InputError(f"unknown log level {min_level!r}: use DEBUG, INFO, WARN, ERROR or OFF") from None
     log_subscribe(lambda level, _message, _file, _line: level < floor)
