@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import doctest
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -76,7 +77,8 @@ paths = st.lists(
 @settings(max_examples=40, deadline=None)
 @given(paths, st.sampled_from(["ardupilot", "px4"]), st.floats(2, 15))
 def test_prediction_never_beats_the_limits(path, autopilot, speed):
-    limits = ft.autopilot_defaults(autopilot)
+    # the autopilot's setpoints (how the airframe follows them is tested below)
+    limits = replace(ft.autopilot_defaults(autopilot), tracking=None)
     p = ft.predict_flight(path, limits, speed_m_s=speed)
     seg = np.diff(path, axis=0)
     lengths = np.linalg.norm(seg, axis=1)
@@ -145,6 +147,40 @@ def test_params_in_the_autopilots_units():
     assert "NAV_ACC_RAD=2 m" in ft.format_limits(ft.autopilot_defaults("px4"))
     with pytest.raises(InputError, match="climb_speed_m_s"):
         ft.limits_from_params("ardupilot", {"WPNAV_SPEED_UP": 0})
+
+
+SIH = {"SIH_KDV": 1.0, "SIH_MASS": 1.0}  # PX4 SITL's SIH quadrotor (sih_params.c defaults)
+
+
+def test_the_airframe_drag_caps_the_speed_where_the_tilt_limit_balances_it():
+    # Independent of the cascade: at steady speed the horizontal thrust at the tilt limit,
+    # g tan(MPC_TILTMAX_AIR), balances the drag (KDV / mass) v; SIH's quad: 9.81 m/s at 45 deg.
+    g = 9.80665
+    line = np.array([[0, 0, 30.0], [1500, 0, 30.0]])
+    for kdv, tilt in ((1.0, 45.0), (1.25, 35.0)):
+        limits = ft.limits_from_params("px4", {**SIH, "SIH_KDV": kdv, "MPC_TILTMAX_AIR": tilt, "MPC_XY_VEL_MAX": 20})
+        p = ft.predict_flight(line, limits, speed_m_s=15.0, vertical_takeoff=False)
+        speed = np.hypot(*np.diff(p.position_enu[:, :2], axis=0).T) / np.diff(p.t_s)
+        assert speed.max() == pytest.approx(g * math.tan(math.radians(tilt)) / kdv, rel=0.01)
+    # where the tilt leaves room the vehicle gets to its cruise speed, later than its setpoint does
+    limits = ft.limits_from_params("px4", {**SIH, "SIH_KDV": 0.5})
+    p = ft.predict_flight(line, limits, speed_m_s=10.0, vertical_takeoff=False)
+    setpoints = ft.predict_flight(line, replace(limits, tracking=None), speed_m_s=10.0, vertical_takeoff=False)
+    speed = np.hypot(*np.diff(p.position_enu[:, :2], axis=0).T) / np.diff(p.t_s)
+    assert speed.max() == pytest.approx(10.0, abs=0.1)
+    assert p.time_to_serving_s > setpoints.time_to_serving_s
+
+
+@settings(max_examples=8, deadline=None)
+@given(paths)
+def test_an_airframe_without_drag_flies_its_setpoints_and_drag_only_slows_it(path):
+    no_drag = ft.limits_from_params("px4", {"EKF2_MCOEF": 0.0})
+    setpoints = ft.predict_flight(path, replace(no_drag, tracking=None), speed_m_s=10.0).time_to_serving_s
+    # (where the setpoints' velocity jumps, at a stop cut short by the acceptance radius, it lags a little)
+    assert ft.predict_flight(path, no_drag, speed_m_s=10.0).time_to_serving_s == pytest.approx(setpoints, abs=0.2 + 0.02 * setpoints)
+    slow = [ft.predict_flight(path, ft.limits_from_params("px4", {**SIH, "SIH_KDV": k}), speed_m_s=10.0).time_to_serving_s
+            for k in (0.3, 1.0)]
+    assert setpoints - 0.2 <= slow[0] <= slow[1] + 0.2
 
 
 def test_energy_along_the_profile_counts_hover_and_climb():

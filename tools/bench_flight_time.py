@@ -50,6 +50,7 @@ from pso_mission.model.geodesy import GeoPoint  # noqa: E402
 from pso_mission.mavlink.missionbuild import MissionOptions, build_mission  # noqa: E402
 from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory  # noqa: E402
 from pso_mission.vehicle import LinkOptions, VehicleLink, fly, quiet_mavsdk  # noqa: E402
+from pso_mission.vehicle.flight import FlightOptions  # noqa: E402
 from pso_mission.vehicle.items import adapt_items, serving_index  # noqa: E402
 from pso_mission.model.world import World  # noqa: E402
 from sitl_support import start_ardupilot, start_px4, stop  # noqa: E402
@@ -192,7 +193,7 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
 
             watchers = [asyncio.ensure_future(watch(m)) for m in ("GLOBAL_POSITION_INT", "MISSION_CURRENT", "HEARTBEAT")]
             try:
-                outcome = await fly(link, mission, timeout_s=900.0, tolerance_m=TOLERANCE_M, stall_s=120.0)
+                outcome = await fly(link, mission, FlightOptions(timeout_s=900.0, tolerance_m=TOLERANCE_M, stall_s=120.0, min_share=0.0))
                 await asyncio.sleep(0.5)
             finally:
                 for w in watchers:
@@ -213,11 +214,10 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
             prediction = ft.predict_from_mission_start(path, limits, speed_m_s=speed, start_alt_m=start_alt_m,
                                                        start_climb_m_s=float(climb), tolerance_m=TOLERANCE_M)
             predicted_s = prediction.time_to_serving_s
-            # with the airframe's measured response (PX4 SIH), next to the parameters alone
-            airframe = "px4-sih" if vehicle.kind == "px4" else "ideal"
-            lagged = replace(limits, lag_s_per_m_s=ft.AIRFRAME_LAG_S_PER_M_S[airframe])
-            predicted_airframe_s = ft.predict_from_mission_start(
-                path, lagged, speed_m_s=speed, start_alt_m=start_alt_m, start_climb_m_s=float(climb),
+            # the named peer: the same parameters with an airframe that follows its setpoints exactly
+            ideal = replace(limits, tracking=None)
+            predicted_ideal_s = ft.predict_from_mission_start(
+                path, ideal, speed_m_s=speed, start_alt_m=start_alt_m, start_climb_m_s=float(climb),
                 tolerance_m=TOLERANCE_M).time_to_serving_s
             e, n, u = pymap3d.geodetic2enu(target.lat_deg, target.lon_deg, vehicle_home.alt_m + target.z,
                                            vehicle_home.lat_deg, vehicle_home.lon_deg, vehicle_home.alt_m)
@@ -236,8 +236,8 @@ async def fly_once(vehicle: Vehicle, name: str, *, log_dir: Path | None) -> dict
                 "mission": name, "vehicle": vehicle.label, "autopilot": link.autopilot.value,
                 "distance_m": distance, "paper_s": distance / speed, "predicted_s": predicted_s, "flown_s": flown_s,
                 "error_pct": 100.0 * (predicted_s - flown_s) / flown_s,
-                "airframe": airframe, "predicted_airframe_s": predicted_airframe_s,
-                "airframe_error_pct": 100.0 * (predicted_airframe_s - flown_s) / flown_s,
+                "predicted_ideal_s": predicted_ideal_s,
+                "ideal_error_pct": 100.0 * (predicted_ideal_s - flown_s) / flown_s,
                 "paper_error_pct": 100.0 * (distance / speed - flown_s) / flown_s,
                 "limits": ft.format_limits(limits),
             }
@@ -269,7 +269,7 @@ def main(argv=None) -> int:
             vehicles.append(Vehicle("px4", Autopilot.PX4, args.speedup, work, args))
         rows = []
         print(f"{'mission':9} {'vehicle':22} {'dist m':>7} {'paper s':>8} {'predicted s':>12} {'flown s':>8} {'error %':>8} "
-              f"{'paper err %':>11} {'+airframe s':>11} {'err %':>6}", flush=True)
+              f"{'paper err %':>11} {'no-drag s':>10} {'err %':>6}", flush=True)
         for vehicle in vehicles:
             for name in names:
                 try:
@@ -280,13 +280,13 @@ def main(argv=None) -> int:
                 rows.append(row)
                 print(f"{row['mission']:9} {row['vehicle']:22} {row['distance_m']:7.0f} {row['paper_s']:8.1f} {row['predicted_s']:12.1f} "
                       f"{row['flown_s']:8.1f} {row['error_pct']:+8.1f} {row['paper_error_pct']:+11.1f} "
-                      f"{row['predicted_airframe_s']:11.1f} {row['airframe_error_pct']:+6.1f}", flush=True)
+                      f"{row['predicted_ideal_s']:10.1f} {row['ideal_error_pct']:+6.1f}", flush=True)
         for label in dict.fromkeys(r["vehicle"] for r in rows):
             print(f"{label}: {next(r['limits'] for r in rows if r['vehicle'] == label)}")
         if rows:
             worst = max(abs(r["error_pct"]) for r in rows)
-            print(f"worst prediction error {worst:.1f} % over {len(rows)} flights (with the airframe response: "
-                  f"{max(abs(r['airframe_error_pct']) for r in rows):.1f} %; paper's d/v: "
+            print(f"worst prediction error {worst:.1f} % over {len(rows)} flights (airframe following its setpoints "
+                  f"exactly: {max(abs(r['ideal_error_pct']) for r in rows):.1f} %; paper's d/v: "
                   f"{max(abs(r['paper_error_pct']) for r in rows):.1f} %)")
         if args.json:
             Path(args.json).write_text(json.dumps(rows, indent=2) + "\n")

@@ -78,7 +78,8 @@ __all__ = [
     "rotor_power_w",
     "format_limits",
     "predicted_figures",
-    "AIRFRAME_LAG_S_PER_M_S",
+    "Tracking",
+    "track_response",
     "predict_from_mission_start",
     "batch_time_s",
     "batch_profile_energy_j",
@@ -115,6 +116,13 @@ ARDUPILOT_DEFAULTS: dict[str, float] = {
 #: multicopter_takeoff_land_params.c: MPC_TKO_SPEED 1.5, MPC_TKO_RAMP_T 3, MPC_LAND_ALT1 10;
 #: src/modules/navigator/navigator_params.c: NAV_ACC_RAD 10, NAV_MC_ALT_RAD 0.8, and
 #: ROMFS/px4fmu_common/init.d/rc.mc_defaults sets NAV_ACC_RAD 2 for every multicopter).
+#: How the vehicle follows the trajectory (:class:`Tracking`): multicopter_position_control_gain_params.c:
+#: MPC_XY_P 0.95, MPC_XY_VEL_P_ACC 1.8, MPC_XY_VEL_I_ACC 0.4, MPC_XY_VEL_D_ACC 0.2, MPC_Z_P 1,
+#: MPC_Z_VEL_P_ACC 4, MPC_Z_VEL_I_ACC 2; multicopter_autonomous_params.c: MPC_XY_ERR_MAX 2;
+#: multicopter_position_control_limits_params.c: MPC_TILTMAX_AIR 45 deg. The airframe's drag:
+#: src/modules/ekf2/params_drag.yaml: EKF2_MCOEF 0.15 1/s (the rotors' momentum drag, a linear drag
+#: per unit mass); on the SIH simulator its own airframe, src/modules/simulation/simulator_sih/
+#: sih_params.c: SIH_KDV 1 N/(m/s), SIH_MASS 1 kg (NaN here: a vehicle without them is not SIH).
 PX4_DEFAULTS: dict[str, float] = {
     "MPC_XY_CRUISE": 5.0,
     "MPC_XY_VEL_MAX": 12.0,
@@ -130,14 +138,19 @@ PX4_DEFAULTS: dict[str, float] = {
     "MPC_LAND_ALT1": 10.0,
     "NAV_ACC_RAD": 2.0,
     "NAV_MC_ALT_RAD": 0.8,
+    "MPC_XY_P": 0.95,
+    "MPC_XY_VEL_P_ACC": 1.8,
+    "MPC_XY_VEL_I_ACC": 0.4,
+    "MPC_XY_VEL_D_ACC": 0.2,
+    "MPC_Z_P": 1.0,
+    "MPC_Z_VEL_P_ACC": 4.0,
+    "MPC_Z_VEL_I_ACC": 2.0,
+    "MPC_XY_ERR_MAX": 2.0,
+    "MPC_TILTMAX_AIR": 45.0,
+    "EKF2_MCOEF": 0.15,
+    "SIH_KDV": math.nan,
+    "SIH_MASS": math.nan,
 }
-
-#: Airframe responses measured here (not autopilot parameters): seconds lost per m/s of
-#: speed gained, as the vehicle's velocity lags the autopilot's setpoint. PX4's SIH
-#: quadrotor (v1.16.2) reaches about 85 % of a new cruise speed quickly, then creeps up
-#: over ~15 s; fitted on the bench's "flat" mission alone (tools/bench_flight_time.py).
-#: ArduCopter SITL's quad and the built-in vehicle follow their setpoints (0).
-AIRFRAME_LAG_S_PER_M_S: dict[str, float] = {"ideal": 0.0, "px4-sih": 0.27}
 
 #: The parameters read from a connected vehicle, per autopilot.
 PARAM_NAMES: dict[Autopilot, tuple[str, ...]] = {
@@ -152,7 +165,56 @@ _UNITS = {
     "ATC_INPUT_TC": "s", "PSC_JERK_Z": "m/s/s/s", "MPC_TKO_RAMP_T": "s", "MPC_LAND_ALT1": "m",
     "NAV_ACC_RAD": "m", "NAV_MC_ALT_RAD": "m", "MPC_XY_TRAJ_P": "", "MPC_JERK_AUTO": "m/s/s/s",
     "MPC_ACC_HOR": "m/s/s", "MPC_ACC_UP_MAX": "m/s/s", "MPC_ACC_DOWN_MAX": "m/s/s",
+    "MPC_XY_P": "1/s", "MPC_XY_VEL_P_ACC": "1/s", "MPC_XY_VEL_I_ACC": "1/s/s", "MPC_XY_VEL_D_ACC": "",
+    "MPC_Z_P": "1/s", "MPC_Z_VEL_P_ACC": "1/s", "MPC_Z_VEL_I_ACC": "1/s/s", "MPC_XY_ERR_MAX": "m",
+    "MPC_TILTMAX_AIR": "deg", "EKF2_MCOEF": "1/s", "SIH_KDV": "N/(m/s)", "SIH_MASS": "kg",
 }
+
+
+@dataclass(frozen=True)
+class Tracking:
+    """How the airframe follows the autopilot's trajectory setpoints (PX4's controller cascade).
+
+    PX4 v1.16.2, src/modules/mc_pos_control/PositionControl/PositionControl.cpp: the velocity
+    setpoint is the trajectory's velocity plus ``position_p`` times the position error; the
+    acceleration is the trajectory's plus a PID on the velocity error (``velocity_p``,
+    ``velocity_i``, ``velocity_d``; vertical ``z_*``), its horizontal part limited by the
+    tilt, ``(g + a_up) tan(tilt_max)``, with the tracking anti-windup (gain ``2 / velocity_p``).
+    src/lib/motion_planning/PositionSmoothing.cpp ``_generateTrajectory``: while the vehicle
+    is behind its setpoint, the trajectory's time runs slower by ``1 - error / max_error``
+    (``MPC_XY_ERR_MAX``): the setpoint waits for the vehicle instead of pulling it on.
+    Nothing in PX4 feeds the drag forward: the airframe's drag (``drag_per_s``: drag force
+    per unit speed and mass, horizontal; ``vertical_drag_per_s``) is countered only through
+    the velocity error and the slow integrator. On SIH's quadrotor (1 N/(m/s) on 1 kg) that
+    costs 10 m/s^2 at 10 m/s, near the 45 deg tilt's g: the vehicle creeps up to cruise
+    speed over ~20 s and falls behind in every turn, which the trajectory then waits for.
+    """
+
+    position_p_per_s: float
+    velocity_p_per_s: float
+    velocity_i_per_s2: float
+    velocity_d: float
+    z_position_p_per_s: float
+    z_velocity_p_per_s: float
+    z_velocity_i_per_s2: float
+    max_error_m: float
+    tilt_max_deg: float
+    drag_per_s: float
+    vertical_drag_per_s: float
+    drag_source: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        for name in ("position_p_per_s", "velocity_p_per_s", "z_position_p_per_s", "z_velocity_p_per_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise InputError(f"tracking gain {name}={value!r} must be a positive number")
+        for name in ("velocity_i_per_s2", "velocity_d", "z_velocity_i_per_s2", "max_error_m", "drag_per_s",
+                     "vertical_drag_per_s"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise InputError(f"tracking {name}={value!r} must be zero or positive")
+        if not (0 < self.tilt_max_deg < 90):
+            raise InputError(f"tracking tilt_max_deg={self.tilt_max_deg!r} must be between 0 and 90")
 
 
 @dataclass(frozen=True)
@@ -191,9 +253,9 @@ class FlightLimits:
     takeoff_slow_alt_m: float = 0.0
     vertical_jerk_m_s3: float = math.inf
     vertical_acceptance_m: float = 0.0
-    #: the airframe's velocity tracking: seconds lost per m/s of speed gained (0 = it
-    #: follows the autopilot's setpoints exactly); see :data:`AIRFRAME_LAG_S_PER_M_S`
-    lag_s_per_m_s: float = 0.0
+    #: how the airframe follows the setpoints (None: exactly, as ArduCopter SITL's quad and the
+    #: built-in vehicle do); see :class:`Tracking`
+    tracking: Tracking | None = None
     params: tuple[tuple[str, float], ...] = field(default=(), compare=False)
     source: str = field(default="defaults", compare=False)
 
@@ -208,7 +270,7 @@ class FlightLimits:
             value = getattr(self, name)
             if not (value > 0 and not math.isnan(value)):
                 raise InputError(f"flight limit {name}={value!r} must be a positive number")
-        for name in ("acceptance_radius_m", "takeoff_slow_alt_m", "vertical_acceptance_m", "lag_s_per_m_s"):
+        for name in ("acceptance_radius_m", "takeoff_slow_alt_m", "vertical_acceptance_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise InputError(f"flight limit {name}={value!r} must be zero or positive")
@@ -270,6 +332,19 @@ def limits_from_params(autopilot: Autopilot | str, params: Mapping[str, float] |
     d = PX4_DEFAULTS
     p = {name: _param(params, d, name) for name in d}
     tko = min(p["MPC_TKO_SPEED"], p["MPC_Z_V_AUTO_UP"])
+    sih = math.isfinite(p["SIH_KDV"]) and math.isfinite(p["SIH_MASS"]) and p["SIH_MASS"] > 0
+    if sih:
+        drag, vertical_drag = p["SIH_KDV"] / p["SIH_MASS"], p["SIH_KDV"] / p["SIH_MASS"]
+        drag_source = f"SIH airframe: SIH_KDV / SIH_MASS = {drag:g} 1/s"
+    else:
+        drag, vertical_drag = max(p["EKF2_MCOEF"], 0.0), 0.0
+        drag_source = f"rotor momentum drag EKF2_MCOEF = {drag:g} 1/s"
+    tracking = Tracking(
+        position_p_per_s=p["MPC_XY_P"], velocity_p_per_s=p["MPC_XY_VEL_P_ACC"], velocity_i_per_s2=p["MPC_XY_VEL_I_ACC"],
+        velocity_d=p["MPC_XY_VEL_D_ACC"], z_position_p_per_s=p["MPC_Z_P"], z_velocity_p_per_s=p["MPC_Z_VEL_P_ACC"],
+        z_velocity_i_per_s2=p["MPC_Z_VEL_I_ACC"], max_error_m=p["MPC_XY_ERR_MAX"], tilt_max_deg=p["MPC_TILTMAX_AIR"],
+        drag_per_s=drag, vertical_drag_per_s=vertical_drag, drag_source=drag_source,
+    )
     return FlightLimits(
         autopilot=autopilot,
         speed_m_s=p["MPC_XY_CRUISE"],
@@ -289,7 +364,8 @@ def limits_from_params(autopilot: Autopilot | str, params: Mapping[str, float] |
         takeoff_slow_alt_m=p["MPC_LAND_ALT1"],
         vertical_jerk_m_s3=p["MPC_JERK_AUTO"],
         vertical_acceptance_m=p["NAV_MC_ALT_RAD"],
-        params=tuple(p.items()),
+        tracking=tracking,
+        params=tuple((k, v) for k, v in p.items() if math.isfinite(v)),
         source=source,
     )
 
@@ -305,7 +381,10 @@ def format_limits(limits: FlightLimits) -> str:
     for name, value in limits.params:
         unit = _UNITS.get(name, "m/s")
         parts.append(f"{name}={value:g}{(' ' + unit) if unit else ''}")
-    return f"flight-time model {limits.autopilot.value} ({limits.source}): " + ", ".join(parts)
+    line = f"flight-time model {limits.autopilot.value} ({limits.source}): " + ", ".join(parts)
+    if limits.tracking is not None:
+        line += f"; airframe drag from the {limits.tracking.drag_source}"
+    return line
 
 
 def kinematic_limit(direction: np.ndarray, horizontal: float, up: float, down: float) -> float:
@@ -476,28 +555,6 @@ def _scurve_eval(v0: float, v1: float, accel: float, jerk: float, tau: np.ndarra
     v[p3] = v_b + sign * (a_peak * u - j * u**2 / 2)
     s[p3] = s_b + v_b * u + sign * (a_peak * u**2 / 2 - j * u**3 / 6)
     return s, v, a
-
-
-def _law_eval(v_from: float, v_end: float, accel: float, jerk: float, stop_m: float, tau: np.ndarray):
-    """(distance, speed, acceleration) at times ``tau`` while braking along PX4's law."""
-    total, distance = _law_brake(v_from, v_end, accel, jerk, stop_m)
-    b = _law_b(accel, jerk)
-    v_low = v_end if v_end > 0 else _law_speed(max(stop_m, _MIN_STOP_M), 0.0, accel, b)
-    vs = np.linspace(v_from, max(v_low, 1e-9), 400)
-    t_of_v = (v_from - vs) / accel + ((b / (2.0 * accel)) * np.log(v_from / vs) if b else 0.0)
-    d0 = (v_from * v_from + b * v_from - v_end * v_end) / (2.0 * accel)
-    s_of_v = d0 - (vs * vs + b * vs - v_end * v_end) / (2.0 * accel)
-    tau = np.clip(np.asarray(tau, dtype=float), 0.0, total)
-    v = np.interp(tau, t_of_v, vs)
-    s = np.interp(tau, t_of_v, s_of_v)
-    if v_end > 0:
-        tail = tau > t_of_v[-1]
-        v[tail] = v_end
-        s[tail] = s_of_v[-1] + v_end * (tau[tail] - t_of_v[-1])
-    a = -2.0 * accel * v / (2.0 * v + b)
-    if v_end > 0:
-        a[tau > t_of_v[-1]] = 0.0
-    return np.minimum(s, distance), v, a
 
 
 def _brake(limits_braking: Braking, v_from: float, v_to: float, accel: float, jerk: float, stop_m: float) -> tuple[float, float]:
@@ -791,6 +848,115 @@ def stop_ahead_speed_m_s(corner_enu: np.ndarray, next_enu: np.ndarray, limits: F
     return braking_speed_m_s(gap, 0.0, limits.accel_m_s2, limits.jerk_m_s3, limits.braking)
 
 
+_G_M_S2 = 9.80665
+#: The vehicle has settled on its last setpoint within this distance.
+_SETTLED_M = 0.05
+
+
+def track_response(
+    t_s: np.ndarray, position_enu: np.ndarray, velocity_enu: np.ndarray, tracking: Tracking, *, settle_s: float = 30.0,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The airframe's flight along a trajectory of setpoints, through PX4's cascade (:class:`Tracking`).
+
+    ``t_s`` (n,) uniform samples of the setpoints' own time; ``position_enu``,
+    ``velocity_enu`` (n, 3). Integrated with the same step; the trajectory's time ``tau``
+    runs slower while the vehicle is behind. Returns (t_s (m,), position (m, 3),
+    velocity (m, 3), tau (m,)): the vehicle's track until ``tau`` reaches the end, then
+    ``settle_s`` at most until it is within 5 cm of it.
+
+    With no drag the vehicle starting on its setpoint follows it exactly:
+
+    >>> t = np.arange(0.0, 10.0, 0.02); x = np.where(t < 5, 0.5 * t**2, 12.5 + 5 * (t - 5))
+    >>> v = np.where(t < 5, t, 5.0)
+    >>> trk = Tracking(0.95, 1.8, 0.4, 0.0, 1.0, 4.0, 2.0, 2.0, 45.0, 0.0, 0.0)
+    >>> _, p, _, _ = track_response(t, np.column_stack([x, 0 * t, 0 * t]), np.column_stack([v, 0 * t, 0 * t]), trk)
+    >>> bool(abs(p[len(t) - 1, 0] - x[-1]) < 0.05)
+    True
+    """
+    t_ref = np.asarray(t_s, dtype=float)
+    ref_p = np.asarray(position_enu, dtype=float)
+    ref_v = np.asarray(velocity_enu, dtype=float)
+    n = len(t_ref)
+    if n < 2:
+        return t_ref.copy(), ref_p.copy(), ref_v.copy(), t_ref.copy()
+    dt = float(t_ref[1] - t_ref[0])
+    ref_a = np.gradient(ref_v, t_ref, axis=0)
+    # one flat list per quantity and axis: the loop below runs on Python floats (fast enough, no numpy per step)
+    px_r, py_r, pz_r = (ref_p[:, k].tolist() for k in range(3))
+    vx_r, vy_r, vz_r = (ref_v[:, k].tolist() for k in range(3))
+    ax_r, ay_r, az_r = (ref_a[:, k].tolist() for k in range(3))
+    end_tau = float(t_ref[-1])
+    kp, kpz = tracking.position_p_per_s, tracking.z_position_p_per_s
+    kv, kvz = tracking.velocity_p_per_s, tracking.z_velocity_p_per_s
+    ki, kiz = tracking.velocity_i_per_s2, tracking.z_velocity_i_per_s2
+    kd = tracking.velocity_d
+    drag, dragz = tracking.drag_per_s, tracking.vertical_drag_per_s
+    tan_tilt = math.tan(math.radians(tracking.tilt_max_deg))
+    arw = 2.0 / kv
+    err_max = tracking.max_error_m
+    x, y, z = px_r[0], py_r[0], pz_r[0]
+    vx, vy, vz = vx_r[0], vy_r[0], vz_r[0]
+    ix = iy = iz = 0.0
+    dvx = dvy = 0.0
+    tau = 0.0
+    out_t, out_tau = [0.0], [0.0]
+    out_p, out_v = [(x, y, z)], [(vx, vy, vz)]
+    settle_steps = int(round(settle_s / dt))
+    steps = 0
+    limit = 4 * n + settle_steps
+    while steps < limit:
+        u = tau / dt
+        i = min(int(u), n - 2)
+        f = min(u - i, 1.0)
+        g = 1.0 - f
+        ex = g * px_r[i] + f * px_r[i + 1] - x
+        ey = g * py_r[i] + f * py_r[i + 1] - y
+        ez = g * pz_r[i] + f * pz_r[i + 1] - z
+        if tau >= end_tau:
+            if ex * ex + ey * ey + ez * ez < _SETTLED_M**2 or settle_steps <= 0:
+                break
+            settle_steps -= 1
+            Vx = Vy = Vz = Ax = Ay = Az = 0.0
+            stretch = 0.0
+        else:
+            Vx, Vy, Vz = g * vx_r[i] + f * vx_r[i + 1], g * vy_r[i] + f * vy_r[i + 1], g * vz_r[i] + f * vz_r[i + 1]
+            Ax, Ay, Az = g * ax_r[i] + f * ax_r[i + 1], g * ay_r[i] + f * ay_r[i + 1], g * az_r[i] + f * az_r[i + 1]
+            behind = ex * Vx + ey * Vy >= 0.0
+            stretch = 1.0 - min(math.hypot(ex, ey) / err_max, 1.0) if (behind and err_max > 0) else 1.0
+        evx = Vx + kp * ex - vx
+        evy = Vy + kp * ey - vy
+        evz = Vz + kpz * ez - vz
+        acx = Ax + kv * evx + ix - kd * dvx
+        acy = Ay + kv * evy + iy - kd * dvy
+        acz = Az + kvz * evz + iz
+        h_max = max(_G_M_S2 + acz, 0.0) * tan_tilt
+        h = math.hypot(acx, acy)
+        if h > h_max:  # the tilt limit, and the anti-windup of the horizontal integrator
+            scale = h_max / h
+            evx -= arw * acx * (1.0 - scale)
+            evy -= arw * acy * (1.0 - scale)
+            acx *= scale
+            acy *= scale
+        ix += ki * evx * dt
+        iy += ki * evy * dt
+        iz += kiz * evz * dt
+        dvx = acx - drag * vx
+        dvy = acy - drag * vy
+        vx += dvx * dt
+        vy += dvy * dt
+        vz += (acz - dragz * vz) * dt
+        x += vx * dt
+        y += vy * dt
+        z += vz * dt
+        tau = min(tau + stretch * dt, end_tau)
+        steps += 1
+        out_t.append(steps * dt)
+        out_tau.append(tau)
+        out_p.append((x, y, z))
+        out_v.append((vx, vy, vz))
+    return np.array(out_t), np.array(out_p), np.array(out_v), np.array(out_tau)
+
+
 def predict_flight(
     path_enu: np.ndarray,
     limits: FlightLimits,
@@ -935,12 +1101,15 @@ def predict_flight(
     # reached as ``fly`` sees it: on the last leg (the serving item), within the tolerance
     near = np.flatnonzero((np.linalg.norm(pos - end, axis=1) <= tolerance_m) & (t >= starts[-1]))
     served = float(t[near[0]]) if near.size else total
-    if limits.lag_s_per_m_s > 0:
-        # the airframe's lag: time lost per m/s gained, up to each moment (the track is not shifted)
-        speed = np.linalg.norm(vel, axis=1)
-        gained = np.concatenate([[0.0], np.cumsum(np.clip(np.diff(speed), 0.0, None))])
-        served += limits.lag_s_per_m_s * float(np.interp(served, t, gained))
-        total += limits.lag_s_per_m_s * float(gained[-1])
+    if limits.tracking is not None:
+        # the airframe follows these setpoints through the autopilot's controllers (Tracking)
+        t_ref, total_ref = t, total
+        t, pos, vel, tau = track_response(t_ref, pos, vel, limits.tracking)
+        on_last = tau >= starts[-1]
+        # (the setpoints may end right at the tolerance: the vehicle settles within 5 cm of them)
+        near = np.flatnonzero((np.linalg.norm(pos - end, axis=1) <= tolerance_m + _SETTLED_M) & on_last)
+        served = float(t[near[0]]) if near.size else float(t[-1])
+        total = float(t[np.flatnonzero(tau >= total_ref - 1e-9)[0]]) if np.any(tau >= total_ref - 1e-9) else float(t[-1])
     power = rotor_power_w(np.hypot(vel[:, 0], vel[:, 1])) + ROTOR_MODEL["weight_n"] * np.maximum(vel[:, 2], 0.0)
     upto = t <= served
     energy = float(np.trapezoid(power[upto], t[upto])) if upto.sum() > 1 else 0.0

@@ -70,6 +70,9 @@ class SimConfig:
         """
         base = self.limits or autopilot_defaults(self.autopilot)
         params = dict(base.params)
+        if self.limits is None and self.autopilot is not Autopilot.ARDUPILOT:
+            # a point mass on its setpoints: no airframe drag for PX4's cascade to fight (flighttime.Tracking)
+            params["EKF2_MCOEF"] = 0.0
         ardupilot = self.autopilot is Autopilot.ARDUPILOT
         names = _ARDUPILOT_NAMES if ardupilot else _PX4_NAMES
         scale = 100.0 if ardupilot else 1.0  # ArduPilot stores centimetres
