@@ -25,6 +25,7 @@ from .atomic import check_writable
 from .planning.contract import Plan, PlanProblem
 from .errors import InputError
 from .mavlink.files import write_mission
+from .mavlink.flighttime import FlightLimits
 from .mavlink.mission import Mission
 from .mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
 from .planners import plan
@@ -123,6 +124,7 @@ def plan_mission(
     name: str | None = None,
     mission_path: str | Path | None = None,
     report_path: str | Path | None = None,
+    flight_limits: FlightLimits | None = None,
 ) -> PlannedMission:
     """Plan ``problem`` and, with ``mission`` options, build the trajectory and the mission.
 
@@ -134,6 +136,8 @@ def plan_mission(
     name: the scenario's name, recorded in the report.
     mission_path, report_path: where to write the mission (``.plan`` or ``.waypoints``)
       and the report JSON; both are checked before planning and written atomically.
+    flight_limits: the connected vehicle's navigation limits (``plan --connect``): the
+      report predicts its flight with them (issue #17).
     """
     for path in (mission_path, report_path):
         if path is not None:
@@ -160,7 +164,7 @@ def plan_mission(
         extra = {"autopilot": items.autopilot.value, "mission_items": len(items.items)}
         if mission_path is not None:
             extra["mission_file"] = str(mission_path)
-    report = build_report(planned, scenario=name, extra=extra)
+    report = build_report(planned, scenario=name, extra=extra, flight_limits=flight_limits)
     if mission_path is not None:
         write_mission(mission_path, items)
     if report_path is not None:

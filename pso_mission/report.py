@@ -9,6 +9,7 @@ Layout (version 2)::
                                          # the paper's figures: E from distance, time = d / v
      "predicted_<ardupilot|px4>_flight_time_s", "..._time_to_serving_s", "..._takeoff_s",
      "..._energy_profile_j",             # what the vehicle will take (pso_mission.mavlink.flighttime)
+     "..._parameters",                   # "defaults", or "vehicle" (plan --connect: its own parameters)
      "plos_endpoint", "rate_mbps_endpoint", "rate_fraction_endpoint", "rate_mbps_b",
      "serving_radius_m",                 # of the region without margin, at the serving altitude
      "planning_time_s",                  # how long the planner ran (not part of the plan)
@@ -36,7 +37,7 @@ import numpy as np
 from .atomic import atomic_write_text
 from .planning.contract import Plan
 from .errors import FileFormatError
-from .mavlink.flighttime import predicted_figures
+from .mavlink.flighttime import FlightLimits, predicted_figures
 from .jsonfile import read_json_file
 
 __all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
@@ -79,13 +80,14 @@ def _floats(values: np.ndarray) -> list:
     return np.asarray(values, dtype=float).tolist()
 
 
-def report_figures(plan: Plan) -> dict[str, Any]:
+def report_figures(plan: Plan, flight_limits: FlightLimits | None = None) -> dict[str, Any]:
     """The figures of the path ``plan`` flies: distance, energy, time, link at the endpoint.
 
     ``distance_m``, ``energy_j`` and ``time_s`` are the paper's (distance-based energy,
     ``time = distance / speed``, as in its Table 5); ``predicted_*`` are the flight time, time
     to the serving point and energy along the predicted speed profile on each autopilot
-    with its default parameters (:func:`pso_mission.mavlink.flighttime.predicted_figures`).
+    with its default parameters, or for the connected vehicle's autopilot its own
+    ``flight_limits`` (:func:`pso_mission.mavlink.flighttime.predicted_figures`).
     """
     problem = plan.problem
     path = plan.path_enu
@@ -105,7 +107,7 @@ def report_figures(plan: Plan) -> dict[str, Any]:
         "rate_fraction_endpoint": float(link.rate_fraction[0]),
         "rate_mbps_b": region.rate_b_mbps,
         "serving_radius_m": region.radius_at(problem.altitude_m),
-        **predicted_figures(path, problem.speed_m_s),
+        **predicted_figures(path, problem.speed_m_s, flight_limits),
         **ground_figures(plan),
     }
 
@@ -142,9 +144,14 @@ def ground_figures(plan: Plan, spacing_m: float = 1.0) -> dict[str, Any]:
     }
 
 
-def build_report(plan: Plan, *, scenario: str | None = None, extra: Mapping[str, Any] | None = None) -> Report:
-    """The report of ``plan`` and its planning time; ``extra`` adds facts such as the mission file written."""
-    figures = {**report_figures(plan), "planning_time_s": float(plan.result.planning_time_s)}
+def build_report(
+    plan: Plan, *, scenario: str | None = None, extra: Mapping[str, Any] | None = None,
+    flight_limits: FlightLimits | None = None,
+) -> Report:
+    """The report of ``plan`` and its planning time; ``extra`` adds facts such as the mission file written.
+
+    ``flight_limits``: the connected vehicle's (its predicted figures use them)."""
+    figures = {**report_figures(plan, flight_limits), "planning_time_s": float(plan.result.planning_time_s)}
     return Report(plan, scenario, {**figures, **dict(extra or {})})
 
 

@@ -261,27 +261,40 @@ def test_the_built_in_vehicle_alone_matches_the_trapezoid():
     assert top == pytest.approx(10.0, abs=1e-6)
 
 
-def test_fly_prints_predicted_against_flown_time_to_the_serving_point(tmp_path, capsys):
-    """A planned mission flown on the built-in vehicle through ``pso-mission fly``: the error is small."""
+def test_plan_connect_and_fly_predict_with_the_vehicles_own_parameters(tmp_path, capsys):
+    """``plan --connect`` and ``fly`` read the vehicle's parameters (a slow climb here) and predict with them;
+    flown on the built-in vehicle, the summary's error is small."""
+    import json
     import re
 
     from vehicle_support import sim_running
 
     from pso_mission.cli import main
 
-    mission_file = tmp_path / "m.plan"
-    code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}", "--user", "47.3995,8.5475",
-                 "--out", str(mission_file)])
-    assert code == 0, capsys.readouterr().err
-    capsys.readouterr()
-    with sim_running(home=HOME, speedup=5.0, position_hz=25.0) as (url, _sim):
+    mission_file, report_file = tmp_path / "m.plan", tmp_path / "r.json"
+    climb_m_s = 1.5  # MPC_Z_V_AUTO_UP on the vehicle; PX4's default is 3
+    with sim_running(home=HOME, speedup=5.0, position_hz=25.0, climb_speed_m_s=climb_m_s) as (url, _sim):
+        code = main(["plan", "--connect", url, "--user", "47.3995,8.5475", "--out", str(mission_file),
+                     "--report", str(report_file)])
+        out = capsys.readouterr()
+        assert code == 0, out.err
+        assert f"flight-time model px4 (vehicle): MPC_XY_CRUISE=5 m/s" in out.out
+        assert f"MPC_Z_V_AUTO_UP={climb_m_s:g} m/s" in out.out
+        assert "s on PX4 (the vehicle's parameters)" in out.out and "s on ArduCopter (default parameters)" in out.out
+        report = json.loads(report_file.read_text())
+        assert (report["predicted_px4_parameters"], report["predicted_ardupilot_parameters"]) == ("vehicle", "defaults")
+        # independent of the model: the climb alone takes the serving height over the vehicle's climb limit
+        serving_height_m = report["endpoint_enu"][2]
+        assert report["predicted_px4_time_to_serving_s"] >= serving_height_m / climb_m_s
         code = main(["fly", str(mission_file), "--connect", url, "--time-scale", "5"])
     out = capsys.readouterr()
     assert code == 0, out.err
-    assert "flight-time model px4 (vehicle): MPC_XY_CRUISE=5 m/s" in out.err  # read from the vehicle, printed
+    assert f"flight-time model px4 (vehicle): MPC_XY_CRUISE=5 m/s" in out.err  # read at fly time, printed
+    assert f"MPC_Z_V_AUTO_UP={climb_m_s:g} m/s" in out.err
     line = next(line for line in out.out.splitlines() if line.startswith("to serving point:"))
     predicted, flown, error = (float(x) for x in re.search(r"predicted ([\d.]+) s, flown ([\d.]+) s .*error ([-+\d.]+) %", line).groups())
     print(line)
+    assert flown >= (serving_height_m - 3.0) / climb_m_s  # fly's own take-off climbs the first metres
     # The printed times are rounded to 0.1 s: over ~40 s that moves the error by up to 0.3 points.
     assert error == pytest.approx(100 * (predicted - flown) / flown, abs=0.5)
     assert abs(error) <= 5.0
@@ -337,3 +350,21 @@ def test_swarm_objective_time_plans_a_feasible_path_and_is_checked():
     with pytest.raises(_InputError, match="objective"):
         plan(problem, "swarm", rng=0, options={"objective": "speed"})
     assert main(["plan", "--scenario", "paper-2", "--planner", "paper", "--objective", "time"]) == 2
+
+
+def test_objective_time_is_never_slower_than_the_papers_energy_by_the_model(autopilot="ardupilot"):
+    # paper-3 on ArduCopter was 2 s slower with objective=time (its fast estimate misranked the routes);
+    # judged as the mission flies it, the time objective's route must not lose to the energy one's.
+    from pso_mission.planners import plan
+    from pso_mission.planning.scenario import load_scenario
+    from pso_mission.planning.trajectory import TrajectoryOptions, build_trajectory
+
+    problem = load_scenario("paper-3").problem
+    limits = ft.autopilot_defaults(autopilot)
+
+    def predicted_s(options):
+        result = plan(problem, "swarm", rng=0, options={**options, "n_iterations": 10})
+        flown = build_trajectory(result.path_enu, problem.world, TrajectoryOptions(climb_limit_deg=problem.climb_limit_deg))
+        return ft.predict_flight(flown.path_enu, limits, speed_m_s=problem.speed_m_s).time_to_serving_s
+
+    assert predicted_s({"objective": "time", "autopilot": autopilot}) <= predicted_s({"objective": "energy"}) + 1e-6

@@ -2,11 +2,16 @@
 
 Plans the paper's scenarios I-III and the shipped city with the swarm planner twice --
 ``objective=energy`` (the paper's distance-based energy, the default) and
-``objective=time`` (predicted flight time on the autopilot's default limits) -- builds the
+``objective=time`` (predicted flight time on each autopilot's default limits) -- builds the
 trajectory a mission would fly, and prints for each: distance, the paper's energy and
 time (d / v), and the predicted time to the serving point on ArduCopter and PX4.
 
-    python tools/bench_objectives.py [--autopilot px4|ardupilot] [--seeds 3]
+    python tools/bench_objectives.py [--seeds 3]
+
+``objective=time`` is planned once per autopilot (its default limits). The estimate
+columns are the swarm's fast cost (:func:`~pso_mission.mavlink.flighttime.batch_time_s`)
+of the same trajectory against the full model: the swarm searches with it, and the full
+model picks the final route among the refined ones and the shortest.
 """
 
 from __future__ import annotations
@@ -41,28 +46,45 @@ def _city_problem():
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--autopilot", default="px4", choices=["px4", "ardupilot"], help="limits of the time objective")
     p.add_argument("--seeds", type=int, default=1, help="seeds per case (default 1)")
     args = p.parse_args(argv)
     cases = [(name, load_scenario(name).problem) for name in ("paper-1", "paper-2", "paper-3")]
     cases.append(("city", _city_problem()))
     limits = {a: ft.autopilot_defaults(a) for a in ("ardupilot", "px4")}
-    print(f"{'case':8} {'objective':9} {'seed':>4} {'dist m':>8} {'paper E J':>10} {'paper t s':>9} "
-          f"{'ArduCopter s':>12} {'PX4 s':>7} {'plan s':>7}")
+    runs = [("energy", None), ("time", "ardupilot"), ("time", "px4")]
+    print(f"{'case':8} {'objective':15} {'seed':>4} {'dist m':>8} {'paper E J':>10} {'paper t s':>9} "
+          f"{'ArduCopter s':>12} {'PX4 s':>7} {'estimate s':>10} {'est err %':>9} {'plan s':>7}")
+    worse = []
     for name, problem in cases:
         for seed in range(args.seeds):
-            for objective in ("energy", "time"):
+            by_run = {}
+            for objective, autopilot in runs:
+                options = {"objective": objective} if autopilot is None else {"objective": objective, "autopilot": autopilot}
                 t0 = time.perf_counter()
-                result = plan(problem, "swarm", rng=seed, options={"objective": objective, "autopilot": args.autopilot})
+                result = plan(problem, "swarm", rng=seed, options=options)
                 planning_s = time.perf_counter() - t0
                 flown = build_trajectory(result.path_enu, problem.world,
                                          TrajectoryOptions(climb_limit_deg=problem.climb_limit_deg)).path_enu
                 metrics = problem.metrics(flown)
                 predicted = {a: ft.predict_flight(flown, lim, speed_m_s=problem.speed_m_s).time_to_serving_s
                              for a, lim in limits.items()}
-                print(f"{name:8} {objective:9} {seed:4d} {metrics.distance_m:8.1f} {metrics.energy_j:10.1f} "
-                      f"{metrics.time_s:9.2f} {predicted['ardupilot']:12.1f} {predicted['px4']:7.1f} {planning_s:7.2f}",
-                      flush=True)
+                by_run[(objective, autopilot)] = predicted
+                label = objective if autopilot is None else f"{objective} ({autopilot})"
+                if autopilot is None:
+                    estimate, error = "", ""
+                else:
+                    # the swarm's fast estimate of the same trajectory, against the full model
+                    est = float(ft.batch_time_s(flown, limits[autopilot], problem.speed_m_s))
+                    estimate, error = f"{est:10.1f}", f"{100 * (est - predicted[autopilot]) / predicted[autopilot]:+9.1f}"
+                print(f"{name:8} {label:15} {seed:4d} {metrics.distance_m:8.1f} {metrics.energy_j:10.1f} "
+                      f"{metrics.time_s:9.2f} {predicted['ardupilot']:12.1f} {predicted['px4']:7.1f} {estimate:>10} "
+                      f"{error:>9} {planning_s:7.2f}", flush=True)
+            for autopilot in ("ardupilot", "px4"):
+                gain = by_run[("energy", None)][autopilot] - by_run[("time", autopilot)][autopilot]
+                if gain < -1e-6:
+                    worse.append(f"{name} seed {seed} on {autopilot}: {gain:+.1f} s")
+    print("objective time vs energy, predicted on its own autopilot: "
+          + ("never slower" if not worse else "slower in " + "; ".join(worse)))
     return 0
 
 

@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--objective", choices=["energy", "time", "profile-energy"], default="energy",
                    help="what the swarm planner minimises: energy (the paper's, from distance; default), time "
                         "(predicted flight time) or profile-energy (energy along the predicted speed profile); "
-                        "predicted with --autopilot's default limits (px4 without it)")
+                        "predicted with --autopilot's default limits (px4 without it), or the vehicle's own with --connect")
     p.add_argument("--time-limit", type=positive_float, metavar="S", help="stop planning after S seconds (default: no limit)")
     m = p.add_argument_group("mission (with --out)")
     m.add_argument("--out", metavar="FILE.plan|FILE.waypoints",
@@ -246,12 +246,13 @@ def _real_problem(args: argparse.Namespace) -> PlanProblem:
         quiet_mavsdk("OFF")  # our own line says what failed
         announce(connection)
         try:
-            vehicle = read_vehicle_home(connection, options=link_options(args))
+            # the start of the path, its autopilot, and its navigation parameters for the predicted flight (#17)
+            vehicle = read_vehicle_home(connection, options=link_options(args), with_limits=True)
         except VehicleError as exc:
             if args.connect:
                 raise
             raise VehicleError(f"{exc}; or plan without a vehicle: --home LAT,LON[,ALT]") from None
-        vehicle_home, args.vehicle_autopilot = vehicle.home, vehicle.autopilot
+        vehicle_home, args.vehicle_autopilot, args.flight_limits = vehicle.home, vehicle.autopilot, vehicle.limits
         # The vehicle reports float32 metres (488.0000305...): centimetres are what it knows.
         home = GeoPoint(vehicle_home.lat_deg, vehicle_home.lon_deg, round(vehicle_home.alt_m, 2))
         args.home_source, args.home_alt_given = f"vehicle at {connection.url}", True
@@ -450,6 +451,11 @@ def _run(args: argparse.Namespace) -> int:
         takeoff_m = problem.start_enu[2]
         if mission_options is not None and mission_options.autopilot is not _autopilot(args):
             mission_options = replace(mission_options, autopilot=_autopilot(args))  # the vehicle's own
+    limits = getattr(args, "flight_limits", None)
+    if limits is not None:
+        from ..mavlink.flighttime import format_limits
+
+        output.say(format_limits(limits))
     if args.time_limit is not None:
         problem = replace(problem, time_limit_s=args.time_limit)
     tolerance_m = DEFAULT_TOLERANCE_M if args.tolerance is None else args.tolerance
@@ -460,10 +466,12 @@ def _run(args: argparse.Namespace) -> int:
         autopilot = args.autopilot if args.autopilot in ("ardupilot", "px4") else (
             mission_options.autopilot.value if mission_options is not None and mission_options.autopilot.value != "generic" else "px4")
         planner_options = {"objective": args.objective, "autopilot": autopilot}
+        if limits is not None and limits.autopilot.value == autopilot:
+            planner_options["limits"] = limits  # the connected vehicle's own parameters
     outcome = plan_mission(
         problem, planner=args.planner, seed=args.seed, mission=mission_options, planner_options=planner_options,
         trajectory=TrajectoryOptions(tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m), name=name,
-        mission_path=args.out, report_path=args.report,
+        mission_path=args.out, report_path=args.report, flight_limits=limits,
     )
     result, mission, report = outcome.plan.result, outcome.mission, outcome.report.figures
     origin = problem.origin
@@ -542,10 +550,19 @@ def _run(args: argparse.Namespace) -> int:
         output.say(f"flight {report['distance_m']:.0f} m, {report['time_s']:.0f} s, {report['energy_j']:.0f} J: "
                    f"{DISTANCE_INCLUDES}")
         if "predicted_px4_time_to_serving_s" in report:
+            def which(autopilot: str) -> str:
+                source = report.get(f"predicted_{autopilot}_parameters", "defaults")
+                if source.startswith("defaults"):
+                    return "default parameters" + source[len("defaults"):]
+                return f"the {source}'s parameters"
+
+            energy_on = limits.autopilot.value if limits is not None and limits.autopilot.value in ("ardupilot", "px4") else "px4"
             output.say(
-                f"predicted time to the serving point: {report['predicted_ardupilot_time_to_serving_s']:.0f} s on ArduCopter, "
-                f"{report['predicted_px4_time_to_serving_s']:.0f} s on PX4 (default parameters; climb, acceleration and "
-                f"turns included), energy along that profile {report['predicted_px4_energy_profile_j'] / 1000:.1f} kJ"
+                f"predicted time to the serving point: {report['predicted_ardupilot_time_to_serving_s']:.0f} s on ArduCopter "
+                f"({which('ardupilot')}), {report['predicted_px4_time_to_serving_s']:.0f} s on PX4 ({which('px4')}); "
+                f"climb, acceleration, turns and the airframe's drag included; energy along the "
+                f"{'ArduCopter' if energy_on == 'ardupilot' else 'PX4'} profile "
+                f"{report[f'predicted_{energy_on}_energy_profile_j'] / 1000:.1f} kJ"
             )
     data["mission"] = None
     if mission is not None and args.out:

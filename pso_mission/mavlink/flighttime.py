@@ -1130,26 +1130,32 @@ def with_speed(limits: FlightLimits, speed_m_s: float) -> FlightLimits:
 PREDICTED_AUTOPILOTS = (Autopilot.ARDUPILOT, Autopilot.PX4)
 
 
-def predicted_figures(path_enu: np.ndarray, speed_m_s: float, limits: FlightLimits | None = None) -> dict:
+def predicted_figures(path_enu: np.ndarray, speed_m_s: float, vehicle: FlightLimits | None = None) -> dict:
     """The report's predicted flight, flat: ``predicted_<autopilot>_<figure>`` per autopilot.
 
     Next to the paper's figures (``distance_m``, ``energy_j``, ``time_s = distance /
-    speed``), for Table 5 comparisons, these are what the vehicle is predicted to take
-    with the autopilot's default parameters (or ``limits``), at the mission's
-    ``speed_m_s`` (capped by the autopilot): ``flight_time_s`` until it stops at the
-    serving point, ``time_to_serving_s`` until it is within 2 m of it (what ``fly`` calls
-    reached), ``takeoff_s``, and ``energy_profile_j`` along the predicted speed profile to
-    the serving point (:func:`rotor_power_w`, Zeng, Xu and Zhang 2019).
+    speed``), for Table 5 comparisons, these are what the vehicle is predicted to take on
+    ArduCopter and on PX4, at the mission's ``speed_m_s`` (capped by the autopilot):
+    ``flight_time_s`` until it stops at the serving point, ``time_to_serving_s`` until it
+    is within 2 m of it (what ``fly`` calls reached), ``takeoff_s``, and
+    ``energy_profile_j`` along the predicted speed profile to the serving point
+    (:func:`rotor_power_w`, Zeng, Xu and Zhang 2019). Each autopilot's default
+    parameters, but the connected ``vehicle``'s own limits for its autopilot (``plan
+    --connect``); ``predicted_<autopilot>_parameters`` says which ("defaults" or where
+    they were read). A ``generic`` vehicle is predicted by PX4's rules.
     """
-    chosen = [limits] if limits is not None else [autopilot_defaults(a) for a in PREDICTED_AUTOPILOTS]
+    chosen = {a: autopilot_defaults(a) for a in PREDICTED_AUTOPILOTS}
+    if vehicle is not None:
+        chosen[Autopilot.PX4 if vehicle.autopilot is Autopilot.GENERIC else vehicle.autopilot] = vehicle
     out: dict = {}
-    for lim in chosen:
+    for autopilot, lim in chosen.items():
         p = predict_flight(path_enu, lim, speed_m_s=speed_m_s)
-        name = lim.autopilot.value
+        name = autopilot.value
         out[f"predicted_{name}_flight_time_s"] = p.time_s
         out[f"predicted_{name}_time_to_serving_s"] = p.time_to_serving_s
         out[f"predicted_{name}_takeoff_s"] = p.takeoff_s
         out[f"predicted_{name}_energy_profile_j"] = p.energy_j
+        out[f"predicted_{name}_parameters"] = lim.source
     return out
 
 

@@ -40,8 +40,13 @@ max_routes        3        routes refined (the cheapest after shortcutting, with
 objective         energy   what to minimise: ``energy`` (the paper's, from distance),
                            ``time`` (predicted flight time) or ``profile-energy``
                            (energy along the predicted speed profile); issue #17,
-                           :func:`pso_mission.mavlink.flighttime.batch_time_s`
+                           :func:`pso_mission.mavlink.flighttime.batch_time_s`;
+                           the swarm and the refinement use that fast estimate, and
+                           the final choice among the refined routes and the
+                           shortest one is the full model's (the trajectory a
+                           mission flies, :func:`~pso_mission.mavlink.flighttime.predict_flight`)
 autopilot         px4      whose default limits the predicted objectives use
+limits            None     a FlightLimits to use instead (``plan --connect``: the vehicle's)
 ================  =======  ==========================================================
 
 Same seed and no binding time budget -> bit-identical path. When a time budget binds,
@@ -84,6 +89,7 @@ DEFAULTS: dict[str, Any] = {
     "max_graph_nodes": 800,
     "objective": "energy",
     "autopilot": "px4",
+    "limits": None,
     "refine_seed": False,
 }
 
@@ -105,6 +111,10 @@ def _options(options: Mapping[str, Any]) -> dict[str, Any]:
         raise InputError(f"swarm option objective={merged['objective']!r} is unknown: use one of {', '.join(OBJECTIVES)}")
     if merged["autopilot"] not in ("ardupilot", "px4"):
         raise InputError(f"swarm option autopilot={merged['autopilot']!r} is unknown: use ardupilot or px4")
+    from ..mavlink.flighttime import FlightLimits
+
+    if merged["limits"] is not None and not isinstance(merged["limits"], FlightLimits):
+        raise InputError(f"swarm option limits={merged['limits']!r} must be a FlightLimits (or None: the autopilot's defaults)")
     if merged["n_particles"] < merged["n_swarms"]:
         raise InputError("swarm option n_particles must be at least n_swarms")
     return merged
@@ -128,7 +138,7 @@ class _Setup:
     limits: Any = None  # the flight-time model's limits for the predicted objectives
 
     @staticmethod
-    def of(problem: PlanProblem, objective: str = "energy", autopilot: str = "px4") -> "_Setup":
+    def of(problem: PlanProblem, objective: str = "energy", autopilot: str = "px4", limits: Any = None) -> "_Setup":
         start = problem.start
         lo, hi = problem.altitude_range_m
         grid = np.array([lo]) if hi <= lo else np.linspace(lo, hi, 33)
@@ -141,8 +151,9 @@ class _Setup:
             area = (x0, x1, y0, y1)
         tan_climb = math.inf if problem.climb_limit_deg >= 90 else math.tan(math.radians(problem.climb_limit_deg))
         flat = hi <= lo and abs(start[2] - lo) < 1e-9
-        limits = None
-        if objective != "energy":
+        if objective == "energy":
+            limits = None
+        elif limits is None:
             from ..mavlink.flighttime import autopilot_defaults
 
             limits = autopilot_defaults(autopilot)
@@ -778,13 +789,39 @@ def _length_m(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
 
 
+def _model_choice(setup: _Setup, paths: list[np.ndarray]) -> tuple[np.ndarray, float]:
+    """(the path, its cost) of ``paths`` with the least predicted time or profile energy by the full model.
+
+    Each is judged as a mission flies it: the trajectory built from it (take-off, climb
+    ramp, corners; :func:`~pso_mission.planning.trajectory.build_trajectory`) and the
+    flight predicted along it with the setup's limits (issue #17).
+    """
+    from ..mavlink.flighttime import predict_flight
+    from ..planning.trajectory import TrajectoryOptions, build_trajectory
+
+    problem = setup.problem
+    best, best_cost = paths[0], math.inf
+    seen: list[np.ndarray] = []
+    for path in paths:
+        if (any(p.shape == path.shape and np.allclose(p, path) for p in seen) or not _feasible(setup, path)
+                or not problem.region.satisfied(path[-1:])[0]):
+            continue
+        seen.append(path)
+        flown = build_trajectory(path, problem.world, TrajectoryOptions(climb_limit_deg=problem.climb_limit_deg)).path_enu
+        p = predict_flight(flown, setup.limits, speed_m_s=problem.speed_m_s)
+        cost = p.time_to_serving_s if setup.objective == "time" else p.energy_j
+        if cost < best_cost:
+            best, best_cost = path, cost
+    return best, float(best_cost)
+
+
 def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mapping[str, Any]) -> PlanResult:
     """Visibility-graph seed, whole-path swarm, taut-path refinement (see module docstring)."""
     opt = _options(options)
     t0 = time.perf_counter()
     budget = opt["time_budget_s"] if opt["time_budget_s"] is not None else problem.time_limit_s
     deadline = t0 + float(budget) if budget is not None else math.inf
-    setup = _Setup.of(problem, opt["objective"], opt["autopilot"])
+    setup = _Setup.of(problem, opt["objective"], opt["autopilot"], opt["limits"])
     if problem.region.satisfied(problem.start[None])[0]:
         return PlanResult(problem.start[None].copy(), "swarm", True, "the start already meets the requirement")
     seeds = _graph_seeds(setup, opt, deadline) if opt["graph_seed"] else _Seeds([], -math.inf, False, {})
@@ -861,6 +898,11 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
         nfev += used
         if _feasible(setup, fine) and float(setup.energy_j(fine)) <= float(setup.energy_j(best)):
             best = fine
+    if setup.objective != "energy":
+        # The fast estimate ranks roughly: the full model picks among the refined routes and the
+        # shortest (the paper objective's choice), so the predicted objective is never worse by the model.
+        shortest = [min(shortened, key=_length_m)] + ([seeds.paths[0]] if seeds.paths else [])
+        best, info["model_cost"] = _model_choice(setup, [best, *coarse, *shortest])
     # The disc radius is shrunk by 1e-9 relative, so rounding cannot put the endpoint outside.
     if not problem.region.satisfied(best[-1:])[0]:
         raise InfeasibleError("the swarm's endpoint misses the serving region: report this as a bug")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 from dataclasses import dataclass
+from typing import Any
 
 from pso_mission.errors import VehicleError
 from pso_mission.mavlink.mission import Autopilot, Mission
@@ -28,16 +29,24 @@ def upload_mission(
 
 @dataclass(frozen=True)
 class VehicleHome:
-    """Where a vehicle starts from, and which autopilot it is (from its heartbeat's autopilot field)."""
+    """Where a vehicle starts from, and which autopilot it is (from its heartbeat's autopilot field).
+
+    limits: its navigation limits for the flight-time model, from its own parameters
+    (:class:`~pso_mission.mavlink.flighttime.FlightLimits`; None when not asked for).
+    """
 
     home: GeoPoint
     autopilot: Autopilot
+    limits: Any = None
 
 
-def read_vehicle_home(url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True) -> VehicleHome:
+def read_vehicle_home(
+    url: str, *, options: LinkOptions = LinkOptions(), current_if_no_home: bool = True, with_limits: bool = False,
+) -> VehicleHome:
     """The connected vehicle's home (or, failing that, current) position and its autopilot, blocking.
 
-    For ``pso-mission plan --connect``: the start of the path, and whose items to write.
+    For ``pso-mission plan --connect``: the start of the path, and whose items to write;
+    ``with_limits``: also its navigation parameters, for the predicted flight time (issue #17).
     """
 
     async def run() -> VehicleHome:
@@ -48,7 +57,7 @@ def read_vehicle_home(url: str, *, options: LinkOptions = LinkOptions(), current
                 if not current_if_no_home:
                     raise
                 home = await link.position()
-            return VehicleHome(home, link.autopilot)
+            return VehicleHome(home, link.autopilot, await link.flight_limits() if with_limits else None)
 
     return asyncio.run(run())
 
