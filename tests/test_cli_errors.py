@@ -119,12 +119,17 @@ def test_failed_run_keeps_the_good_file(capsys, tmp_path):
         (["plan", "--home", HOME, "--user", "-35.30,", "149.11"], "--user got '-35.30,'"),
         (["plan", "--home", "-35.3,149.1,nan", "--user", "-35.30,149.11"], "--home altitude 'nan' is not a number"),
         (["plan", "--home", "-35.3,abc", "--user", "-35.30,149.11"], "--home '-35.3,abc' is not LAT,LON"),
+        (["link", "--scenario", "paper-1", "--at", "-100,", "50,", "60"], "write -100,50,60 without spaces"),
+        (["link", "--scenario", "paper-1", "--at", "-100", ",50", ",60"], "write -100,50,60 without spaces"),
+        (["link", "--scenario", "paper-1", "--at", "-inf,0,60"], "--at '-inf,0,60' is not X,Y,Z"),
     ],
 )
 def test_a_split_or_odd_coordinate_is_named_with_its_fix(capsys, tmp_path, argv, needle):
     """Typed as a person would (a space after the comma, a southern latitude): not argparse's "expected one argument"."""
     out_file = tmp_path / "m.plan"
-    code, out, err = run(capsys, [*argv, "--out", str(out_file)])
+    if argv[0] == "plan":
+        argv = [*argv, "--out", str(out_file)]
+    code, out, err = run(capsys, argv)
     assert code == 2, err
     assert needle in err and "expected one argument" not in err, err
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and not out

@@ -33,11 +33,11 @@ class ExitCode(enum.IntEnum):
 COMMAND_MODULES = ("plan", "link", "vehicle", "plot", "sweep")
 
 
-#: A value, not an option: it starts with "-" and a digit (``-35.36,149.16``,
-#: ``-100,50,60``, ``-5``, ``-35.3,149.1,nan``). argparse's own test takes only plain
+#: A value, not an option: it starts with "-" and a digit, ``inf`` or ``nan``
+#: (``-35.36,149.16``, ``-100,50,60``, ``-5``, ``-35.3,149.1,nan``, ``-inf,0,60``). argparse's own test takes only plain
 #: negative numbers, so ``--home -35.36,149.16`` would be read as an unknown option; no
 #: option of ours starts with a digit, and the option's own parser judges the value.
-NEGATIVE_VALUE = re.compile(r"^-\.?\d")
+NEGATIVE_VALUE = re.compile(r"^-(?:\.?\d|inf|nan)", re.IGNORECASE)
 #: Where a value may go on after a comma: a number, a sign or a point.
 _GOES_ON = re.compile(r"^[-+.]?\d|^[-+]?\.")
 
@@ -47,7 +47,7 @@ def split_value_error(argv: Sequence[str]) -> str | None:
     (``--home -35.3, 149.1``, ``--user 47.4 ,8.5``), else None.
 
     >>> split_value_error(["plan", "--home", "-35.3,", "149.1"])
-    "--home got '-35.3,' and then '149.1': a space beside a comma split the value; write -35.3,149.1 without spaces, or quote it"
+    "--home got '-35.3,' '149.1': a space beside a comma split the value; write -35.3,149.1 without spaces, or quote it"
     >>> split_value_error(["plan", "--home", "-35.3,149.1"]) is None
     True
     """
@@ -56,17 +56,17 @@ def split_value_error(argv: Sequence[str]) -> str | None:
         if not token.startswith("--"):
             continue
         option, eq, value = token.partition("=")
-        rest = tokens[k + 1:] if eq else tokens[k + 2:]
+        start = k + 1 if eq else k + 2  # the first token after the value
         if not eq:
-            if k + 1 >= len(tokens):
-                continue
-            value = tokens[k + 1]
-        if not rest:
-            continue
-        after = rest[0]
-        if (value.endswith(",") and _GOES_ON.match(after)) or (after.startswith(",") and value and not value.startswith("--")):
-            return (f"{option} got {value!r} and then {after!r}: a space beside a comma split the value; "
-                    f"write {value}{after} without spaces, or quote it")
+            value = tokens[k + 1] if k + 1 < len(tokens) else ""
+        pieces = [value]
+        for after in tokens[start:]:  # the pieces a space split off: the value went on past a comma
+            if not ((pieces[-1].endswith(",") and _GOES_ON.match(after)) or after.startswith(",")):
+                break
+            pieces.append(after)
+        if len(pieces) > 1 and value and not value.startswith("--"):
+            return (f"{option} got {' '.join(repr(piece) for piece in pieces)}: a space beside a comma split the "
+                    f"value; write {''.join(pieces)} without spaces, or quote it")
     return None
 
 
