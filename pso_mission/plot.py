@@ -502,9 +502,9 @@ def flight_figure(log: FlightLog, *, report: Report | None = None, requirement: 
     fig = _new_figure(15, 9)
     grid = fig.add_gridspec(3, 2, width_ratios=[1.15, 1])
     met_text = ""
-    if "requirement_met" in log.columns:
-        met = np.nan_to_num(log["requirement_met"]) > 0.5
-        met_text = f", requirement met {100 * met.mean():.0f} % of the time"
+    share = log.requirement_share()  # the figure fly's summary reports (vehicle/service.py)
+    if share is not None:
+        met_text = f", requirement held {100 * share[0]:.1f} % of {share[1]} (time-weighted)"
     fig.suptitle(f"flight {Path(log.source).name}: {t[-1] - t[0]:.0f} s, {len(t)} samples{met_text}", fontsize=13)
 
     ax_map = fig.add_subplot(grid[:, 0])

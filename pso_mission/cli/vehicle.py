@@ -29,59 +29,79 @@ def _read_mission(path: str) -> Mission:
     return read_mission(path)
 
 
-def _mavsdk_log_argument(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--mavsdk-log", default="ERROR", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
-                   help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, "
-                        "ERROR (failures only; default)")
-
-
-def _command_arguments(p: argparse.ArgumentParser, *, transfers: bool = False) -> None:
-    """What the commands without a mission file take: the connection and MAVSDK's log."""
+def _vehicle_parser(sub: argparse._SubParsersAction, name: str, help: str, description: str, func, *,
+                    file_help: str | None = None, fence: str | None = None, transfers: bool = False,
+                    json_what: str | None = None) -> argparse.ArgumentParser:
+    """One vehicle sub-command with the options they share, in one order: FILE (``file_help``),
+    the connection, ``--fence`` (its help), the transfer time-out and retries, MAVSDK's log,
+    and ``--json`` (for ``json_what``: a failure then prints one error object too)."""
+    p = sub.add_parser(name, help=help, description=description)
+    if file_help is not None:
+        p.add_argument("file", metavar="FILE", help=file_help)
     add_connection_arguments(p)
+    if fence is not None:
+        p.add_argument("--fence", action="store_true", help=fence)
     if transfers:
         p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
                        help="time-out of one upload or download, seconds (default 60)")
         p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
-    _mavsdk_log_argument(p)
-
-
-def _link_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("file", metavar="FILE", help="mission file (.plan or .waypoints)")
-    add_connection_arguments(p)
-    p.add_argument("--fence", action="store_true", help="upload and verify the mission's geofence too")
-    p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
-                   help="time-out of one upload or download, seconds (default 60)")
-    p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
     p.add_argument("--mavsdk-log", default="ERROR", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
                    help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, "
                         "ERROR (failures only; default)")
+    if json_what is not None:
+        add_json_argument(p, json_what)
+        func = _json_errors(name, func)
+    p.set_defaults(func=func)
+    return p
+
+
+def _json_errors(command: str, func):
+    """``func`` that, with ``--json``, also prints a failure as one JSON object on stdout
+    (``ok`` false, the message, the exit code; docs/json.md); the one line on stderr stays."""
+    import functools
+    import json
+
+    from pso_mission.errors import PsoMissionError
+
+    @functools.wraps(func)
+    def run(args: argparse.Namespace) -> int:
+        try:
+            return func(args)
+        except PsoMissionError as exc:
+            if args.json and not getattr(args, "json_emitted", False):
+                message = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                sys.stdout.write(json.dumps({"command": command, "ok": False, "error": message,
+                                             "exit_code": int(exc.exit_code)}) + "\n")
+                sys.stdout.flush()
+            raise
+
+    return run
+
+
+MISSION_FILE = "mission file (.plan or .waypoints)"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser(
-        "upload", help="upload a mission to a vehicle, read it back and verify it",
-        description=(
-            "Upload a .plan or .waypoints mission (and, with --fence, its geofence) to the vehicle, read it back "
-            "and compare every field the autopilot stores. Succeeds only when the read-back matches.\n\n"
-            "example:\n  pso-mission sim &\n  pso-mission upload missions/city/city-px4.plan --fence\n"
-            "  pso-mission upload mission.waypoints --connect tcp:127.0.0.1:5760 --json"
-        ),
+    _vehicle_parser(
+        sub, "upload", "upload a mission to a vehicle, read it back and verify it",
+        "Upload a .plan or .waypoints mission (and, with --fence, its geofence) to the vehicle, read it back "
+        "and compare every field the autopilot stores. Succeeds only when the read-back matches.\n\n"
+        "example:\n  pso-mission sim &\n  pso-mission upload missions/city/city-px4.plan --fence\n"
+        "  pso-mission upload mission.waypoints --connect tcp:127.0.0.1:5760 --json",
+        run_upload, file_help=MISSION_FILE, fence="upload and verify the mission's geofence too", transfers=True,
+        json_what="the verified upload",
     )
-    _link_arguments(p)
-    add_json_argument(p, "the verified upload")
-    p.set_defaults(func=run_upload)
 
-    p = sub.add_parser(
-        "fly", help="upload, arm, take off and fly a mission to its serving point, logging the link",
-        description=(
-            "Upload and verify the mission, arm, take off, start it and follow it to the serving point, "
-            "showing item i/n, distance to go and the link rate; log every telemetry sample with its P_LoS "
-            "and rate, and print a summary (time, distance, energy, rates, time served).\n\n"
-            "example:\n  pso-mission sim --speedup 10 &\n"
-            "  pso-mission fly mission.plan --log flight.csv --time-scale 10"
-        ),
+    p = _vehicle_parser(
+        sub, "fly", "upload, arm, take off and fly a mission to its serving point, logging the link",
+        "Upload and verify the mission, arm, take off, start it and follow it to the serving point, "
+        "showing item i/n, distance to go and the link rate; log every telemetry sample with its P_LoS "
+        "and rate, and print a summary (time, distance, energy, rates, time served).\n\n"
+        "example:\n  pso-mission sim --speedup 10 &\n"
+        "  pso-mission fly mission.plan --log flight.csv --time-scale 10",
+        run_fly, file_help=MISSION_FILE, fence="upload and verify the mission's geofence too", transfers=True,
+        json_what="the flight's summary",
     )
-    _link_arguments(p)
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here ('-': stdout)")
     p.add_argument("--user", metavar="LAT,LON", help="ground user position (default: the mission file's metadata)")
     p.add_argument(
@@ -114,48 +134,40 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--on-interrupt", choices=["hold", "rtl", "land", "continue"], default="hold",
                    help="what the vehicle does on Ctrl-C or SIGTERM: hold (position hold where it is), rtl (return "
                         "to launch and land), land (land where it is), continue (keep flying the mission) (default hold)")
-    p.set_defaults(func=run_fly)
+    p.add_argument("--fix-timeout", type=non_negative_float, default=60.0, metavar="S",
+                   help="wait this long (wall clock) for the position, 3-D fix and home of a vehicle just booted, "
+                        "then refuse; 0 refuses at once (default 60)")
+    p.add_argument("--link-timeout", type=positive_float, default=10.0, metavar="S",
+                   help="end the flight when no telemetry came for this long (wall clock): the link to the "
+                        "vehicle is lost (default 10)")
 
-
-    p = sub.add_parser(
-        "status", help="show the vehicle's connection, mode, arming, landed state, battery, fix, position and mission progress",
-        description=(
-            "Connect and print what the vehicle reports about itself: autopilot and connection, flight mode, "
-            "armed, landed state, GPS fix, position and home, mission progress, battery and health. A field "
-            "the vehicle does not report within a few seconds shows as unknown.\n\n"
-            "example:\n  pso-mission status\n  pso-mission status --connect udp:127.0.0.1:14550 --json"
-        ),
+    _vehicle_parser(
+        sub, "status", "show the vehicle's connection, mode, arming, landed state, battery, fix, position and mission progress",
+        "Connect and print what the vehicle reports about itself: autopilot and connection, flight mode, "
+        "armed, landed state, GPS fix, position and home, mission progress, battery and health. A field "
+        "the vehicle does not report within a few seconds shows as unknown.\n\n"
+        "example:\n  pso-mission status\n  pso-mission status --connect udp:127.0.0.1:14550 --json",
+        run_status, json_what="the status",
     )
-    _command_arguments(p)
-    add_json_argument(p, "the status")
-    p.set_defaults(func=run_status)
-
-    p = sub.add_parser(
-        "download", help="download the mission on the vehicle to a .plan or .waypoints file",
-        description=(
-            "Download the mission stored on the vehicle (and, with --fence, its geofence) and write it as a "
-            "QGroundControl .plan or a Mission Planner .waypoints file, in the frames those tools edit; "
-            "ArduPilot's home item becomes the file's home.\n\n"
-            "example:\n  pso-mission download onboard.plan\n  pso-mission download onboard.waypoints --fence"
-        ),
+    _vehicle_parser(
+        sub, "download", "download the mission on the vehicle to a .plan or .waypoints file",
+        "Download the mission stored on the vehicle (and, with --fence, its geofence) and write it as a "
+        "QGroundControl .plan or a Mission Planner .waypoints file, in the frames those tools edit; "
+        "ArduPilot's home item becomes the file's home.\n\n"
+        "example:\n  pso-mission download onboard.plan\n  pso-mission download onboard.waypoints --fence",
+        run_download, transfers=True, fence="download the geofence too",
+        file_help="where to write it (.plan: QGroundControl, .waypoints: Mission Planner; '-' = .plan on stdout)",
     )
-    p.add_argument("file", metavar="FILE", help="where to write it (.plan: QGroundControl, .waypoints: Mission Planner; '-' = .plan on stdout)")
-    _command_arguments(p, transfers=True)
-    p.add_argument("--fence", action="store_true", help="download the geofence too")
-    p.set_defaults(func=run_download)
-
     for name, what in (("hold", "hold position where the vehicle is"), ("rtl", "return to launch (and land there)"),
                        ("land", "land where the vehicle is")):
-        p = sub.add_parser(
-            name, help=f"tell the vehicle to {what}; waits until it reports the new mode",
-            description=(
-                f"Tell the vehicle to {what}, and wait until it reports that flight mode (a return or a "
-                f"landing that completes first counts too). Fails with one line if it refuses or does not "
-                f"switch.\n\nexample:\n  pso-mission {name}\n  pso-mission {name} --connect udp:127.0.0.1:14550"
-            ),
+        p = _vehicle_parser(
+            sub, name, f"tell the vehicle to {what}; waits until it reports the new mode",
+            f"Tell the vehicle to {what}, and wait until it reports that flight mode (a return or a "
+            f"landing that completes first counts too). Fails with one line if it refuses or does not "
+            f"switch.\n\nexample:\n  pso-mission {name}\n  pso-mission {name} --connect udp:127.0.0.1:14550",
+            run_command,
         )
-        _command_arguments(p)
-        p.set_defaults(func=run_command, vehicle_command=name)
+        p.set_defaults(vehicle_command=name)
 
     from pso_mission.sim import DEFAULT_HOME, DEFAULT_SIM_URL
 
@@ -224,8 +236,9 @@ def run_upload(args: argparse.Namespace) -> int:
         "autopilot": report.autopilot.value, "mission_items": len(report.items),
         "fence_items": len(report.fence) if args.fence else None, "verified": True,
         "attempts": report.attempts, "download_retries": report.download_retries,
-        "duration_s": round(report.duration_s, 3),
+        "duration_s": round(report.duration_s, 3), "ok": True,
     })
+    args.json_emitted = True
     return 0
 
 
@@ -275,8 +288,6 @@ def _print_status_lines(status, stream=None, prefix: str = "") -> None:
 
 
 def run_fly(args: argparse.Namespace) -> int:
-    import signal
-
     from pso_mission.vehicle import flightlog
     from pso_mission.vehicle.clearance_watch import ClearanceWatch
     from pso_mission.errors import VehicleError
@@ -286,7 +297,7 @@ def run_fly(args: argparse.Namespace) -> int:
 
     from pso_mission.atomic import check_writable
 
-    output = Output(stdout_files=[("--log", args.log)])
+    output = Output(json_mode=args.json, stdout_files=[("--log", args.log)])
     if args.log:
         check_writable(args.log)
     connection = connection_from_args(args)
@@ -304,6 +315,7 @@ def run_fly(args: argparse.Namespace) -> int:
         fence=args.fence, timeout_s=args.flight_timeout, tolerance_m=args.arrival_radius, stall_s=args.stall_timeout,
         serve_s=serve_s, min_share=min_share, time_scale=args.time_scale,
         home_tolerance_m=args.home_tolerance, in_air=args.in_air, on_interrupt=args.on_interrupt,
+        fix_timeout_s=args.fix_timeout, link_timeout_s=args.link_timeout,
     )
     problem = planned
     user = parse_lat_lon(args.user, "--user") if args.user else None
@@ -328,11 +340,7 @@ def run_fly(args: argparse.Namespace) -> int:
     async def run():
         stop = asyncio.Event()
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                loop.add_signal_handler(sig, stop.set)
-            except (NotImplementedError, RuntimeError, ValueError):
-                pass  # not the main thread (tests call main() from threads)
+        _stop_on_signals(loop, stop)
         try:
             async with await VehicleLink.connect(connection, options) as link:
                 state["limits"] = await _flight_limits(link)
@@ -366,39 +374,89 @@ def run_fly(args: argparse.Namespace) -> int:
                     on_event=on_event, watch=watch, stop=stop,
                 )
         finally:
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                try:
-                    loop.remove_signal_handler(sig)
-                except (NotImplementedError, RuntimeError, ValueError):
-                    pass
+            _stop_on_signals(loop, None)
 
+    outcome = None
     try:
         outcome = asyncio.run(run())
     finally:
         progress.end()
         logger = state.get("logger")
+        if logger is not None and outcome is not None and outcome.link_lost and outcome.last_sample_s is not None:
+            # After a restart the samples that came back are another boot's: the flight ends
+            # at its last own sample (the summary's times included the restarted vehicle's).
+            cut_s = outcome.last_sample_s * scale
+            logger.rows = [row for row in logger.rows if row.time_s <= cut_s]
         if args.log and logger is not None:
-            logger.write_csv(args.log)
+            logger.write_csv(args.log, hold_s=_hold_window(outcome, scale))
     logger = state["logger"]  # set once the preflight passed: fly raises before that
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
     _print_summary(summary, outcome, scale, output.say)
     _print_predicted(mission, outcome, state.get("limits"), scale, args.arrival_radius, output.say)
+    error = _flight_error(outcome)
+    if error is not None and outcome.link_lost and args.log and args.log != "-":
+        error += f" (the log so far is in {args.log})"
+    code = 130 if outcome.interrupted is not None else (0 if error is None else int(VehicleError.exit_code))
+    window = _hold_window(outcome, scale)
+    output.emit({
+        "command": "fly", "ok": code == 0, "exit_code": code, "error": error, "file": str(args.file),
+        "connect": connection.url, "result": outcome.reason, "reached": outcome.reached,
+        "autopilot": None if outcome.upload is None else outcome.upload.autopilot.value,
+        "time_flown_s": summary.time_flown_s, "distance_m": summary.distance_m, "energy_j": summary.energy_j,
+        "mean_rate_mbps": summary.mean_rate_mbps, "min_rate_mbps": summary.min_rate_mbps,
+        "share_of_flight": summary.fraction_requirement_met,
+        "hold_s": None if window is None else window[1] - window[0],
+        "share_of_hold": outcome.held_share, "min_share": outcome.min_share,
+        "min_clearance_m": outcome.min_clearance_m, "time_to_serve_s": summary.time_to_serve_s,
+        "samples": summary.samples, "samples_skipped": outcome.samples_skipped,
+        "link_lost": outcome.link_lost, "breach": outcome.breach, "interrupted": outcome.interrupted,
+        "log": args.log,
+    })
+    args.json_emitted = True
     if outcome.interrupted is not None:
         return 130
-    if not outcome.success:
-        if outcome.reached and not outcome.breach:
-            if outcome.held_share is None:
-                raise VehicleError(
-                    "reached the serving point, but the service cannot be measured: the mission records no "
-                    "requirement (fly a mission planned by pso-mission, or pass --min-share 0)"
-                )
-            raise VehicleError(
-                f"reached the serving point, but the requirement held only {100 * outcome.held_share:.1f} % of the "
-                f"hold (needed {100 * outcome.min_share:.0f} %)"
-            )
-        raise VehicleError(outcome.reason)
+    if error is not None:
+        raise VehicleError(error)
     return 0
+
+
+def _stop_on_signals(loop, stop: asyncio.Event | None) -> None:
+    """Set ``stop`` on SIGINT and SIGTERM (None: remove those handlers again).
+
+    Nothing happens where the loop cannot take signals (tests call main() from threads).
+    """
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            if stop is None:
+                loop.remove_signal_handler(sig)
+            else:
+                loop.add_signal_handler(sig, stop.set)
+        except (NotImplementedError, RuntimeError, ValueError):
+            pass
+
+
+def _hold_window(outcome, scale: float) -> tuple[float, float] | None:
+    """The measured hold (start, end) on the log's clock (vehicle seconds), None if there was none."""
+    if outcome is None or outcome.serve_window_s is None:
+        return None
+    start_s, end_s = outcome.serve_window_s
+    return (start_s * scale, end_s * scale) if end_s > start_s else None
+
+
+def _flight_error(outcome) -> str | None:
+    """The one line a failed flight ends with (None: it succeeded, or was interrupted)."""
+    if outcome.success or outcome.interrupted is not None:
+        return None
+    if outcome.reached and not outcome.breach and not outcome.link_lost:
+        if outcome.held_share is None:
+            return ("reached the serving point, but the service cannot be measured: the mission records no "
+                    "requirement (fly a mission planned by pso-mission, or pass --min-share 0)")
+        return (f"reached the serving point, but the requirement held only {100 * outcome.held_share:.1f} % of the "
+                f"hold (needed {100 * outcome.min_share:.0f} %)")
+    return outcome.reason
 
 
 async def _flight_limits(link):
@@ -475,7 +533,8 @@ def _print_summary(summary, outcome, scale: float = 1.0, say=print) -> None:
     else:
         say(f"minimum clearance: {outcome.min_clearance_m:.1f} m")
     say(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
-    say(f"samples:           {summary.samples}")
+    skipped = getattr(outcome, "samples_skipped", 0)
+    say(f"samples:           {summary.samples}" + (f" ({skipped} more passed over: the supervisor fell behind)" if skipped else ""))
 
 
 def _run_link(args: argparse.Namespace, action):
@@ -499,7 +558,7 @@ def run_status(args: argparse.Namespace) -> int:
     output = Output(json_mode=args.json)
     status = _run_link(args, read_status)
     if args.json:
-        output.emit({"command": "status", **status.to_dict()})
+        output.emit({"command": "status", "ok": True, **status.to_dict()})
         return 0
 
     def where(point) -> str:
@@ -604,15 +663,8 @@ def run_sim(args: argparse.Namespace) -> int:
         )
 
     async def go() -> None:
-        import signal
-
         stop = asyncio.Event()
-        loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                loop.add_signal_handler(sig, stop.set)
-            except (NotImplementedError, RuntimeError, ValueError):
-                pass  # not the main thread (tests), or no signals here
+        _stop_on_signals(asyncio.get_running_loop(), stop)
         await asyncio.gather(*(run(cfg, duration_s=args.duration, on_ready=ready, stop=stop) for cfg in configs))
 
     try:

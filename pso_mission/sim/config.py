@@ -61,6 +61,9 @@ class SimConfig:
     #: changes reach the ground station with the heartbeat: tests of a sped-up vehicle
     #: use a few per second so that a command is confirmed in a fraction of a second.
     heartbeat_hz: float = 0.0
+    #: Vehicle seconds after start before the vehicle has a GPS fix, a position and a home
+    #: (0: from the start). ArduCopter SITL reports NO_GPS and no home for its first seconds.
+    fix_after_s: float = 0.0
 
     def flight_limits(self) -> FlightLimits:
         """The navigation limits the simulated vehicle flies with (see the class docstring).

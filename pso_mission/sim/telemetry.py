@@ -34,23 +34,31 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
     tick = 0
     while True:
         s = snapshot()
-        position = Position(s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, s.alt_rel_m)
+        # Before its fix (cfg.fix_after_s) the vehicle reports NO_GPS, position 0 N 0 E and no
+        # home, as ArduCopter SITL does right after boot.
+        fixed = s.sim_time_s >= cfg.fix_after_s
+        if fixed:
+            position = Position(s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, s.alt_rel_m)
+        else:
+            position = Position(0.0, 0.0, 0.0, 0.0)
         try:
             east, north, up = s.vel_enu
             await telemetry.publish_position(position, VelocityNed(north, east, -up), Heading(0.0))
             if tick % max(1, round(cfg.position_hz / 2)) == 0:  # twice a second, as PX4 sends them
                 landed = LandedState.IN_AIR if s.in_air else LandedState.ON_GROUND
                 await telemetry.publish_extended_sys_state(VtolState.UNDEFINED, landed)
-                await telemetry.publish_home(home_pos)
+                if fixed:
+                    await telemetry.publish_home(home_pos)
                 remaining = max(0.0, 100.0 * (1.0 - s.sim_time_s / cfg.battery_capacity_s))
                 # MAVSDK's telemetry_server takes the remaining charge as a fraction (0..1) and
                 # sends it as percent; 0..100 here overflowed SYS_STATUS's int8 (status showed -37 %).
                 battery = Battery(16.0, remaining / 100.0)
-                await telemetry.publish_sys_status(battery, True, True, True, True, True)
+                await telemetry.publish_sys_status(battery, True, True, True, True, fixed)
                 await telemetry.publish_battery(battery)
                 # GPS_RAW_INT: the fix a ground station checks before flying (a 3-D fix, 10 satellites).
-                raw = RawGps(0, s.lat_deg, s.lon_deg, home.alt_m + s.alt_rel_m, 0.8, 1.2, 0.0, 0.0)
-                await telemetry.publish_raw_gps(raw, GpsInfo(10, FixType.FIX_3D))
+                raw = RawGps(0, position.latitude_deg, position.longitude_deg, position.absolute_altitude_m, 0.8, 1.2, 0.0, 0.0)
+                gps = GpsInfo(10, FixType.FIX_3D) if fixed else GpsInfo(0, FixType.NO_GPS)
+                await telemetry.publish_raw_gps(raw, gps)
         except Exception:
             pass  # a publish racing shutdown
         tick += 1

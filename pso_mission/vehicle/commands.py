@@ -80,6 +80,7 @@ async def send_command(link, command: VehicleCommand | str, *, timeout_s: float 
         VehicleCommand.RTL: link.action.return_to_launch,
         VehicleCommand.LAND: link.action.land,
     }[command]
+    await link.ensure_single_vehicle()  # never command one of two vehicles answering with one id
     try:
         await asyncio.wait_for(call(), timeout_s)
     except ActionError as exc:

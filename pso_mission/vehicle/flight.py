@@ -3,13 +3,18 @@
 :func:`fly` runs one flight and returns a :class:`FlightOutcome`:
 
 1. **Preflight** (:mod:`.preflight`): connected, disarmed and landed, a position fix,
-   a home within ``home_tolerance_m`` of the mission's planned home. A vehicle in the
+   a home within ``home_tolerance_m`` of the mission's planned home. A vehicle just
+   booted gets ``fix_timeout_s`` to find its position, 3-D fix and home (one waiting line),
+   then is refused in one line. A vehicle in the
    air is refused unless ``in_air``; then the way from where it is through the mission
    is checked against the obstacles first.
 2. **Upload** and verify (the link), arm and take off, start the mission.
 3. **Follow** it to the serving point (the last waypoint or hold, reached within
    ``tolerance_m`` on its item), failing on leaving mission mode, disarming, a stall or
-   the time-out.
+   the time-out. The telemetry is taken off MAVSDK as it comes (:class:`SampleFeed`) and
+   judged at the supervisor's pace; no sample for ``link_timeout_s`` (wall clock) means
+   the link to the vehicle is lost, and a vehicle that comes back after a gap disarmed on
+   the ground has restarted: either ends the flight at once, with the last state seen.
 4. **Serve**: stay for the hold (``serve_s`` of vehicle time; default the mission's
    NAV_LOITER_TIME, else 30 s) and measure the share of it during which the requirement
    held, from the samples ``on_sample`` judged (:func:`pso_mission.vehicle.service.held_share`).
@@ -33,6 +38,7 @@ from pso_mission.errors import InputError, VehicleError
 from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem
 from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
+from pso_mission.vehicle.preflight import DEFAULT_FIX_TIMEOUT_S, awaited
 
 from .commands import VehicleCommand, send_command
 from .items import is_positional as _positional
@@ -41,7 +47,18 @@ from .link import TelemetrySample, UploadReport, VehicleLink
 from .preflight import PreflightOptions, preflight_problems, route_from_here
 from .status import VehicleStatus, read_status
 
-__all__ = ["FlightOptions", "FlightOutcome", "fly", "distance_to_go_m", "INTERRUPT_ACTIONS"]
+__all__ = ["FlightOptions", "FlightOutcome", "SampleFeed", "fly", "distance_to_go_m", "INTERRUPT_ACTIONS",
+           "DEFAULT_LINK_TIMEOUT_S"]
+
+#: No telemetry sample for this long (wall seconds) during a flight: the link is lost.
+DEFAULT_LINK_TIMEOUT_S = 10.0
+#: A pause in the telemetry at least this long (wall seconds) before a vehicle that was in
+#: the air shows up disarmed on the ground means it restarted (no vehicle lands between two
+#: samples); shorter pauses are ordinary jitter.
+RESTART_GAP_S = 1.0
+#: ... and the vehicle's disarmed state may arrive this long (wall seconds) after its position
+#: does (the state comes with the heartbeat, once a second).
+RESTART_WINDOW_S = 3.0
 
 #: What ``fly`` leaves the vehicle doing when it is interrupted.
 INTERRUPT_ACTIONS = ("hold", "rtl", "land", "continue")
@@ -56,6 +73,9 @@ class FlightOptions:
     min_share: the flight succeeds only if the requirement held this share of the hold.
     time_scale: vehicle seconds per wall second (a simulator's speed-up).
     home_tolerance_m, in_air: preflight (:class:`~.preflight.PreflightOptions`).
+    fix_timeout_s: how long preflight waits for a position, 3-D fix and home the vehicle
+      does not have yet (0: refuse at once).
+    link_timeout_s: no telemetry sample for this long means the link is lost.
     on_interrupt: one of :data:`INTERRUPT_ACTIONS`.
     """
 
@@ -70,17 +90,21 @@ class FlightOptions:
     home_tolerance_m: float = 5.0
     in_air: bool = False
     on_interrupt: str = "hold"
+    fix_timeout_s: float = DEFAULT_FIX_TIMEOUT_S
+    link_timeout_s: float = DEFAULT_LINK_TIMEOUT_S
 
     def __post_init__(self) -> None:
         if self.on_interrupt not in INTERRUPT_ACTIONS:
             raise InputError(f"--on-interrupt {self.on_interrupt!r} is unknown: use {', '.join(INTERRUPT_ACTIONS)}")
         if not 0.0 <= self.min_share <= 1.0:
             raise InputError(f"--min-share {self.min_share!r} must be between 0 and 1")
-        for name in ("timeout_s", "tolerance_m", "stall_s", "time_scale"):
+        for name in ("timeout_s", "tolerance_m", "stall_s", "time_scale", "link_timeout_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise InputError(f"{name} must be a positive number, got {getattr(self, name)!r}")
         if self.serve_s is not None and not (math.isfinite(self.serve_s) and self.serve_s >= 0):
             raise InputError(f"--serve-s {self.serve_s!r} must be zero or a positive number of seconds")
+        if not (math.isfinite(self.fix_timeout_s) and self.fix_timeout_s >= 0):
+            raise InputError(f"--fix-timeout {self.fix_timeout_s!r} must be zero or a positive number of seconds")
 
 
 @dataclass(frozen=True)
@@ -93,6 +117,9 @@ class FlightOutcome:
     min_clearance_m: the smallest clearance flown (inf: no obstacle near; None: no watch).
     breach: the vehicle came closer than the margin and was told to hold.
     interrupted: the action taken on interruption (None if not interrupted).
+    link_lost: the telemetry stopped (or the vehicle restarted) mid-flight; ``last_sample_s``
+    is then the time of the last sample of this flight (later ones, if any, are another boot's).
+    samples_skipped: samples the supervisor passed over because it fell behind (:class:`SampleFeed`).
     """
 
     reached: bool
@@ -112,13 +139,17 @@ class FlightOutcome:
     mission_start_s: float | None = None
     mission_start_alt_m: float | None = None
     mission_start_climb_m_s: float | None = None  # wall-clock m/s, from the samples around the start
+    link_lost: bool = False
+    last_sample_s: float | None = None
+    samples_skipped: int = 0
 
     @property
     def success(self) -> bool:
         """Reached, served (the requirement held at least ``min_share`` of the hold; with
-        ``min_share`` 0 the service need not be measured), no breach, not interrupted."""
+        ``min_share`` 0 the service need not be measured), no breach, not interrupted, the
+        link kept."""
         served = self.min_share <= 0 or (self.held_share is not None and self.held_share >= self.min_share)
-        return self.reached and served and not self.breach and self.interrupted is None
+        return self.reached and served and not self.breach and self.interrupted is None and not self.link_lost
 
 
 def _item_enu(item: MissionItem, origin: GeoPoint) -> tuple[float, float, float]:
@@ -169,6 +200,88 @@ async def _leave_vehicle(link: VehicleLink, action: str) -> str:
     return {"hold": "holding position", "rtl": "returning to launch", "land": "landing"}[action] + f" ({mode})"
 
 
+class SampleFeed:
+    """The vehicle's telemetry samples, taken off MAVSDK as they come and kept for the supervisor.
+
+    A task drains :meth:`VehicleLink.samples` at once (MAVSDK's callback thread only ever
+    hands a sample over; no work is done there), into a bounded queue of the newest
+    ``size`` samples: a supervisor that falls behind (a slow machine, a simulator run ten
+    times faster than real time) judges the newest positions, not a growing backlog, and
+    the samples it passed over are counted (``skipped``). :meth:`next` returns None when
+    no sample came for ``timeout_s``: the link's watchdog runs on the wall clock, not on
+    the arrival of samples.
+    """
+
+    def __init__(self, link: VehicleLink, size: int = 64) -> None:
+        self.skipped = 0
+        self._queue: asyncio.Queue = asyncio.Queue(maxsize=size)
+        self._task = asyncio.ensure_future(self._drain(link))
+
+    async def _drain(self, link: VehicleLink) -> None:
+        async for sample in link.samples():
+            if self._queue.full():
+                self._queue.get_nowait()
+                self.skipped += 1
+            self._queue.put_nowait(sample)
+
+    async def next(self, timeout_s: float) -> TelemetrySample | None:
+        """The next sample, or None if none came within ``timeout_s`` (wall clock)."""
+        try:
+            return await asyncio.wait_for(self._queue.get(), timeout_s)
+        except asyncio.TimeoutError:
+            return None
+
+    async def close(self) -> None:
+        self._task.cancel()
+        await asyncio.gather(self._task, return_exceptions=True)
+
+
+def _last_seen(sample: TelemetrySample | None, togo_m: float | None) -> str:
+    """How the vehicle was when last heard of, one phrase."""
+    if sample is None:
+        return "no telemetry sample had come"
+    state = "armed" if sample.armed else "disarmed"
+    air = "in the air" if sample.in_air else "on the ground"
+    where = f"{sample.alt_rel_m:.0f} m above home at {sample.lat_deg:.7f},{sample.lon_deg:.7f}"
+    item = f"item {sample.mission_current} of {max(sample.mission_total - 1, 0)}"
+    togo = "" if togo_m is None else f", {togo_m:.0f} m from the serving point"
+    return f"{state}, {air}, mode {sample.flight_mode}, {where}, {item}{togo}"
+
+
+def _and(parts: Sequence[str]) -> str:
+    return parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+
+
+async def _ready_status(link: VehicleLink, timeout_s: float, tell: Callable[[str], None]) -> VehicleStatus:
+    """The vehicle's status once it has a position, a 3-D fix and a home (at most ``timeout_s``).
+
+    A vehicle just booted has none of them for a while (ArduCopter SITL reports NO_GPS for
+    its first seconds): one line says what is waited for; if they do not come in time, one
+    line refuses. Whatever else is wrong is left to the preflight.
+    """
+    status = await read_status(link)
+    missing = awaited(status)
+    if not missing or timeout_s <= 0:
+        return status
+
+    def gps(st: VehicleStatus) -> str:
+        return f"GPS {st.gps_fix or 'not reported'}, {st.satellites or 0} satellites"
+
+    tell(f"waiting up to {timeout_s:g} s for the vehicle's {_and([m.split(' ', 1)[1] for m in missing])} ({gps(status)})")
+    deadline = time.monotonic() + timeout_s
+    while missing and time.monotonic() < deadline:
+        await asyncio.sleep(min(0.5, max(0.0, deadline - time.monotonic())))
+        status = await read_status(link, timeout_s=min(1.5, max(0.2, deadline - time.monotonic())))
+        missing = awaited(status)
+    if missing:
+        raise VehicleError(
+            f"the vehicle still has no {' and no '.join(m.split(' ', 1)[1] for m in missing)} after {timeout_s:g} s "
+            f"({gps(status)}): fly arms only a vehicle that knows where it is; check its GPS and position "
+            "estimate (pso-mission status), or wait longer with --fix-timeout S"
+        )
+    return status
+
+
 async def fly(
     link: VehicleLink,
     mission: Mission,
@@ -187,7 +300,8 @@ async def fly(
     ``on_sample(sample, distance_to_go_m)`` sees every telemetry sample and returns
     whether the requirement held there (None: unknown); those answers are what the hold
     is measured from. ``on_status`` gets the preflight status, ``on_event`` one line
-    per event worth telling (a hold commanded, an interruption). ``watch`` is a
+    per event worth telling (waiting for the fix, a hold commanded, an interruption).
+    ``watch`` is a
     :class:`~pso_mission.vehicle.clearance_watch.ClearanceWatch` (None: no obstacles known).
     ``verify_before_start(link, upload_report)`` is awaited right before the mission
     starts and raises :class:`VehicleError` if the vehicle's mission changed (default:
@@ -196,7 +310,7 @@ async def fly(
     flight is under way.
     """
     tell = on_event or (lambda text: None)
-    status = await read_status(link)
+    status = await _ready_status(link, options.fix_timeout_s, tell)
     if on_status is not None:
         on_status(status)
     problems = preflight_problems(status, mission, PreflightOptions(options.home_tolerance_m, options.in_air))
@@ -239,26 +353,61 @@ async def fly(
         progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
         arrived_at: float | None = None
         last_enu: list = [None]  # the previous airborne sample, plan frame
+        feed = SampleFeed(link)
+        seen: dict = {"last": None, "togo": None}  # the last sample and its distance to go
+        gap: dict = {"before": None, "until": None, "togo": None}  # the last pause in the telemetry
+
+        def outcome(reached: bool, reason: str, *, cut_s: float | None = None, **kw) -> FlightOutcome:
+            """``cut_s``: the samples after it are not this flight's (a restarted vehicle's)."""
+            window_end = kw.pop("window_end", None)
+            n = len(times) if cut_s is None else sum(1 for t in times if t <= cut_s)
+            if window_end is None and arrived_at is not None:
+                window_end = arrived_at + serve_wall_s
+                if kw.get("link_lost"):  # the hold was measured as far as the telemetry went
+                    window_end = min(window_end, max(arrived_at, times[n - 1] if n else arrived_at))
+            window = None if arrived_at is None else (arrived_at, window_end)
+            share = None
+            if window is not None and window[1] > window[0] and all(m is not None for m in met[:n]):
+                share = held_share(times[:n], [bool(m) for m in met[:n]], *window)
+            return FlightOutcome(
+                reached, reason, arrived_at, report, target_index, window, share, options.min_share,
+                min_clearance[0] if min_clearance else None, bool(breach), None, status,
+                samples_skipped=feed.skipped, last_sample_s=times[n - 1] if n else None, **kw,
+            )
 
         async def follow() -> FlightOutcome:
             nonlocal off_since, progress_mark, arrived_at
             import pymap3d
 
-            def outcome(reached: bool, reason: str, **kw) -> FlightOutcome:
-                window_end = kw.pop("window_end", None)
-                if window_end is None and arrived_at is not None:
-                    window_end = arrived_at + serve_wall_s
-                window = None if arrived_at is None else (arrived_at, window_end)
-                share = None
-                if window is not None and window[1] > window[0] and all(m is not None for m in met):
-                    share = held_share(times, [bool(m) for m in met], *window)
-                return FlightOutcome(
-                    reached, reason, arrived_at, report, target_index, window, share, options.min_share,
-                    min_clearance[0] if min_clearance else None, bool(breach), None, status, **kw,
-                )
-
-            async for sample in link.samples():
+            while True:
+                sample = await feed.next(options.link_timeout_s)
+                last = seen["last"]
+                if sample is None:
+                    return outcome(
+                        arrived_at is not None,
+                        f"lost the link to the vehicle: no telemetry for {options.link_timeout_s:g} s; it was last "
+                        f"seen {_last_seen(last, seen['togo'])}; what it does now is up to its own link-loss "
+                        "failsafe",
+                        link_lost=True,
+                    )
+                if last is not None and sample.time_s - last.time_s >= RESTART_GAP_S:
+                    gap["before"], gap["until"], gap["togo"] = last, sample.time_s, seen["togo"]
+                    last_enu[0] = None  # the way flown across the pause is unknown
+                before = gap["before"]
+                if (before is not None and before.armed and before.in_air and not sample.armed
+                        and sample.time_s - gap["until"] <= RESTART_WINDOW_S):
+                    # No vehicle lands and disarms during a pause of a second or two in its
+                    # telemetry: it restarted (or rebooted); what came since is not this flight's.
+                    return outcome(
+                        arrived_at is not None,
+                        f"the vehicle restarted mid-flight: its telemetry paused for "
+                        f"{gap['until'] - before.time_s:.1f} s and came back from a disarmed vehicle; "
+                        f"it was last seen "
+                        f"{_last_seen(before, gap['togo'])}",
+                        link_lost=True, cut_s=before.time_s,
+                    )
                 togo = distance_to_go_m(sample, items, target_index, home)
+                seen["last"], seen["togo"] = sample, togo
                 ok = on_sample(sample, togo) if on_sample is not None else None
                 times.append(sample.time_s)
                 met.append(None if ok is None else bool(ok))
@@ -313,11 +462,8 @@ async def fly(
                         return outcome(False, f"the vehicle left the mission ({mode}) before the serving point")
                 else:
                     off_since = None
-            return outcome(False, "telemetry stopped")
 
-        deadline = time.monotonic() + options.timeout_s
-        watcher = asyncio.ensure_future(follow())
-        try:
+        async def start() -> None:
             # Read the mission back right before the start (#12): another ground station or a
             # reboot in between would make the vehicle fly something else than was verified.
             if verify_before_start is not None:
@@ -328,6 +474,19 @@ async def fly(
                 await link.arm_and_takeoff()
             await link.start_mission()
             state["started"] = True
+
+        deadline = time.monotonic() + options.timeout_s
+        watcher = asyncio.ensure_future(follow())
+        starting = asyncio.ensure_future(start())
+        try:
+            # The watcher runs from here on: a vehicle that goes silent (or restarts) while it
+            # is being armed and started ends the flight as well as one that does so later.
+            await asyncio.wait({watcher, starting}, timeout=options.timeout_s, return_when=asyncio.FIRST_COMPLETED)
+            if watcher.done():
+                return watcher.result()
+            if not starting.done():
+                raise asyncio.TimeoutError
+            starting.result()  # a refusal raises here
             left_s = max(1.0, deadline - time.monotonic())
             return await asyncio.wait_for(asyncio.shield(watcher), left_s)
         except asyncio.TimeoutError:
@@ -336,10 +495,13 @@ async def fly(
                 arrived_at is not None, f"the serving point was not {where} within {options.timeout_s:g} s",
                 arrived_at, report, target_index, None, None, options.min_share,
                 min_clearance[0] if min_clearance else None, bool(breach), None, status,
+                samples_skipped=feed.skipped, last_sample_s=times[-1] if times else None,
             )
         finally:
-            watcher.cancel()
-            await asyncio.gather(watcher, return_exceptions=True)
+            for task in (starting, watcher):
+                task.cancel()
+            await asyncio.gather(starting, watcher, return_exceptions=True)
+            await feed.close()
 
     task = asyncio.ensure_future(body())
     stopper = asyncio.ensure_future(stop.wait())

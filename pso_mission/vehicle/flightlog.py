@@ -18,7 +18,10 @@ metres around its ``origin``), the frame of its user, channel and obstacles.
 
 :func:`write_csv` and :func:`read_csv` are the log's writer and reader, side by side.
 The file starts with ``# key: value`` header lines (``requirement``, ``rate_b_mbps``,
-``serving_margin_m``; :meth:`FlightLogger.write_csv` fills them), then one row per sample with the :class:`LogRow` columns.
+``serving_margin_m``, ``hold_start_s``/``hold_end_s``: the hold ``fly`` measured;
+:meth:`FlightLogger.write_csv` fills them), then one row per sample with the :class:`LogRow` columns.
+The share of time the requirement held is :func:`pso_mission.vehicle.service.held_share` over
+those rows, for the summary and the plot alike.
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from ..model.endpoint import Requirement
 from ..errors import FileFormatError, InputError
 from ..model.geodesy import GeoPoint, geodetic_to_enu
 from ..model.world import Clearance, World
+from .service import held_share
 
 __all__ = [
     "LogRow",
@@ -200,12 +204,14 @@ class FlightLogger:
         self.rows.append(row)
         return row
 
-    def write_csv(self, path) -> None:
-        """Write the rows with the headers of this logger's plan (see :func:`write_csv`)."""
+    def write_csv(self, path, *, hold_s: tuple[float, float] | None = None) -> None:
+        """Write the rows with the headers of this logger's plan and the measured hold ``hold_s``
+        (start, end on the rows' clock; see :func:`write_csv`)."""
         terrain = None if self.problem is None else self.problem.world.terrain
         write_csv(path, self.rows, requirement=self.requirement, rate_b_mbps=self.rate_b_mbps,
                   serving_margin_m=None if self.problem is None else self.problem.serving_margin_m,
-                  ground_model="flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})")
+                  ground_model="flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})",
+                  hold_s=hold_s)
 
 
 def world_ray_check(world: World) -> RayCheck:
@@ -234,7 +240,8 @@ def summarize(
     """Reduce logged rows to the flight's figures.
 
     Distance is the 3D length of the sampled track; the fraction of time the requirement
-    held weights each sample by the time to the next one (zero-order hold). Time to
+    held is :func:`~pso_mission.vehicle.service.held_share` over the whole flight (each
+    sample holds until the next one). Time to
     serve is ``served_time_s`` (when the vehicle reached the serving point) if given,
     else the first time the requirement held, relative to the first sample.
 
@@ -257,9 +264,8 @@ def summarize(
     distance_m = float(np.linalg.norm(np.diff(track, axis=0), axis=1).sum()) if len(rows) > 1 else 0.0
     rates = np.array([r.rate_mbps for r in rows])
     met = np.array([r.requirement_met for r in rows])
-    dt = np.diff(t)
     total_s = float(t[-1] - t[0])
-    fraction = float((dt * met[:-1]).sum() / total_s) if total_s > 0 else float(met[-1])
+    fraction = held_share(t, met, float(t[0]), float(t[-1])) if total_s > 0 else float(met[-1])
     finite = rates[np.isfinite(rates)]
     if served_time_s is not None:
         serve = float(served_time_s - t[0])
@@ -283,16 +289,18 @@ def summarize(
 
 def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None = None,
               rate_b_mbps: float | None = None, serving_margin_m: float | None = None,
-              ground_model: str | None = None) -> None:
+              ground_model: str | None = None, hold_s: tuple[float, float] | None = None) -> None:
     """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns.
 
     The headers are what :func:`read_csv` needs to judge and draw the rows again:
     ``requirement`` (``min_plos=0.75``), ``rate_b_mbps`` (for a rate-fraction
-    requirement) and ``serving_margin_m``.
+    requirement), ``serving_margin_m``, and the hold ``fly`` measured (``hold_start_s``,
+    ``hold_end_s``, on the rows' clock).
     """
     buffer = io.StringIO()
+    hold_start_s, hold_end_s = (None, None) if hold_s is None else (float(hold_s[0]), float(hold_s[1]))
     headers = {"requirement": requirement, "rate_b_mbps": rate_b_mbps, "serving_margin_m": serving_margin_m,
-               "ground_model": ground_model}
+               "ground_model": ground_model, "hold_start_s": hold_start_s, "hold_end_s": hold_end_s}
     for key, value in headers.items():
         if value is not None:
             buffer.write(f"# {key}: {value!r}\n" if isinstance(value, float) else f"# {key}: {value}\n")
@@ -311,7 +319,8 @@ def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None =
 class FlightLog:
     """A telemetry log read back: one array ``(n,)`` per CSV column, in time order.
 
-    requirement, rate_b_mbps, serving_margin_m: from the file's headers (None when absent).
+    requirement, rate_b_mbps, serving_margin_m: from the file's headers (None when absent);
+    hold_s: (start, end) of the hold ``fly`` measured (None: no hold, or an older log).
     """
 
     columns: Mapping[str, np.ndarray]
@@ -319,6 +328,21 @@ class FlightLog:
     rate_b_mbps: float | None = None
     serving_margin_m: float | None = None
     source: str = ""
+    hold_s: tuple[float, float] | None = None
+
+    def requirement_share(self) -> tuple[float, str] | None:
+        """The share of time the requirement held, and over what: ``"the hold"`` when the log
+        records one, else ``"the flight"``; time-weighted (:func:`~pso_mission.vehicle.service.held_share`,
+        the figure ``fly`` reports). None without a ``requirement_met`` column."""
+        if "requirement_met" not in self.columns or len(self) == 0 or self.requirement is None:
+            return None  # without the requirement's header the column says nothing (never met)
+        t = self.columns["time_s"]
+        met = np.nan_to_num(self.columns["requirement_met"]) > 0.5
+        if self.hold_s is not None:
+            return held_share(t, met, *self.hold_s), "the hold"
+        if t[-1] > t[0]:
+            return held_share(t, met, float(t[0]), float(t[-1])), "the flight"
+        return float(met[-1]), "the flight"
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
@@ -405,7 +429,13 @@ def read_csv(path: str | Path) -> FlightLog:
             requirement = Requirement.parse(headers["requirement"])
         except InputError as exc:
             raise FileFormatError(f"flight log {path}: '# requirement:' header: {exc}") from None
+    hold_start_s, hold_end_s = _header_number(path, headers, "hold_start_s"), _header_number(path, headers, "hold_end_s")
+    hold_s = None
+    if hold_start_s is not None and hold_end_s is not None:
+        if not hold_end_s > hold_start_s:
+            raise FileFormatError(f"flight log {path}: the hold ends ({hold_end_s:g} s) before it starts ({hold_start_s:g} s)")
+        hold_s = (hold_start_s, hold_end_s)
     return FlightLog(
         columns, requirement, _header_number(path, headers, "rate_b_mbps"),
-        _header_number(path, headers, "serving_margin_m"), str(path),
+        _header_number(path, headers, "serving_margin_m"), str(path), hold_s,
     )

@@ -169,6 +169,7 @@ class VehicleLink:
         self._timeout_set = MAVSDK_MESSAGE_TIMEOUT_S
         self._closed = False
         self._executor = None
+        self._window_ends_s = 0.0  # when the listening for a second vehicle with this id is over
 
     @classmethod
     async def connect(cls, url: "str | Connection" = DEFAULT_CONNECT_URL, options: LinkOptions = LinkOptions()) -> "VehicleLink":
@@ -211,11 +212,14 @@ class VehicleLink:
             if system is None:
                 raise VehicleError(no_heartbeat_message(conn, options.connect_timeout_s))
             sysid = int(await system.get_system_id())
+            window_ends_s = time.monotonic()
             if udp is not None:
-                # A second vehicle with the same id heartbeats within a second of the first.
+                # A second vehicle with the same id heartbeats within a second of the first. The
+                # link does not sit that second out here: it listens on while the command reads
+                # and transfers, and waits for the rest of it only before it arms, commands or
+                # reports (ensure_single_vehicle).
                 first = udp.first_heartbeat_s(sysid)
-                if first is not None:
-                    await asyncio.sleep(max(0.0, first + DUPLICATE_WINDOW_S - time.monotonic()))
+                window_ends_s = (first if first is not None else time.monotonic()) + DUPLICATE_WINDOW_S
                 _refuse_duplicates(udp, sysid, url)
             kind = await system.autopilot_type()
             autopilot = {
@@ -223,7 +227,7 @@ class VehicleLink:
                 MavsdkAutopilot.ARDUPILOT: Autopilot.ARDUPILOT,
             }.get(kind, Autopilot.GENERIC)
             link = cls(mavsdk, system, autopilot, url, options)
-            link._udp, link.system_id = udp, sysid
+            link._udp, link.system_id, link._window_ends_s = udp, sysid, window_ends_s
             link._executor = executor
             link._start_watchers()
             await link._request_rates()
@@ -308,9 +312,24 @@ class VehicleLink:
         self._mavsdk.destroy()
 
     def check_single_vehicle(self) -> None:
-        """Raise :class:`VehicleError` if a second vehicle answers with this one's system id."""
+        """Raise :class:`VehicleError` if a second vehicle answered with this one's system id so far."""
         if self._udp is not None:
             _refuse_duplicates(self._udp, self.system_id, self.url)
+
+    async def ensure_single_vehicle(self) -> None:
+        """Wait out the rest of :data:`DUPLICATE_WINDOW_S` after the first heartbeat (nothing once
+        it is over), then :meth:`check_single_vehicle`.
+
+        Awaited before anything that acts on the vehicle or reports on it as one vehicle:
+        arming, a mission start, a mode command, a verified upload, a status. Reads and
+        transfers before it run during the window instead of after it.
+        """
+        if self._udp is None:
+            return
+        left_s = self._window_ends_s - time.monotonic()
+        if left_s > 0:
+            await asyncio.sleep(left_s)
+        self.check_single_vehicle()
 
     async def __aenter__(self) -> "VehicleLink":
         return self
@@ -444,12 +463,14 @@ class VehicleLink:
         raw, _ = await self._transfer(
             "mission download", self._mission.download_mission, self._mission.cancel_mission_download
         )
+        await self.ensure_single_vehicle()  # the items may be two vehicles' otherwise
         return tuple(_from_mavsdk(r) for r in raw)
 
     async def download_fence(self) -> tuple[MissionItem, ...]:
         raw, _ = await self._transfer(
             "fence download", self._mission.download_geofence, self._mission.cancel_mission_download
         )
+        await self.ensure_single_vehicle()
         return tuple(_from_mavsdk(r) for r in raw)
 
     async def upload(self, mission: Mission, *, fence: bool = False) -> UploadReport:
@@ -464,6 +485,7 @@ class VehicleLink:
             if not fence_sent:
                 raise InputError("--fence given but the mission has no fence zones")
         counts = TransferCounts()
+        await self.ensure_single_vehicle()  # write into no vehicle while a second one may answer with its id
         read_back = await self._upload_verified(
             "mission", items, self._mission.upload_mission, self._mission.download_mission, counts
         )
@@ -589,6 +611,7 @@ class VehicleLink:
         from mavsdk.plugins.action import ActionError
 
         opts = self.options
+        await self.ensure_single_vehicle()
         await self._hold_before_arm()
         # Arm and takeoff are retried as a pair: ArduPilot may arm in STABILIZE while GUIDED
         # still refuses the takeoff, and then disarms itself after a few seconds.
@@ -657,6 +680,7 @@ class VehicleLink:
         from mavsdk.plugins.mission_raw import MissionRawError
         from mavsdk.plugins.telemetry import FlightMode
 
+        await self.ensure_single_vehicle()
         try:
             await asyncio.wait_for(self._mission.start_mission(), self.options.mode_timeout_s)
         except MissionRawError as exc:

@@ -21,10 +21,16 @@ from pso_mission.model.geodesy import GeoPoint
 
 from .status import VehicleStatus
 
-__all__ = ["PreflightOptions", "preflight_problems", "home_offset_m", "route_from_here", "DEFAULT_HOME_TOLERANCE_M"]
+__all__ = [
+    "PreflightOptions", "preflight_problems", "home_offset_m", "route_from_here", "awaited",
+    "DEFAULT_HOME_TOLERANCE_M", "DEFAULT_FIX_TIMEOUT_S",
+]
 
 #: Largest horizontal distance (m) between the vehicle's home and the mission's planned home.
 DEFAULT_HOME_TOLERANCE_M = 5.0
+#: How long (wall seconds) ``fly`` waits for a position, a 3-D fix and a home that a vehicle
+#: just booted does not have yet (ArduCopter SITL reports NO_GPS for its first seconds).
+DEFAULT_FIX_TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
@@ -33,6 +39,24 @@ class PreflightOptions:
 
     home_tolerance_m: float = DEFAULT_HOME_TOLERANCE_M
     in_air: bool = False
+
+
+def awaited(status: VehicleStatus) -> list[str]:
+    """What the vehicle lacks that it gets by itself after a boot: a position, a 3-D fix, a home.
+
+    Empty when it has them all (a fix it does not report at all is not waited for).
+
+    >>> awaited(VehicleStatus("ardupilot", "udpin://x", gps_fix="NO_GPS", satellites=0))
+    ['a position', 'a 3-D fix', 'a home']
+    """
+    missing = []
+    if status.position is None:
+        missing.append("a position")
+    if status.has_fix is False:
+        missing.append("a 3-D fix")
+    if status.home is None:
+        missing.append("a home")
+    return missing
 
 
 def home_offset_m(a: GeoPoint, b: GeoPoint) -> float:

@@ -115,6 +115,7 @@ async def read_status(link, timeout_s: float = 3.0, optional_timeout_s: float = 
         _first(telemetry.subscribe_health(), optional_s),
     )
     progress = link.mission_progress
+    await link.ensure_single_vehicle()  # a status read from two vehicles with one id would mix them
 
     def name(value) -> str | None:
         return None if value is None else getattr(value, "name", str(value))
