@@ -174,7 +174,8 @@ def test_sample_feed_keeps_the_newest_samples_for_a_slow_supervisor_and_counts_t
     got, behind, skipped = asyncio.run(go())
     assert got == sorted(got) and got[-1] == 499, "in order, up to the newest"
     assert len(got) + skipped == 500 and skipped > 0
-    assert max(behind) <= 8, "never more than the queue's worth behind the stream"
+    # Never more than the queue (8) behind the stream, plus the one sample on its way into it.
+    assert max(behind) <= 8 + 1
 
 
 def test_a_fast_stream_at_x10_drops_no_subscription_callbacks(tmp_path, capfd):
