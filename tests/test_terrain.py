@@ -131,7 +131,10 @@ def test_a_dem_in_a_projected_crs_plans_the_same_ground(tmp_path, crs):
     positions = [i for i in planned.mission.items if i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_UNLIM)]
     assert all(i.frame is MavFrame.GLOBAL_TERRAIN_ALT for i in positions)
     expected = flown[2:, 2] + ground.origin.alt_m - ground(flown[2:, :2])
-    assert np.allclose([i.z for i in positions], expected, atol=0.2)
+    # The plan's ground is bilinear between its cell corners: off the DEM's own bilinear
+    # surface by at most cell^2 / 8 times the curvature per axis (the hill's is 60 / 70^2).
+    cell = over.world.terrain.cell_m
+    assert np.allclose([i.z for i in positions], expected, atol=0.2 + 2 * cell**2 / 8 * 60.0 / 70.0**2)
 
 
 def test_buildings_stand_on_the_ground_under_them(tmp_path):
@@ -327,3 +330,171 @@ def test_terrain_with_several_users_is_refused_not_ignored(tmp_path, capsys):
                  "--user", "47.3985,8.5470", "--terrain", str(path)])
     err = capsys.readouterr().err.strip()
     assert code == 2 and "--terrain plans one user" in err and "\n" not in err
+
+
+def ridge(base_m=500.0, height_m=100.0, x_m=250.0, sigma_m=40.0, half_length_m=None, end_sigma_m=20.0):
+    """A north-south ridge at east ``x_m``; with ``half_length_m`` it ends (smoothly) that far
+    north and south of the x axis, else it runs across the whole DEM."""
+    def ground(e, n):
+        across = np.exp(-((e - x_m) ** 2) / (2 * sigma_m**2))
+        if half_length_m is not None:
+            beyond = np.maximum(np.abs(n) - half_length_m, 0.0)
+            across = across * np.exp(-(beyond**2) / (2 * end_sigma_m**2))
+        return base_m + height_m * across
+    return ground
+
+
+def rasterio_height_above_m(path_enu, tif, origin: GeoPoint) -> np.ndarray:
+    """Height of points along the flown path (after the take-off column) above rasterio's own
+    ``sample`` of the file (nearest pixel), metres: a reader independent of ours and of scipy."""
+    import pymap3d
+    import rasterio
+    from rasterio.crs import CRS
+    from rasterio.warp import transform as warp
+
+    from terrain_support import dense
+
+    pts = dense(np.asarray(path_enu)[1:], 2.0)
+    lat, lon, alt = pymap3d.enu2geodetic(pts[:, 0], pts[:, 1], pts[:, 2], origin.lat_deg, origin.lon_deg, origin.alt_m)
+    with rasterio.open(tif) as ds:
+        xs, ys = warp(CRS.from_epsg(4326), ds.crs, list(lon), list(lat))
+        ground = np.array([v[0] for v in ds.sample(zip(xs, ys))], dtype=float)
+    return np.asarray(alt) - ground
+
+
+def independent_over_line_energy_j(over: PlanProblem, ground: IndependentGround, clearance_m: float) -> float:
+    """The paper's energy of one way over: the straight ground track from the start to the
+    nearest serving point, its altitude the taut (upper hull) profile over the sampled
+    ground + clearance within ``clearance_m`` sideways; every value from the file."""
+    from pso_mission.model.energy import batch_energy_j
+
+    start, end = over.start, over.region
+    b = np.array([over.user[0], over.user[1]])
+    radius = end.radius_at(over.altitude_m)
+    towards = (over.start[:2] - b) / np.linalg.norm(over.start[:2] - b)
+    stop = b + towards * (radius - 1.0)
+    s = np.linspace(0.0, 1.0, 2001)
+    xy = over.start[:2] + s[:, None] * (stop - over.start[:2])
+    a = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    ring = np.vstack([[0.0, 0.0], clearance_m * np.column_stack([np.cos(a), np.sin(a)])])
+    top = ground((xy[:, None, :] + ring[None]).reshape(-1, 2)).reshape(len(xy), -1).max(axis=1)
+    top = top - ground.origin.alt_m + clearance_m
+    total = float(np.linalg.norm(stop - over.start[:2]))
+    pts = np.column_stack([s * total, top])
+    pts = np.vstack([[0.0, start[2]], pts[1:-1], [total, over.altitude_m]])
+    hull = []
+    for p in pts:
+        while len(hull) >= 2 and ((hull[-1][0] - hull[-2][0]) * (p[1] - hull[-2][1])
+                                  - (hull[-1][1] - hull[-2][1]) * (p[0] - hull[-2][0])) >= 0:
+            hull.pop()
+        hull.append(p)
+    hull = np.array(hull)
+    path = np.column_stack([over.start[:2] + (hull[:, :1] / total) * (stop - over.start[:2]), hull[:, 1]])
+    return float(batch_energy_j(path, over.energy))
+
+
+def _energy_after_takeoff_j(over: PlanProblem, flown: np.ndarray) -> float:
+    from pso_mission.model.energy import batch_energy_j
+
+    return float(batch_energy_j(flown[1:], over.energy))
+
+
+def _climb_deg(path: np.ndarray) -> np.ndarray:
+    d = np.diff(path[1:], axis=0)  # after the vertical take-off
+    return np.degrees(np.arctan2(np.abs(d[:, 2]), np.hypot(d[:, 0], d[:, 1])))
+
+
+def test_a_ridge_higher_than_both_ends_is_climbed_over_within_the_climb_limit(tmp_path):
+    """#13: a ridge across the whole area, 100 m high, between take-off (10 m) and the
+    serving altitude (60 m above the user): the only way is over it."""
+    path = tmp_path / "ridge.tif"
+    write_dem(path, SOUTH_HOME, ridge(), half_size_m=(900.0, 900.0), pixel_m=10.0)
+    ground = independent(path, SOUTH_HOME)
+    over = problem_over_terrain(problem(SOUTH_HOME, (500.0, 30.0)), load_dem(path))
+    planned = plan_mission(over, seed=0, mission=MissionOptions(autopilot="ardupilot"))
+    flown = planned.plan.trajectory.path_enu
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    assert np.min(rasterio_height_above_m(flown, path, over.origin)) >= 5.0 - 1e-6
+    crest = float(ground(np.array([[250.0, 0.0]]))[0]) - ground.origin.alt_m
+    assert flown[:, 2].max() >= crest + 5.0 - 1e-6 > over.altitude_m, "it climbs over the ridge"
+    assert np.max(_climb_deg(flown)) <= 30.0 + 1e-6
+    assert flown[-1, 2] == pytest.approx(over.altitude_m, abs=1e-6), "and descends to the serving altitude"
+    assert planned.report.figures["plos_endpoint"] >= 0.75
+    # No worse than the straight way over, built from the file alone, over the ground the
+    # plan's cells may stand for (every DEM post within a cell and a pixel diagonal more).
+    reach = 5.0 + math.sqrt(2) * (over.world.terrain.cell_m + 10.0)
+    assert _energy_after_takeoff_j(over, flown) <= independent_over_line_energy_j(over, ground, reach) + 1e-6
+
+
+def test_a_short_high_ridge_is_gone_round_when_that_costs_less(tmp_path):
+    """A ridge 300 m high but only 160 m long across the way: round its end is cheaper
+    than over its crest; the plan goes round and costs less than the way over."""
+    path = tmp_path / "short.tif"
+    write_dem(path, HOME, ridge(height_m=300.0, half_length_m=80.0), half_size_m=(900.0, 900.0), pixel_m=10.0)
+    ground = independent(path, HOME)
+    over = problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(path))
+    planned = plan_mission(over, seed=0, mission=MissionOptions(autopilot="px4"))
+    flown = planned.plan.trajectory.path_enu
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    assert np.min(rasterio_height_above_m(flown, path, over.origin)) >= 5.0 - 1e-6
+    assert np.max(_climb_deg(flown)) <= 30.0 + 1e-6
+    assert flown[:, 2].max() <= over.altitude_m + 1e-6, "round the ridge, not over it"
+    assert _energy_after_takeoff_j(over, flown) < independent_over_line_energy_j(over, ground, 5.0)
+
+
+def _grid(rng, nx=23, ny=17, cell_m=10.0) -> TerrainGrid:
+    top = rng.uniform(0.0, 50.0, (nx, ny))
+    return TerrainGrid((-100.0, -80.0), cell_m, top, np.zeros((nx + 1, ny + 1)), 0.0, (0.0, 0.0), 500.0)
+
+
+def test_cell_crossings_are_the_cells_a_dense_sampling_of_each_segment_meets():
+    rng = np.random.default_rng(5)
+    grid = _grid(rng)
+    a = rng.uniform([-100, -80], [130, 90], (200, 2))
+    b = rng.uniform([-100, -80], [130, 90], (200, 2))
+    b[:20, 0] = a[:20, 0]  # north-south legs
+    b[20:30] = a[20:30]  # points
+    seg, t0, t1, i, j = grid.crossings(a, b)
+    for k in range(len(a)):
+        t = np.linspace(0.0, 1.0, 4001)
+        p = a[k] + t[:, None] * (b[k] - a[k])
+        ci = np.clip(np.floor((p[:, 0] + 100.0) / 10.0).astype(int), 0, 22)
+        cj = np.clip(np.floor((p[:, 1] + 80.0) / 10.0).astype(int), 0, 16)
+        sampled = set(zip(ci.tolist(), cj.tolist()))
+        mine = set(zip(i[seg == k].tolist(), j[seg == k].tolist()))
+        # Every sampled cell is found; a found cell the sampling missed is crossed for under 1/4000.
+        assert sampled <= mine
+        lengths = {(ii, jj): v - u for ii, jj, u, v in zip(i[seg == k], j[seg == k], t0[seg == k], t1[seg == k])}
+        assert all(lengths[c] < 1.0 / 4000 for c in mine - sampled)
+        # The pieces tile [0, 1] in order.
+        pieces = np.sort(np.column_stack([t0[seg == k], t1[seg == k]]), axis=0)
+        assert pieces[0, 0] == 0.0 and pieces[-1, 1] == 1.0
+        assert np.allclose(pieces[1:, 0], pieces[:-1, 1])
+
+
+def test_blocking_boxes_cover_exactly_the_cells_above_the_level_and_tops_are_a_max_filter():
+    from shapely.geometry import box
+    from shapely.ops import unary_union
+
+    rng = np.random.default_rng(8)
+    grid = _grid(rng)
+    level = 35.0
+    boxes, tops = grid.blocking_boxes(grid.top_m, level)
+    i, j = np.nonzero(grid.top_m > level)
+    cells = unary_union([box(-100 + a * 10.0, -80 + b * 10.0, -90 + a * 10.0, -70 + b * 10.0) for a, b in zip(i, j)])
+    union = unary_union([box(*row) for row in boxes])
+    assert union.symmetric_difference(cells).area < 1e-6
+    assert sum(box(*row).area for row in boxes) == pytest.approx(cells.area)  # no overlaps
+    assert len(boxes) < len(i)
+    # Each box's top is its highest cell.
+    for row, top in zip(boxes, tops):
+        inside = [grid.top_m[a, b] for a, b in zip(i, j) if box(*row).contains(box(-100 + a * 10.0, -80 + b * 10.0,
+                                                                                     -90 + a * 10.0, -70 + b * 10.0))]
+        assert top == pytest.approx(max(inside))
+    # The clearance-inflated tops: the highest cell within ceil(h / cell) cells, plus the vertical.
+    blocking = grid.blocking_top_m(12.0, 5.0)
+    k = 2
+    for a in range(grid.top_m.shape[0]):
+        for b in range(grid.top_m.shape[1]):
+            near = grid.top_m[max(a - k, 0): a + k + 1, max(b - k, 0): b + k + 1].max()
+            assert blocking[a, b] == pytest.approx(near + 5.0)

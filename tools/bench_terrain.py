@@ -8,7 +8,8 @@ peak memory is the process's own (``ru_maxrss``):
 - ``plan --obstacles district.geojson --terrain dem.tif --out m.plan`` (this work),
 - the peer in the same run: the same command without ``--terrain`` (flat ground).
 
-It prints, per variant, the whole command's wall time, the planner's own time, the
+It prints, per variant, the whole command's wall and CPU time (on a shared machine the
+CPU time is the steadier figure), the planner's own (wall) time, the
 terrain step (DEM read, grid, buildings on the ground), the peak RSS, the cells and
 buildings kept, and the lowest height above the DEM along the flown path checked with
 rasterio's own ``sample`` of the file (nearest pixel, an independent reader).
@@ -88,11 +89,11 @@ def run_variant(folder: Path, terrain: bool) -> dict:
     import pso_mission.cli.plan as cli_plan
 
     cli_plan.problem_over_terrain = timed
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     code = main(argv)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     data = json.loads(report.read_text())
-    out = {"code": code, "wall_s": wall, "planning_time_s": data["planning_time_s"], "terrain_s": spent["terrain_s"],
+    out = {"code": code, "wall_s": wall, "cpu_s": cpu, "planning_time_s": data["planning_time_s"], "terrain_s": spent["terrain_s"],
            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
            "obstacles": len(data["plan"]["problem"]["obstacles"]), "distance_m": data["distance_m"],
            "min_height_above_ground_m": data["min_height_above_ground_m"]}
@@ -143,11 +144,11 @@ def main(argv=None) -> int:
                 return 1
             rows[variant] = json.loads(done.stdout.strip().splitlines()[-1])
     print(f"district: {args.buildings} buildings (seed {args.seed}), DEM 10 m pixels in EPSG:32632, user {USER_ENU} m")
-    print(f"{'variant':22}{'wall (s)':>10}{'planner (s)':>13}{'terrain (s)':>13}{'peak RSS (MiB)':>16}"
+    print(f"{'variant':22}{'wall (s)':>10}{'CPU (s)':>9}{'planner (s)':>13}{'terrain (s)':>13}{'peak RSS (MiB)':>16}"
           f"{'obstacles':>11}{'cells':>8}{'min AGL (m)':>13}")
     for name, label in (("terrain", "plan --terrain"), ("flat", "peer: flat ground")):
         r = rows[name]
-        print(f"{label:22}{r['wall_s']:>10.2f}{r['planning_time_s']:>13.2f}{r['terrain_s']:>13.2f}"
+        print(f"{label:22}{r['wall_s']:>10.2f}{r['cpu_s']:>9.2f}{r['planning_time_s']:>13.2f}{r['terrain_s']:>13.2f}"
               f"{r['peak_rss_mib']:>16.0f}{r['obstacles']:>11}{r['cells']:>8}{r['min_height_above_ground_m']:>13.1f}")
     print(f"lowest height above the DEM along the flown path, by rasterio's sample (nearest pixel): "
           f"{rows['terrain']['min_height_rasterio_sample_m']:.2f} m")

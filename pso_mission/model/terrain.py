@@ -270,6 +270,88 @@ class TerrainGrid:
             self.origin_ground_amsl_m, self.source, self.crs,
         )
 
+    def blocking_top_m(self, horizontal_m: float, vertical_m: float) -> np.ndarray:
+        """(nx, ny) the top a flight must stay above per cell: the highest ground within
+        ``horizontal_m`` of the cell (a (2k+1)^2 neighbourhood of cells, k = ceil(horizontal
+        / cell), edge cells repeated) plus ``vertical_m``. Conservative: a point within the
+        clearance of a cell's ground lies in a cell whose neighbourhood holds that cell.
+        Computed once per clearance (a max filter) and cached."""
+        key = ("blocking", float(horizontal_m), float(vertical_m))
+        if key not in self._cache:
+            from scipy.ndimage import maximum_filter
+
+            k = int(math.ceil(horizontal_m / self.cell_m - 1e-9)) if horizontal_m > 0 else 0
+            top = maximum_filter(self.top_m, size=2 * k + 1, mode="nearest") if k > 0 else self.top_m
+            self._cache[key] = top + float(vertical_m)
+        return self._cache[key]
+
+    def crossings(self, a_xy: np.ndarray, b_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The cells each segment ``a_xy -> b_xy`` ``(n, 2)`` passes over, exactly.
+
+        Each crossing of a grid line x = x0 + i h or y = y0 + j h splits the segment, so
+        a segment meets every cell it passes over and no other (a point, or a segment
+        along a grid line, meets the cell its midpoint lies in). Returns
+        (segment (m,), t0 (m,), t1 (m,), i (m,), j (m,)): on ``a + t (b - a)``, t in
+        [t0, t1] lies over cell (i, j) (clamped to the grid at its edge).
+        """
+        a = np.asarray(a_xy, dtype=float).reshape(-1, 2)
+        d = np.asarray(b_xy, dtype=float).reshape(-1, 2) - a
+        h = self.cell_m
+        x0, y0 = self.corner_m
+        nx, ny = self.top_m.shape
+        cuts = [np.zeros((len(a), 1)), np.ones((len(a), 1))]
+        for axis, origin in ((0, x0), (1, y0)):
+            lo = np.ceil((np.minimum(a[:, axis], a[:, axis] + d[:, axis]) - origin) / h)
+            hi = np.floor((np.maximum(a[:, axis], a[:, axis] + d[:, axis]) - origin) / h)
+            count = np.maximum(hi - lo + 1, 0).astype(np.int64)
+            count[np.abs(d[:, axis]) <= 1e-12] = 0
+            width = int(count.max(initial=0))
+            if width:
+                k = lo[:, None] + np.arange(width)[None, :]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = (origin + k * h - a[:, axis, None]) / d[:, axis, None]
+                cuts.append(np.where(np.arange(width)[None, :] < count[:, None], np.clip(t, 0.0, 1.0), 1.0))
+        t = np.sort(np.concatenate(cuts, axis=1), axis=1)
+        t0, t1 = t[:, :-1], t[:, 1:]
+        keep = t1 > t0
+        keep[:, 0] |= ~keep.any(axis=1)  # a point or a vertical segment: its one cell
+        seg = np.broadcast_to(np.arange(len(a))[:, None], t0.shape)[keep]
+        t0, t1 = t0[keep], t1[keep]
+        mid = a[seg] + (0.5 * (t0 + t1))[:, None] * d[seg]
+        i = np.clip(np.floor((mid[:, 0] - x0) / h).astype(np.int64), 0, nx - 1)
+        j = np.clip(np.floor((mid[:, 1] - y0) / h).astype(np.int64), 0, ny - 1)
+        return seg, t0, t1, i, j
+
+    def blocking_boxes(self, tops_m: np.ndarray, above_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """The cells whose ``tops_m`` (nx, ny) exceed ``above_m`` as few boxes: runs of cells
+        along x merged with identical runs in the next rows. Returns boxes ``(m, 4)``
+        (xmin, ymin, xmax, ymax; their union is exactly those cells) and each box's highest
+        top ``(m,)``."""
+        mask = np.asarray(tops_m) > above_m
+        nx, ny = mask.shape
+        if not mask.any():
+            return np.zeros((0, 4)), np.zeros(0)
+        # Runs along x in each row j: starts and ends (inclusive) of True stretches.
+        padded = np.zeros((nx + 2, ny), dtype=np.int8)
+        padded[1:-1] = mask
+        step = np.diff(padded, axis=0)
+        start_j, start_i = np.nonzero(step.T == 1)  # row by row, west to east
+        _, end_i = np.nonzero(step.T == -1)
+        runs: dict[tuple[int, int], list[int]] = {}
+        for j, i0, i1 in zip(start_j, start_i, end_i - 1):
+            runs.setdefault((int(i0), int(i1)), []).append(int(j))
+        boxes, tops = [], []
+        x0, y0 = self.corner_m
+        h = self.cell_m
+        for (i0, i1), rows in runs.items():
+            rows = np.array(rows)
+            breaks = np.nonzero(np.diff(rows) != 1)[0]
+            for lo, hi in zip(np.concatenate([[0], breaks + 1]), np.concatenate([breaks, [len(rows) - 1]])):
+                j0, j1 = int(rows[lo]), int(rows[hi])
+                boxes.append((x0 + i0 * h, y0 + j0 * h, x0 + (i1 + 1) * h, y0 + (j1 + 1) * h))
+                tops.append(float(np.max(tops_m[i0 : i1 + 1, j0 : j1 + 1])))
+        return np.array(boxes, dtype=float), np.array(tops, dtype=float)
+
     def cell_boxes(self, min_top_m: float) -> tuple[np.ndarray, np.ndarray]:
         """Cells whose top exceeds ``min_top_m``: boxes ``(m, 4)`` (xmin, ymin, xmax, ymax) and tops ``(m,)``."""
         i, j = np.nonzero(self.top_m > min_top_m)

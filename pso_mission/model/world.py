@@ -454,24 +454,8 @@ class World:
 
     @property
     def _terrain_tops(self) -> np.ndarray:
-        """(nx, ny) blocking top per terrain cell: the highest ground within the horizontal
-        clearance of the cell (a (2k+1)^2 neighbourhood, k = ceil(clearance / cell)) plus
-        the vertical clearance. Conservative: a point within the clearance of a cell's
-        ground lies in a cell whose neighbourhood holds that cell."""
-        if "terrain" not in self._cache:
-            terrain, c = self.terrain, self.clearance
-            k = int(math.ceil(c.horizontal_m / terrain.cell_m - 1e-9))
-            top = terrain.top_m
-            if k > 0:
-                padded = np.pad(top, k, mode="edge")
-                nx, ny = top.shape
-                grown = np.full_like(top, -np.inf)
-                for di in range(2 * k + 1):
-                    for dj in range(2 * k + 1):
-                        grown = np.maximum(grown, padded[di : di + nx, dj : dj + ny])
-                top = grown
-            self._cache["terrain"] = top + c.vertical_m
-        return self._cache["terrain"]
+        """(nx, ny) blocking top per terrain cell (:meth:`TerrainGrid.blocking_top_m` of the clearance)."""
+        return self.terrain.blocking_top_m(self.clearance.horizontal_m, self.clearance.vertical_m)
 
     def _terrain_intervals(self, a, b, seg_box, seg_zmin):
         """(owner -1, segment, t0, t1, top) of the terrain: the floor, then each cell a segment crosses.
@@ -498,32 +482,7 @@ class World:
         si = si[seg_zmin[si] < tops.max()]
         if not len(si):
             return
-        h = terrain.cell_m
-        x0, y0 = terrain.corner_m
-        nx, ny = tops.shape
-        pa, d = a[si, :2], b[si, :2] - a[si, :2]
-        cuts = [np.zeros((len(si), 1)), np.ones((len(si), 1))]
-        for axis, origin in ((0, x0), (1, y0)):
-            lo = np.ceil((np.minimum(pa[:, axis], pa[:, axis] + d[:, axis]) - origin) / h)
-            hi = np.floor((np.maximum(pa[:, axis], pa[:, axis] + d[:, axis]) - origin) / h)
-            count = np.maximum(hi - lo + 1, 0).astype(np.int64)
-            count[np.abs(d[:, axis]) <= 1e-12] = 0
-            width = int(count.max(initial=0))
-            if width:
-                k = lo[:, None] + np.arange(width)[None, :]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    t = (origin + k * h - pa[:, axis, None]) / d[:, axis, None]
-                cuts.append(np.where(np.arange(width)[None, :] < count[:, None], np.clip(t, 0.0, 1.0), 1.0))
-        t = np.sort(np.concatenate(cuts, axis=1), axis=1)
-        t0, t1 = t[:, :-1], t[:, 1:]
-        keep = t1 > t0
-        keep[:, 0] |= ~keep.any(axis=1)  # a point or a vertical segment: its one cell
-        row = np.broadcast_to(np.arange(len(si))[:, None], t0.shape)[keep]
-        t0, t1 = t0[keep], t1[keep]
-        mid = 0.5 * (t0 + t1)
-        xy = pa[row] + mid[:, None] * d[row]
-        i = np.clip(np.floor((xy[:, 0] - x0) / h).astype(np.int64), 0, nx - 1)
-        j = np.clip(np.floor((xy[:, 1] - y0) / h).astype(np.int64), 0, ny - 1)
+        row, t0, t1, i, j = terrain.crossings(a[si, :2], b[si, :2])
         top = tops[i, j]
         # The interval's ends count: z is linear on it, so its lowest point is an end.
         eps = 1e-12

@@ -67,7 +67,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ..model.energy import batch_energy_j
 from ..errors import InfeasibleError, InputError, PlanningTimeout
-from . import pso, visgraph
+from . import pso, terrain_routes, visgraph
 from .base import PlanProblem, PlanResult, merge_options
 
 __all__ = ["swarm_planner", "DEFAULTS"]
@@ -150,7 +150,12 @@ class _Setup:
             (x0, x1), (y0, y1) = problem.world.area_m
             area = (x0, x1, y0, y1)
         tan_climb = math.inf if problem.climb_limit_deg >= 90 else math.tan(math.radians(problem.climb_limit_deg))
-        flat = hi <= lo and abs(start[2] - lo) < 1e-9
+        z_top = max(start[2], hi)
+        ground = terrain_routes.blocking_tops(problem.world)
+        if ground is not None and float(ground.max()) > z_top:
+            # Waypoints may climb over the terrain (over a ridge higher than both ends).
+            z_top = float(ground.max()) + 1.0
+        flat = hi <= lo and abs(start[2] - lo) < 1e-9 and z_top == max(start[2], hi)
         if objective == "energy":
             limits = None
         elif limits is None:
@@ -159,7 +164,7 @@ class _Setup:
             limits = autopilot_defaults(autopilot)
         return _Setup(
             problem, start, problem.user[:2].copy(), (lo, hi), grid, radius,
-            (min(start[2], lo), max(start[2], hi)), area, tan_climb, flat, objective, limits,
+            (min(start[2], lo), z_top), area, tan_climb, flat, objective, limits,
         )
 
     def radius_m(self, alt_m: np.ndarray) -> np.ndarray:
@@ -407,54 +412,102 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
                 break
         return _Seeds([path], lower, True, info)
     z_hi = setup.z_range_m[1]
-    threshold = z_hi
-    forced = np.zeros(len(polys), dtype=bool)  # low obstacles the climb limit cannot clear
+    n_b = len(polys)
+    forced = np.zeros(n_b, dtype=bool)  # low obstacles the climb limit cannot clear
     paths, tried, lower, hint = [], 0, -math.inf, None
-    # The first route is computed whatever the deadline: an anytime plan needs one.
-    while (tried == 0 or time.perf_counter() < deadline) and tried < int(opt["max_thresholds"]):
-        tried += 1
-        avoid = (polys.top_m > threshold) | forced
-        route, exact = _route(setup, opt, blockers, radius, avoid, hint, deadline=deadline if paths else math.inf)
-        if route.path_xy is None:
-            break
-        hint = route.active
-        if tried == 1:
-            if exact:
-                lower = _lower_bound_3d(setup, opt, float(np.max(setup.radius_m(setup.alt_grid_m))), route.active)
-            info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
-        s_prof, z_prof, crossed, s_in, s_out = visgraph.skyline_profile(blockers, ~avoid, route.path_xy, start[2], z_end)
-        slopes = np.abs(np.diff(z_prof)) / np.maximum(np.diff(s_prof), 1e-12)
-        if not np.any(slopes > setup.tan_climb * (1 - 1e-9)):
-            path = visgraph.lift(route.path_xy, s_prof, z_prof)
-            if _feasible(setup, path):
-                paths.append(path)
-                if not exact:
-                    break  # a dense map: one good route, not a search over thresholds
-        elif math.isfinite(setup.tan_climb):
-            # Obstacles above the climb cone from the start or the descent cone into the
-            # end cannot be flown over on this route: go round them and try again.
+    # Terrain levels (None: no terrain to go round): over every cell first, then round
+    # every rise above the flight's higher end (see terrain_routes).
+    levels: list = [None]
+    if problem.world.terrain is not None and z_hi > max(start[2], setup.end_alt_m[1]):
+        levels.append(max(start[2], setup.end_alt_m[1]))
+    for level in levels:
+        level_polys = terrain_routes.with_terrain_boxes(polys, problem.world, level)
+        level_blockers = blockers if level_polys is polys else visgraph.Blockers(level_polys)
+        n_extra = len(level_polys) - n_b
+        # Over the terrain, the buildings on it may be flown over too (the tallest gone round
+        # first, as lower thresholds follow): cheap exact routes among few obstacles.
+        threshold = math.inf if level is None and len(levels) > 1 else z_hi
+        level_tried = 0
+        hint = None  # another level's obstacles lie along another way
+        # The first route is computed whatever the deadline: an anytime plan needs one.
+        while (tried == 0 or time.perf_counter() < deadline) and level_tried < int(opt["max_thresholds"]):
+            tried += 1
+            level_tried += 1
+            avoid = (level_polys.top_m > threshold) | np.concatenate([forced, np.ones(n_extra, dtype=bool)])
+            start_hint = None if hint is None else np.concatenate([hint[:n_b], np.zeros(n_extra, dtype=bool)])
+            # With terrain, once a route is at hand a dense map's local route (seconds and
+            # a hundred MiB each) is not tried for the alternatives.
+            route, exact = _route(setup, opt, level_blockers, radius, avoid, start_hint,
+                                  deadline=deadline if paths else math.inf, terrain_level=level,
+                                  dense=not (problem.world.terrain is not None and paths))
+            if route.path_xy is None:
+                break
+            hint = route.active
+            if tried == 1:
+                # (With terrain, a bound among the buildings alone says little and its
+                # inscribed polygons cost as much memory as the rest of the seeds.)
+                if exact and problem.world.terrain is None:
+                    lower = _lower_bound_3d(setup, opt, float(np.max(setup.radius_m(setup.alt_grid_m))),
+                                            route.active[:n_b])
+                info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
+            s_prof, z_prof, crossed, s_in, s_out = visgraph.skyline_profile(
+                level_blockers, ~avoid, route.path_xy, start[2], z_end)
             total = float(s_prof[-1])
-            cone = np.minimum(start[2] + s_in * setup.tan_climb, z_end + (total - s_out) * setup.tan_climb)
-            steep = crossed[polys.top_m[crossed] >= cone]
-            if len(steep) and not np.all(forced[steep]):
-                forced[steep] = True
-                continue
-        if len(crossed) == 0:
-            break
-        # Every lower threshold avoids more obstacles, so its horizontal length is at
-        # least this route's: once a path is as short as that bound, stop.
-        bound = math.hypot(route.length_m, abs(z_end - start[2]))
-        if paths and min(_length_m(p) for p in paths) <= bound * (1 + 1e-9):
-            break
-        # Next: also go round the tallest obstacle this route flew over.
-        threshold = float(np.max(polys.top_m[crossed])) - 1e-9
+            # The terrain the route passes over lifts the profile too.
+            t_in, t_out, t_top = terrain_routes.terrain_corners(problem.world, route.path_xy, min(start[2], z_end))
+            if len(t_top):
+                s_prof, z_prof = terrain_routes.upper_hull(np.concatenate([s_prof, t_in, t_out]),
+                                                           np.concatenate([z_prof, t_top, t_top]))
+            slopes = np.abs(np.diff(z_prof)) / np.maximum(np.diff(s_prof), 1e-12)
+            if not np.any(slopes > setup.tan_climb * (1 - 1e-9)):
+                path = visgraph.lift(route.path_xy, s_prof, z_prof)
+                if _feasible(setup, path):
+                    paths.append(path)
+                    if not exact:
+                        break  # a dense map: one good route, not a search over thresholds
+            elif math.isfinite(setup.tan_climb):
+                # Obstacles above the climb cone from the start or the descent cone into the
+                # end cannot be flown over on this route: go round them and try again.
+                cone = np.minimum(start[2] + s_in * setup.tan_climb, z_end + (total - s_out) * setup.tan_climb)
+                steep = crossed[level_polys.top_m[crossed] >= cone]
+                if level is None and not exact and len(levels) > 1:
+                    break  # over the terrain among dense buildings: going round costs a dense route each time
+                if len(steep) and not np.all(forced[steep]):  # (boxes are never flown over)
+                    forced[steep] = True
+                    continue
+                t_cone = np.minimum(start[2] + t_in * setup.tan_climb, z_end + (total - t_out) * setup.tan_climb)
+                if np.any(t_top >= t_cone):
+                    break  # the terrain is too steep to climb over on this route
+            if len(crossed) == 0:
+                break
+            # Every lower threshold avoids more obstacles, so its horizontal length is at
+            # least this route's: once a path is as short as that bound, stop.
+            bound = math.hypot(route.length_m, abs(z_end - start[2]))
+            if paths and min(_length_m(p) for p in paths) <= bound * (1 + 1e-9):
+                break
+            # Next: also go round the tallest obstacle this route flew over.
+            threshold = float(np.max(level_polys.top_m[crossed])) - 1e-9
     info.update(graph_thresholds=tried)
     paths.sort(key=lambda p: float(setup.energy_j(p)))
     return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
 
 
+def _over_terrain(setup: _Setup, z_end: float) -> np.ndarray:
+    """The straight leg from the start to the nearest point of the serving disc, lifted by
+    the taut profile over the terrain alone ``(k, 3)``: what flying over costs at least
+    along that line (the buildings only add to it)."""
+    start = setup.start
+    end = setup.project_endpoint(np.array([start[0], start[1], z_end]))
+    route = np.vstack([start[:2], end[:2]])
+    total = float(np.hypot(*(end[:2] - start[:2])))
+    s_in, s_out, top = terrain_routes.terrain_corners(setup.problem.world, route, min(start[2], z_end))
+    s_prof, z_prof = terrain_routes.upper_hull(np.concatenate([[0.0, total], s_in, s_out]),
+                                               np.concatenate([[start[2], z_end], top, top]))
+    return visgraph.lift(route, s_prof, z_prof)
+
+
 def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
-           deadline: float = math.inf):
+           deadline: float = math.inf, terrain_level: float | None = None, dense: bool = True):
     """The exact lazy route, or on a dense map (too many obstacles near the route) the
     local-graph route pulled straight; (route, exact?)."""
     start = setup.start
@@ -466,7 +519,10 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
         return route, True
     # Octagons (corners cut at 22.5 degrees) have a quarter of the corners: the exact
     # lazy graph may still fit, warm-started with the obstacles found so far.
-    coarse = visgraph.obstacle_polygons(setup.problem.world, outer=True, n_circle=8)
+    world = setup.problem.world
+    if "octagons" not in world._cache:  # the same for every route of this plan
+        world._cache["octagons"] = visgraph.obstacle_polygons(world, outer=True, n_circle=8)
+    coarse = terrain_routes.with_terrain_boxes(world._cache["octagons"], world, terrain_level)
     coarse_blockers = visgraph.Blockers(coarse)  # same polygon order as ``blockers``
     octagons = visgraph.shortest_route(
         coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=route.active,
@@ -474,6 +530,8 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
     )
     if octagons.complete and octagons.path_xy is not None:
         return octagons, True
+    if not dense:
+        return visgraph.Route(math.inf, None, octagons.n_active, octagons.n_rounds, None, complete=False), False
     # Dense map: the local graph among octagons.
     local = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
     if local.path_xy is None:
