@@ -492,20 +492,6 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
 
 
-def _over_terrain(setup: _Setup, z_end: float) -> np.ndarray:
-    """The straight leg from the start to the nearest point of the serving disc, lifted by
-    the taut profile over the terrain alone ``(k, 3)``: what flying over costs at least
-    along that line (the buildings only add to it)."""
-    start = setup.start
-    end = setup.project_endpoint(np.array([start[0], start[1], z_end]))
-    route = np.vstack([start[:2], end[:2]])
-    total = float(np.hypot(*(end[:2] - start[:2])))
-    s_in, s_out, top = terrain_routes.terrain_corners(setup.problem.world, route, min(start[2], z_end))
-    s_prof, z_prof = terrain_routes.upper_hull(np.concatenate([[0.0, total], s_in, s_out]),
-                                               np.concatenate([[start[2], z_end], top, top]))
-    return visgraph.lift(route, s_prof, z_prof)
-
-
 def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
            deadline: float = math.inf, terrain_level: float | None = None, dense: bool = True):
     """The exact lazy route, or on a dense map (too many obstacles near the route) the
