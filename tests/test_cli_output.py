@@ -143,15 +143,16 @@ def test_plan_connect_writes_the_vehicles_own_autopilot_and_says_so(capsys, tmp_
     assert read_mission(tmp_path / "a.plan").autopilot is Autopilot.ARDUPILOT
 
 
-def test_plan_connect_to_a_closed_tcp_port_prints_only_our_own_lines(capfd, tmp_path):
+@pytest.mark.parametrize("command", [["plan", "--user", USER_ARG], ["status"]])
+def test_a_closed_tcp_port_prints_only_our_own_lines(capfd, tmp_path, command):
     """MAVSDK's own (coloured, C++-side) connect errors stay off the terminal: capfd sees file descriptors."""
     import socket
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # closed again: nothing listens there
-    code = main(["plan", "--connect", f"tcp:127.0.0.1:{port}", "--user", USER_ARG, "--connect-timeout", "2",
-                 "--out", str(tmp_path / "m.plan")])
+    extra = ["--out", str(tmp_path / "m.plan")] if command[0] == "plan" else []
+    code = main([*command, "--connect", f"tcp:127.0.0.1:{port}", "--connect-timeout", "2", *extra])
     out, err = capfd.readouterr()
     assert code == 4 and out == ""
     assert "\x1b[" not in err and "Connect error" not in err, err

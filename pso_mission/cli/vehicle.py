@@ -17,8 +17,8 @@ from .common import (
     positive_float, positive_int,
 )
 
-#: MAVSDK's log levels, least to most severe (``--mavsdk-log``).
-MAVSDK_LOG_LEVELS = ("DEBUG", "INFO", "WARN", "ERROR")
+#: MAVSDK's log levels, least to most severe, and OFF (``--mavsdk-log``).
+MAVSDK_LOG_LEVELS = ("DEBUG", "INFO", "WARN", "ERROR", "OFF")
 
 __all__ = ["register"]
 
@@ -45,9 +45,9 @@ def _vehicle_parser(sub: argparse._SubParsersAction, name: str, help: str, descr
         p.add_argument("--timeout", type=positive_float, default=60.0, metavar="S",
                        help="time-out of one upload or download, seconds (default 60)")
         p.add_argument("--retries", type=int, default=3, metavar="N", help="attempts per transfer (default 3)")
-    p.add_argument("--mavsdk-log", default="ERROR", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
-                   help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, "
-                        "ERROR (failures only; default)")
+    p.add_argument("--mavsdk-log", default="OFF", choices=MAVSDK_LOG_LEVELS, type=str.upper, metavar="LEVEL",
+                   help="show MAVSDK's own log from this level up: DEBUG (everything), INFO, WARN, ERROR; "
+                        "default OFF (pso-mission's own lines say what failed)")
     if json_what is not None:
         add_json_argument(p, json_what)
         func = _json_errors(name, func)
