@@ -254,9 +254,7 @@ def test_plan_terrain_cli_prints_the_ground_and_the_frame(tmp_path, capsys):
 
 def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, capsys):
     """``plan --terrain`` to a mission, flown on the built-in vehicle; the log carries the ground."""
-    from vehicle_support import HOME as SIM_HOME, sim_running
-
-    from pso_mission.vehicle.flightlog import read_csv
+    from vehicle_support import HOME as SIM_HOME, fly_on_sim
 
     path = tmp_path / "hill.tif"
     write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0),
@@ -273,13 +271,7 @@ def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, 
     assert code == 0, capsys.readouterr().err
     planned = read_report(report).plan
     assert clearance_violation_m(planned.path_enu, ground, 5.0, 5.0) <= 1e-6
-    speedup = 8.0
-    with sim_running(speedup=speedup, cruise_speed_m_s=10.0) as (url, _sim):
-        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log), "--time-scale", str(speedup),
-                     "--flight-timeout", "90"])
-    out, err = capsys.readouterr()
-    assert code == 0, out + err
-    flown = read_csv(log)
+    flown, _ = fly_on_sim(capsys, mission_file, log, flight_timeout_s=90)
     east, north, _ = pymap3d.geodetic2enu(flown["lat_deg"], flown["lon_deg"], 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
     under = ground(np.column_stack([east, north]))
     # The log's ground is the DEM's (through the plan's grid), its height above ground follows.

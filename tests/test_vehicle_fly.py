@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running
+from vehicle_support import HOME, fly_on_sim, line_mission, mission_file, plan_metadata, sim_running
 
 from pso_mission.cli import main
 from pso_mission.model.endpoint import Requirement
@@ -150,13 +150,7 @@ def test_fly_a_mission_planned_with_each_requirement_kind(tmp_path, capsys, requ
     home = f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m:g}"
     code = main(["plan", "--home", home, "--user", f"{lat:.7f},{lon:.7f}", *requirement, "--out", str(mission_file)])
     assert code == 0, capsys.readouterr().err
-    speedup = 8.0
-    with sim_running(speedup=speedup, cruise_speed_m_s=10.0) as (url, _sim):
-        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log), "--time-scale", str(speedup),
-                     "--flight-timeout", "60"])
-    out, err = capsys.readouterr()
-    assert code == 0, out + err
-    flown = read_csv(log)
+    flown, out = fly_on_sim(capsys, mission_file, log, flight_timeout_s=60)
     assert flown.requirement.kind.value == requirement[0][2:].replace("-", "_")
     assert flown.requirement.value == float(requirement[1])
     # The vehicle holds at the serving point, a margin inside the region: there the requirement holds.

@@ -67,3 +67,17 @@ def mission_file(directory, mission: Mission, name: str = "m.plan") -> str:
     path = directory / name
     write_mission(path, mission)
     return str(path)
+
+
+def fly_on_sim(capsys, mission_file, log, *, speedup: float = 8.0, flight_timeout_s: float = 60.0, **config):
+    """``pso-mission fly MISSION --log LOG`` on a fresh built-in vehicle (10 m/s cruise, ``speedup``);
+    asserts exit 0; (the flight log read back, what fly printed on stdout)."""
+    from pso_mission.cli import main
+    from pso_mission.vehicle.flightlog import read_csv
+
+    with sim_running(speedup=speedup, cruise_speed_m_s=10.0, **config) as (url, _sim):
+        code = main(["fly", str(mission_file), "--connect", url, "--log", str(log), "--time-scale", str(speedup),
+                     "--flight-timeout", f"{flight_timeout_s:g}"])
+    out, err = capsys.readouterr()
+    assert code == 0, out + err
+    return read_csv(log), out
