@@ -232,3 +232,21 @@ def test_a_failed_upload_json_prints_one_error_object_and_one_line(tmp_path):
     code, out, err = run(["fly", tmp_path / "missing.plan", "--connect", url, "--json"])
     assert code == 2 and json.loads(out)["exit_code"] == 2 and json.loads(out)["ok"] is False
     assert re.search(r"missing\.plan", json.loads(out)["error"])
+
+
+# ------------------------------------------------------------------ two vehicles with one id
+def test_two_vehicles_with_one_id_are_refused_by_status_and_hold_too_and_neither_is_commanded():
+    # connect no longer sits out the duplicate window: the reads run during it, and status
+    # and hold wait for its end before they report or command.
+    port = free_udp_port()
+    sims = [SimThread(SimConfig(connect_url=f"udpout://127.0.0.1:{port}", system_id=1)) for _ in range(2)]
+    with sims[0], sims[1]:
+        url = f"udpin://127.0.0.1:{port}"
+        status = run(["status", "--connect", url, "--json"])
+        hold = run(["hold", "--connect", url])
+        modes = [sim.sim.state_snapshot()[3] for sim in sims]
+    for code, out, err in (status, hold):
+        lines = [line for line in err.splitlines() if line.startswith("pso-mission: error: ")]
+        assert code == 4 and len(lines) == 1 and "two vehicles answer as system 1" in lines[0], err
+    assert json.loads(status[1])["ok"] is False
+    assert "hold" not in modes
