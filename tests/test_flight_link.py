@@ -37,8 +37,8 @@ def _user_at(lat_offset_deg):
     return {"lat_deg": HOME.lat_deg + lat_offset_deg, "lon_deg": HOME.lon_deg, "alt_m": HOME.alt_m}
 
 
-def _mission(tmp_path, n=2, spacing_deg=1.5e-4, user_offset_deg=3e-4, name="m.plan"):
-    mission = line_mission(n, spacing_deg=spacing_deg, alt_m=6.0, speed_m_s=10.0,
+def _mission(tmp_path, n=2, spacing_deg=1.5e-4, user_offset_deg=3e-4, name="m.plan", alt_m=6.0):
+    mission = line_mission(n, spacing_deg=spacing_deg, alt_m=alt_m, speed_m_s=10.0,
                            metadata=plan_metadata(_user_at(user_offset_deg)))
     return mission_file(tmp_path, mission, name)
 
@@ -79,18 +79,20 @@ def test_fly_refuses_in_one_line_when_the_fix_never_comes(tmp_path):
 
 
 # ------------------------------------------------------------------ the vehicle vanishes
+KILL_SPEEDUP = 10.0
+
 def _fly_and_kill(tmp_path, restart: bool):
-    """Fly a long line, kill the vehicle once it is 8 m up (and start a fresh one on the same
-    port if ``restart``); returns (code, out, err, wall seconds from the start of fly to the kill, log)."""
-    path = _mission(tmp_path, n=3, spacing_deg=6e-4, user_offset_deg=2e-3)
+    """Fly a long line at 20 m, kill the vehicle once it is 12 m up (and start a fresh one on the
+    same port if ``restart``); returns (code, out, err, wall-clock marks, log)."""
+    path = _mission(tmp_path, n=3, spacing_deg=6e-4, user_offset_deg=2e-3, alt_m=20.0)
     log = tmp_path / "f.csv"
     port = free_udp_port()
-    config = SimConfig(connect_url=f"udpout://127.0.0.1:{port}", speedup=4.0, heartbeat_hz=10.0)
+    config = SimConfig(connect_url=f"udpout://127.0.0.1:{port}", speedup=KILL_SPEEDUP, heartbeat_hz=10.0)
     sims = [SimThread(config).__enter__()]
     marks: dict = {}
 
     def kill():
-        if wait_until(lambda: sims[0].sim.state_snapshot()[2] > 8.0, 60.0):
+        if wait_until(lambda: sims[0].sim.state_snapshot()[2] > 12.0, 60.0):
             marks["killed"] = time.monotonic()
             sims[0].__exit__(None, None, None)
             if restart:
@@ -101,14 +103,14 @@ def _fly_and_kill(tmp_path, restart: bool):
     try:
         killer.start()
         marks["start"] = time.monotonic()
-        code, out, err = run(["fly", path, "--connect", f"udpin://127.0.0.1:{port}", "--time-scale", "4",
+        code, out, err = run(["fly", path, "--connect", f"udpin://127.0.0.1:{port}", "--time-scale", KILL_SPEEDUP,
                               "--log", log, "--link-timeout", "5" if restart else "2", "--flight-timeout", "120"])
         marks["end"] = time.monotonic()
         killer.join(10)
     finally:
         for sim in sims[1:]:
             sim.__exit__(None, None, None)
-    assert "killed" in marks, "the vehicle never climbed to 8 m"
+    assert "killed" in marks, "the vehicle never climbed to 12 m"
     return code, out, err, marks, log
 
 
@@ -122,7 +124,7 @@ def test_a_vehicle_that_vanishes_mid_flight_ends_the_flight_in_one_line_within_t
     assert "last seen armed, in the air, mode MISSION" in line and f"the log so far is in {log}" in line
     assert marks["end"] - marks["killed"] < 2.0 + 8.0, "ends soon after the link time-out, not at --flight-timeout"
     rows = read_csv(log)
-    assert len(rows) > 5 and rows["alt_rel_m"][-1] > 6.0, "the log is kept up to the last sample"
+    assert len(rows) > 5 and rows["alt_rel_m"][-1] > 8.0, "the log is kept up to the last sample"
 
 
 def test_a_vehicle_restarted_mid_flight_is_named_as_such_and_its_new_boot_is_not_counted(tmp_path):
@@ -135,9 +137,9 @@ def test_a_vehicle_restarted_mid_flight_is_named_as_such_and_its_new_boot_is_not
     rows = read_csv(log)
     # Only this flight's samples: the last one is in the air (the restarted vehicle's, on the
     # ground at home, are not), and the time flown is no longer than fly ran before the kill.
-    assert rows["alt_rel_m"][-1] > 6.0
+    assert rows["alt_rel_m"][-1] > 8.0
     flown_s = float(_summary_value(out, "time flown").split()[0])
-    assert flown_s <= (marks["killed"] - marks["start"]) * 4.0 + 1.0
+    assert flown_s <= (marks["killed"] - marks["start"]) * KILL_SPEEDUP + 1.0
     assert flown_s == pytest.approx(rows["time_s"][-1] - rows["time_s"][0], abs=0.05)
 
 
