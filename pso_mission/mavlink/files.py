@@ -222,6 +222,16 @@ def plan_to_dict(mission: Mission) -> dict:
     }
 
 
+def _item_xy(frame: MavFrame, lat: float, lon: float, where: str) -> tuple[int, int]:
+    """An item's ``x``, ``y`` as both files give them: degrees in a global frame (checked, to
+    1e-7 degrees), else the raw local values (NaN: 0)."""
+    if frame in _GLOBAL_FRAMES:
+        if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
+            raise FileFormatError(f"{where} position {lat},{lon} is not a valid latitude, longitude")
+        return deg_to_e7(lat), deg_to_e7(lon)
+    return tuple(int(v) if math.isfinite(v) else 0 for v in (lat, lon))
+
+
 def _item_from_plan(index: int, data: Any) -> MissionItem:
     where = f"mission item {index + 1}"
     if not isinstance(data, dict):
@@ -240,14 +250,7 @@ def _item_from_plan(index: int, data: Any) -> MissionItem:
     command = _enum(MavCmd, _int(data["command"], f"{where} command"), f"{where} command")
     if not isinstance(data["autoContinue"], bool):
         raise FileFormatError(f"{where} 'autoContinue' must be true or false")
-    lat, lon = values[4], values[5]
-    if frame in _GLOBAL_FRAMES:
-        if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
-            raise FileFormatError(f"{where} position {lat},{lon} is not a valid latitude, longitude")
-        x, y = deg_to_e7(lat), deg_to_e7(lon)
-    else:
-        x = int(lat) if math.isfinite(lat) else 0
-        y = int(lon) if math.isfinite(lon) else 0
+    x, y = _item_xy(frame, values[4], values[5], where)
     return MissionItem(
         seq=index,
         frame=frame,
@@ -441,13 +444,7 @@ def mission_from_waypoints_text(text: str, sidecar: Mapping[str, Any] | None = N
             raise FileFormatError(f"line {number} is seq {seq}, expected {index + 1}: items must be numbered in order")
         frame = _enum(MavFrame, frame_n, f"line {number} frame")
         command = _enum(MavCmd, command_n, f"line {number} command")
-        lat, lon = floats[4], floats[5]
-        if frame in _GLOBAL_FRAMES:
-            if not (math.isfinite(lat) and math.isfinite(lon) and -90 <= lat <= 90 and -180 <= lon <= 180):
-                raise FileFormatError(f"line {number} position {lat},{lon} is not a valid latitude, longitude")
-            x, y = deg_to_e7(lat), deg_to_e7(lon)
-        else:
-            x, y = (int(v) if math.isfinite(v) else 0 for v in (lat, lon))
+        x, y = _item_xy(frame, floats[4], floats[5], f"line {number}")
         items.append(
             MissionItem(seq=index, frame=frame, command=command, current=current, autocontinue=auto,
                         param1=floats[0], param2=floats[1], param3=floats[2], param4=floats[3], x=x, y=y, z=floats[6])
