@@ -46,3 +46,28 @@ def test_every_module_says_its_job_in_its_docstring():
     missing = [str(p.relative_to(PACKAGE)) for p in PACKAGE.rglob("*.py")
                if not (ast.get_docstring(ast.parse(p.read_text(encoding="utf-8"))) or "").strip()]
     assert missing == []
+
+
+def test_the_readme_diagram_names_functions_and_modules_that_exist():
+    """Every ``module.name`` and ``path.py`` in the README's architecture diagram is in the code."""
+    import importlib
+
+    text = (PACKAGE.parent / "README.md").read_text(encoding="utf-8")
+    block = text.split("## Architecture: the stages and the contract between them", 1)[1].split("```")[1]
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    by_last = {}
+    for name in modules:
+        by_last.setdefault(name.rsplit(".", 1)[-1], []).append(name)
+    paths = re.findall(r"\b([a-z_]+(?:/[a-z_]+)*\.py)\b", block)
+    assert paths and all((PACKAGE / p).is_file() for p in paths), paths
+    checked = 0
+    for ref, attr in re.findall(r"\b([a-z_]+(?:/[a-z_]+)*)\.([A-Za-z_]\w*)\b", block):
+        if attr == "py" or ref == "plan":  # a file name; ``plan.problem``: the Plan value, not a module
+            continue
+        dotted = "pso_mission." + ref.replace("/", ".")
+        candidates = [dotted] if dotted in modules else by_last.get(ref.rsplit("/", 1)[-1], [])
+        assert len(candidates) == 1, f"{ref}.{attr}: which module is {ref}? {candidates}"
+        module = importlib.import_module(candidates[0])
+        assert hasattr(module, attr), f"the README's diagram names {ref}.{attr}, which {candidates[0]} does not have"
+        checked += 1
+    assert checked >= 10
