@@ -281,6 +281,10 @@ def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, 
     # Airborne (beyond the take-off column) the vehicle stayed above the ground; it holds 40 m above the user's.
     away = np.hypot(east, north) > 8.0
     assert away.any() and np.min(height[away]) > 2.0
+    # The live watch judged the terrain too (there are no buildings): its smallest clearance
+    # is a height above the ground, no more than the log's lowest one away from take-off.
+    watched = float(out.split("minimum clearance: ")[1].split(" m")[0])
+    assert 2.5 < watched <= np.min(flown["height_above_ground_m"][away]) + 0.1
     user_ground = float(ground(np.array([[300.0, 80.0]]))[0])
     assert SIM_HOME.alt_m + flown["alt_rel_m"][-1] - user_ground == pytest.approx(40.0, abs=2.0)
     assert flown["requirement_met"][-1] == 1.0
@@ -490,3 +494,41 @@ def test_blocking_boxes_cover_exactly_the_cells_above_the_level_and_tops_are_a_m
         for b in range(grid.top_m.shape[1]):
             near = grid.top_m[max(a - k, 0): a + k + 1, max(b - k, 0): b + k + 1].max()
             assert blocking[a, b] == pytest.approx(near + 5.0)
+
+
+def test_the_clearance_watch_judges_the_height_above_the_plans_ground(tmp_path):
+    """#13: the live watch judges each position against the DEM the plan carries, not only the buildings."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from pso_mission.vehicle.clearance_watch import TERRAIN, ClearanceWatch
+
+    path = tmp_path / "hill.tif"
+    write_dem(path, HOME, hill(), pixel_m=10.0)
+    over = problem_over_terrain(problem(HOME, (500.0, 0.0)), load_dem(path))
+    terrain = over.world.terrain
+    watch = ClearanceWatch(over.world, over.origin)
+    assert watch.margin_m == (2.5, 2.5)
+    # The plan's ground, bilinear between its cell corners, by scipy's own interpolator.
+    (x0, x1), (y0, y1) = terrain.bounds_m
+    nx, ny = terrain.top_m.shape
+    surface = RegularGridInterpolator((np.linspace(x0, x1, nx + 1), np.linspace(y0, y1, ny + 1)), terrain.ground_m)
+    ring = np.vstack([[0.0, 0.0], 2.5 * np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 64, endpoint=False)),
+                                                         np.sin(np.linspace(0, 2 * np.pi, 64, endpoint=False))])])
+    rng = np.random.default_rng(2)
+    for xy in rng.uniform([100.0, -150.0], [400.0, 150.0], (40, 2)):
+        ground = float(surface(xy + ring).max())
+        for height in (1.0, 2.4, 2.6, 30.0):
+            reading = watch.judge_enu(np.array([xy[0], xy[1], ground + height]))
+            assert reading.obstacle == TERRAIN and reading.source == "the terrain"
+            assert reading.clearance_m == pytest.approx(height, abs=0.05)  # 16 directions on the ring
+            assert reading.too_close is (height < 2.5)
+    # The take-off column starts on the ground; a building still counts beside the terrain.
+    assert not watch.judge_enu(np.array([0.0, 0.0, 0.5])).too_close
+    summit = float(terrain.ground_at(np.array([[250.0, 0.0]]))[0])
+    with_building = problem_over_terrain(problem(HOME, (500.0, 0.0), obstacles=[rectangle((250.0, 60.0), (10, 10), 20.0)]),
+                                         load_dem(path))
+    watch = ClearanceWatch(with_building.world, with_building.origin)
+    base = with_building.world.obstacles[0].base_m
+    reading = watch.judge_enu(np.array([250.0, 60.0, base + 21.0]))
+    assert reading.obstacle == 0 and reading.too_close and reading.clearance_m == pytest.approx(1.0, abs=1e-6)
+    assert not watch.judge_enu(np.array([250.0, 0.0, summit + 10.0])).too_close

@@ -458,6 +458,8 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
             if len(t_top):
                 s_prof, z_prof = terrain_routes.upper_hull(np.concatenate([s_prof, t_in, t_out]),
                                                            np.concatenate([z_prof, t_top, t_top]))
+                if z_prof[0] != start[2] or z_prof[-1] != z_end:
+                    break  # the terrain rises above an end of this route: it cannot start or end there
             slopes = np.abs(np.diff(z_prof)) / np.maximum(np.diff(s_prof), 1e-12)
             if not np.any(slopes > setup.tan_climb * (1 - 1e-9)):
                 path = visgraph.lift(route.path_xy, s_prof, z_prof)

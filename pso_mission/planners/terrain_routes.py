@@ -84,8 +84,10 @@ def terrain_corners(world: World, route_xy: np.ndarray, above_m: float) -> tuple
 
 
 def upper_hull(s_m: np.ndarray, z_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The upper convex hull of points (s, z) ``(n,)`` each, from the lowest s to the highest."""
+    """The upper convex hull of points (s, z) ``(n,)`` each, from the lowest s to the highest
+    (one point per s: the highest)."""
     pts = np.unique(np.column_stack([s_m, z_m]), axis=0)  # sorted by s, then z
+    pts = pts[np.append(pts[1:, 0] != pts[:-1, 0], True)]
     hull: list[np.ndarray] = []
     for p in pts:
         while len(hull) >= 2 and (hull[-1][0] - hull[-2][0]) * (p[1] - hull[-2][1]) - (

@@ -12,6 +12,13 @@ outside. :class:`ClearanceWatch` gives the smallest such clearance over all obst
 and says when a position is inside the band shrunk to the margin (default: half the
 planned clearance), which ``fly`` answers with a hold.
 
+With terrain in the plan (:class:`~pso_mission.model.terrain.TerrainGrid`, issue #13) the
+ground is judged too: a position keeps ``z - ground`` above it, the ground being the
+highest of the plan's DEM ground under the position and on a ring of the horizontal
+margin around it; below the vertical margin is too close. The take-off column (within
+the planned horizontal clearance of the take-off spot) is exempt: it starts on the
+ground. Such a reading names the terrain (``obstacle`` -2).
+
 Positions come from the vehicle as latitude, longitude and AMSL altitude; they go to the
 plan's local frame with the same convention the mission builder uses: horizontal
 through the tangent plane at the origin, height = altitude - origin altitude (the
@@ -31,7 +38,7 @@ from ..errors import InputError
 from ..model.geodesy import GeoPoint, geodetic_to_enu
 from ..model.world import Cylinder, World
 
-__all__ = ["ClearanceWatch", "ClearanceReading"]
+__all__ = ["ClearanceWatch", "ClearanceReading", "TERRAIN"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +50,15 @@ class ClearanceReading:
     clearance_m: float
     obstacle: int
     too_close: bool
+
+    @property
+    def source(self) -> str:
+        """What the clearance is kept from, for messages: "obstacle 3", "the terrain" or "nothing near"."""
+        return {-1: "nothing near", TERRAIN: "the terrain"}.get(self.obstacle, f"obstacle {self.obstacle}")
+
+
+#: ``ClearanceReading.obstacle`` of a reading judged against the terrain.
+TERRAIN = -2
 
 
 class ClearanceWatch:
@@ -119,8 +135,33 @@ class ClearanceWatch:
         return ClearanceReading(closest.clearance_m, closest.obstacle, any(r.too_close for r in readings))
 
     def judge_enu(self, point_enu: np.ndarray) -> ClearanceReading:
-        """The clearance a local point (3,) keeps and whether it is within the margin."""
+        """The clearance a local point (3,) keeps (from the obstacles and the terrain) and
+        whether it is within the margin."""
         p = np.asarray(point_enu, dtype=float).reshape(3)
+        reading = self._judge_obstacles(p)
+        ground = self._ground_reading(p)
+        if ground is None:
+            return reading
+        closest = ground if ground.clearance_m < reading.clearance_m else reading
+        return ClearanceReading(closest.clearance_m, closest.obstacle, reading.too_close or ground.too_close)
+
+    def _ground_reading(self, p: np.ndarray) -> ClearanceReading | None:
+        """The height above the terrain (highest within the horizontal margin), or None
+        (no terrain, or within the take-off column)."""
+        terrain = self.world.terrain
+        if terrain is None:
+            return None
+        if float(np.hypot(*(p[:2] - np.asarray(terrain.takeoff_xy_m)))) <= max(self.world.clearance.horizontal_m, 1.0):
+            return None
+        mh, mv = self.margin_m
+        ring = np.vstack([p[:2], p[:2] + mh * self._ring])
+        height = float(p[2] - np.max(terrain.ground_at(ring)))
+        return ClearanceReading(height, TERRAIN, height < mv)
+
+    _ring = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 16, endpoint=False)),
+                             np.sin(np.linspace(0, 2 * np.pi, 16, endpoint=False))])
+
+    def _judge_obstacles(self, p: np.ndarray) -> ClearanceReading:
         if self._tree is None:
             return ClearanceReading(math.inf, -1, False)
         here = Point(float(p[0]), float(p[1]))

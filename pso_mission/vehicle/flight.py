@@ -420,7 +420,7 @@ async def fly(
                     min_clearance[0] = min(min_clearance[0], reading.clearance_m)
                     if reading.too_close:
                         breach.append(
-                            f"{reading.clearance_m:.1f} m from obstacle {reading.obstacle} "
+                            f"{reading.clearance_m:.1f} m from {reading.source} "
                             f"(margin {watch.margin_m[0]:g} m sideways, {watch.margin_m[1]:g} m above)"
                         )
                         tell(f"clearance breach: the vehicle is {breach[0]}; commanding a hold")
