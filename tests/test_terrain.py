@@ -271,7 +271,7 @@ def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, 
     assert code == 0, capsys.readouterr().err
     planned = read_report(report).plan
     assert clearance_violation_m(planned.path_enu, ground, 5.0, 5.0) <= 1e-6
-    flown, _ = fly_on_sim(capsys, mission_file, log, flight_timeout_s=90)
+    flown, out = fly_on_sim(capsys, mission_file, log, flight_timeout_s=90)
     east, north, _ = pymap3d.geodetic2enu(flown["lat_deg"], flown["lon_deg"], 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
     under = ground(np.column_stack([east, north]))
     # The log's ground is the DEM's (through the plan's grid), its height above ground follows.
