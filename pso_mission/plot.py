@@ -546,6 +546,9 @@ def flight_figure(log: FlightLog, *, report: Report | None = None, requirement: 
     label = f"requirement: {requirement.describe()}" if requirement else ""
     for ax in (ax_rate, ax_plos):
         _shade_runs(ax, t, blocked, COLOR_BLOCKED, "ray to the user blocked", alpha=0.25)
+        if log.hold_s is not None:  # the hold the title's share is measured over
+            ax.axvspan(*log.hold_s, facecolor="none", edgecolor="#aaaaaa", hatch="//", linewidth=0.0,
+                       label="measured hold")
     ax_rate.plot(t, rate, color=COLOR_PATH, linewidth=1.8, label="rate")
     if requirement is not None and requirement.kind is RequirementKind.MIN_RATE_MBPS:
         ax_rate.axhline(requirement.value, color=COLOR_REQUIREMENT, linestyle="--", label=label)
