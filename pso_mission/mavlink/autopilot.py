@@ -1,4 +1,4 @@
-"""One model of each autopilot's mission storage: what it accepts, keeps, and echoes back.
+"""One model of each autopilot: how it stores and echoes mission items, where it keeps its home, in which modes it arms.
 
 Written once from the autopilots' sources (PX4 ``mavlink_mission.cpp``, ArduPilot
 ``AP_Mission.cpp`` and ``MissionItemProtocol.cpp``) and what their SITLs showed
@@ -12,6 +12,20 @@ Written once from the autopilots' sources (PX4 ``mavlink_mission.cpp``, ArduPilo
 - the built-in vehicle (:mod:`pso_mission.sim`): it refuses what :meth:`AutopilotModel.check`
   refuses and answers a download with :meth:`AutopilotModel.echo` of what it stored, so it
   is not a second hand-written copy of these rules.
+
+Beyond the mission store, the vehicle rules that the ground side and the built-in vehicle
+both depend on (checked on ArduCopter 4.7-dev and PX4 v1.16.2 SITL, docs/bridge.md):
+
+- **where home is**: both reset home to where the vehicle arms; PX4 also moves it to
+  where a landed, disarmed vehicle stands once it is more than about a metre away
+  (``HomePosition::hasMovedFromCurrentHomeLocation``), ArduCopter keeps it;
+- **the current item after an upload** (:meth:`AutopilotModel.current_after_upload`): PX4
+  ignores an upload identical to its stored mission (same CRC), so its current item stays
+  where the last flight left it, and a read-back shows item 0 as not current;
+- **arming**: ArduCopter arms only in some modes (not BRAKE, which is what MAVSDK's hold
+  asks of it, nor LAND, RTL or AUTO) and says ``Arm: BRAKE mode not armable``;
+  ``launch_mode`` is the mode to put it in first (GUIDED: it arms from a ground station and
+  takes off there).
 
 >>> from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem
 >>> wp = MissionItem(1, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, param2=2.0, z=16.3)
@@ -29,7 +43,16 @@ import struct
 from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
-from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame, MissionItem, MissionResult, MissionType, deg_to_e7
+from pso_mission.mavlink.mission import (
+    Autopilot,
+    CopterMode,
+    MavCmd,
+    MavFrame,
+    MissionItem,
+    MissionResult,
+    MissionType,
+    deg_to_e7,
+)
 from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["AutopilotModel", "Echo", "model_for", "compare_items"]
@@ -118,6 +141,80 @@ class AutopilotModel:
     writes_in_place: bool
     supports_splines: bool
     takeoff_first: bool
+    #: the custom mode to switch to before arming (ArduCopter GUIDED); None: MAVSDK's hold
+    #: where it needs one (PX4 arms in Hold; MAVSDK switches a vehicle in mission or return
+    #: mode to hold before arming).
+    launch_mode: int | None = None
+    #: the custom modes it arms in (None: the model does not restrict arming by mode).
+    arming_modes: frozenset[int] | None = None
+    #: each custom mode's name, as the autopilot names it in its messages.
+    mode_names: tuple[tuple[int, str], ...] = ()
+    #: home follows a landed, disarmed vehicle that stands farther than this from it (PX4), metres; None: it stays.
+    home_follows_landed_m: float | None = None
+    #: an upload identical to the stored mission leaves the current item unchanged (PX4's CRC check).
+    keeps_current_on_same_upload: bool = False
+    #: after landing (return or land) and disarming it stays in that mode (ArduCopter); else it
+    #: reports the mode it was in before (PX4 SITL: MISSION after a return or land commanded from a mission).
+    stays_in_landing_mode: bool = False
+    #: disarming resets the mission to its first item (ArduCopter's AP_Arming_Copter::disarm);
+    #: else a mission start resumes at the current item, restarting only a finished mission
+    #: (the last item current: PX4's MissionBase::checkMissionRestart).
+    resets_mission_on_disarm: bool = False
+
+    # ------------------------------------------------------------- vehicle rules
+    def arm_refusal(self, custom_mode: int) -> str | None:
+        """The text the vehicle answers an arm request with in ``custom_mode``; None if it arms.
+
+        >>> from pso_mission.mavlink.mission import CopterMode
+        >>> model_for(Autopilot.ARDUPILOT).arm_refusal(CopterMode.BRAKE)
+        'Arm: BRAKE mode not armable'
+        >>> model_for(Autopilot.ARDUPILOT).arm_refusal(CopterMode.GUIDED) is None
+        True
+        """
+        if self.arming_modes is None or int(custom_mode) in self.arming_modes:
+            return None
+        name = dict(self.mode_names).get(int(custom_mode), f"mode {int(custom_mode)}")
+        return f"Arm: {name} mode not armable"  # AP_Arming_Copter::arm_checks
+
+    @staticmethod
+    def same_mission(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+        """Whether two item lists are one mission as PX4's CRC sees it (``current`` and ``seq`` aside)."""
+        return len(a) == len(b) and all(_crc_fields(x) == _crc_fields(y) for x, y in zip(a, b))
+
+    def start_seq(self, current_seq: int, count: int) -> int:
+        """The item a mission start on the ground begins at, the current one being ``current_seq`` of ``count``.
+
+        >>> model_for(Autopilot.PX4).start_seq(2, 5), model_for(Autopilot.PX4).start_seq(4, 5)
+        (2, 0)
+        """
+        if self.resets_mission_on_disarm or current_seq + 1 >= count:
+            return 0
+        return max(int(current_seq), 0)
+
+    def current_after_upload(
+        self, stored: Sequence[MissionItem], uploaded: Sequence[MissionItem], current_seq: int
+    ) -> int:
+        """The vehicle's current mission item after ``uploaded`` replaced ``stored`` (current was ``current_seq``).
+
+        PX4 (``mavlink_mission.cpp``) publishes a new mission only when its CRC (frame,
+        command, autocontinue, params and position of each item; not ``current``)
+        differs: an identical upload keeps the current item. A new mission starts at the
+        item flagged current, else at the old index clamped to it. ArduPilot and others
+        start at 0.
+
+        >>> from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem
+        >>> items = [MissionItem(k, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, current=int(k == 0), z=10.0) for k in range(3)]
+        >>> model_for(Autopilot.PX4).current_after_upload(items, items, 2), model_for(Autopilot.ARDUPILOT).current_after_upload(items, items, 2)
+        (2, 0)
+        """
+        if not self.keeps_current_on_same_upload:
+            return 0
+        if self.same_mission(stored, uploaded):
+            return int(current_seq)
+        flagged = [i.seq for i in uploaded if i.current]
+        if flagged:
+            return int(flagged[-1])  # the last one flagged wins, as each flagged item sets it
+        return min(max(int(current_seq), 0), max(len(uploaded) - 1, 0))
 
     # ------------------------------------------------------------- building
     @property
@@ -253,12 +350,22 @@ class AutopilotModel:
         problems: list[str] = []
         for index, (a, b) in enumerate(zip(sent, read_back)):
             echo = self.echo(a)
+            if self.keeps_current_on_same_upload and int(a.mission_type) == MissionType.MISSION:
+                # The vehicle's current item (its own state, see current_after_upload), not stored content.
+                echo = replace(echo, unknown=echo.unknown | {"current"})
             want, got = _wire(echo.item), _wire(b)
             for name in _ITEM_FIELDS:
                 if name not in echo.unknown and got[name] != want[name]:
                     label = f"item {index} (home)" if self.home_at_seq0 and index == 0 else f"item {index}"
                     problems.append(f"{label}: {name} sent {want[name]!r}, read back {got[name]!r}")
         return tuple(problems)
+
+
+def _crc_fields(item: MissionItem) -> tuple:
+    """What PX4's mission CRC covers of one item (``crc32_for_mission_item``), as MAVLink carries it."""
+    return (int(item.frame), int(item.command), int(item.autocontinue),
+            *(f32(getattr(item, name)) if not math.isnan(getattr(item, name)) else "nan" for name in (*_PARAMS, "z")),
+            int(item.x), int(item.y))
 
 
 def _wire(item: MissionItem) -> dict[str, object]:
@@ -278,12 +385,17 @@ _MODELS = {
     Autopilot.PX4: AutopilotModel(
         Autopilot.PX4, fence_max_items=64, receive_timeout_s=5.0, request_retry_s=0.25, home_at_seq0=False,
         requests_int=True, deny_download_while_receiving=False, writes_in_place=False, supports_splines=False,
-        takeoff_first=False,
+        takeoff_first=False, home_follows_landed_m=1.0, keeps_current_on_same_upload=True,
     ),
     Autopilot.ARDUPILOT: AutopilotModel(
         Autopilot.ARDUPILOT, fence_max_items=60, receive_timeout_s=8.0, request_retry_s=1.0, home_at_seq0=True,
         requests_int=False, deny_download_while_receiving=True, writes_in_place=True, supports_splines=True,
-        takeoff_first=True,
+        takeoff_first=True, launch_mode=int(CopterMode.GUIDED), stays_in_landing_mode=True,
+        resets_mission_on_disarm=True,
+        # mode.h allows_arming(): STABILIZE, ACRO, ALT_HOLD, LOITER, POSHOLD, DRIFT, SPORT, THROW,
+        # FLOWHOLD, ZIGZAG, and GUIDED (and GUIDED_NOGPS) from a ground station; AUTO only with AUTO_OPTIONS bit 2 (off by default).
+        arming_modes=frozenset({0, 1, 2, 4, 5, 11, 13, 16, 18, 20, 22, 24}),
+        mode_names=tuple((int(m), m.name) for m in CopterMode),
     ),
     # Unknown autopilots get PX4's building rules (which ArduPilot accepts too), an exact
     # read-back, and the longest receive timeout of the two.

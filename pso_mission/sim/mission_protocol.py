@@ -89,6 +89,7 @@ class MissionServer:
         encoder,
         send: Callable[[object], None],
         on_stored: Callable[[int, list[MissionItem]], None] | None = None,
+        on_current: Callable[[int], None] | None = None,
         reject_seq: int | None = None,
         receive_timeout_s: float | None = None,
         request_retry_s: float | None = None,
@@ -100,6 +101,7 @@ class MissionServer:
         self._encoder = encoder
         self._send = send
         self._on_stored = on_stored
+        self._on_current = on_current
         self._reject_seq = reject_seq
         self.receive_timeout_s = receive_timeout_s if receive_timeout_s is not None else model.receive_timeout_s
         self.request_retry_s = request_retry_s if request_retry_s is not None else model.request_retry_s
@@ -148,6 +150,8 @@ class MissionServer:
                 items = self._stores[MissionType.MISSION]
                 if 0 <= msg.seq < len(items) and self._rx is None:
                     self.current_seq = int(msg.seq)
+                    if self._on_current is not None:
+                        self._on_current(self.current_seq)
                     self._send(self._encoder.mission_current_encode(self.current_seq, len(items)))
         return True
 
@@ -252,9 +256,12 @@ class MissionServer:
             self._ack(rx.peer, MissionResult.OPERATION_CANCELLED, rx.mission_type)
 
     def _commit(self, mission_type: int, items: list[MissionItem]) -> None:
+        before = self._stores[mission_type]
         self._stores[mission_type] = list(items)
         if mission_type == MissionType.MISSION:
-            self.current_seq = 0
+            if self.model.keeps_current_on_same_upload and items and self.model.same_mission(before, items):
+                return  # PX4: the same mission (same CRC) again; nothing changes, not even the current item
+            self.current_seq = self.model.current_after_upload(before, items, self.current_seq)
         self._notify(mission_type)
 
     def _notify(self, mission_type: int) -> None:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pso_mission.mavlink.mission import Autopilot, CopterMode, Px4AutoMode, Px4MainMode
 
-from .physics import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_READY, MODE_RTL, MODE_TAKEOFF
+from .physics import MODE_HOLD, MODE_LAND, MODE_MISSION, MODE_READY, MODE_RTL, MODE_TAKEOFF, SimState
 
-__all__ = ["custom_mode", "mode_from_custom"]
+__all__ = ["custom_mode", "mode_from_custom", "reported_custom_mode"]
 
 _COPTER = {
     MODE_READY: CopterMode.STABILIZE,
@@ -63,3 +63,22 @@ def mode_from_custom(autopilot: Autopilot, custom: int, sub: int = 0) -> str | N
     if custom == Px4MainMode.POSCTL:
         return MODE_HOLD
     return None
+
+
+def reported_custom_mode(s: SimState, autopilot: Autopilot) -> int:
+    """The ``custom_mode`` the vehicle reports in state ``s`` (the caller holds its lock).
+
+    The mode a command set (ArduCopter's GUIDED or BRAKE for a hold, say) while the
+    vehicle is still in the state that command made; once landed and disarmed, the mode it
+    landed in (real autopilots stay in RTL or LAND); otherwise the state's mode.
+
+    >>> from pso_mission.mavlink.mission import CopterMode
+    >>> s = SimState(0.0, 0.0, 0.0, mode=MODE_READY, landed_in=MODE_RTL)
+    >>> CopterMode(reported_custom_mode(s, Autopilot.ARDUPILOT)).name
+    'RTL'
+    """
+    if s.custom_mode is not None and s.custom_mode[1] == s.mode:
+        return s.custom_mode[0]
+    if s.mode == MODE_READY and not s.armed and s.landed_in is not None:
+        return custom_mode(autopilot, s.landed_in)
+    return custom_mode(autopilot, s.mode)

@@ -31,6 +31,7 @@ from pso_mission.mavlink.flighttime import (
     overlap_corner,
     stop_ahead_speed_m_s,
 )
+from pso_mission.mavlink.autopilot import model_for
 from pso_mission.mavlink.mission import Autopilot, MavCmd
 
 from .config import SimConfig
@@ -45,6 +46,8 @@ __all__ = [
     "MODE_RTL",
     "MODE_LAND",
     "step",
+    "home_enu",
+    "disarm",
 ]
 
 MODE_READY, MODE_TAKEOFF, MODE_HOLD, MODE_MISSION, MODE_RTL, MODE_LAND = (
@@ -103,6 +106,20 @@ class SimState:
     loiter_since_s: float | None = None
     #: the geodetic position last written from ``pos_enu`` (a change means someone moved the vehicle)
     written: tuple[float, float, float] | None = None
+    #: the vehicle's home (None: the configured one); it moves as the autopilot moves it
+    #: (:func:`pso_mission.sim.commands.update_home`): where it arms, and on PX4 where it lands
+    home_lat_lon_deg: tuple[float, float] | None = None
+    #: the autopilot's own mode number set by a command, and the simulator mode it stands for
+    #: (ArduCopter's GUIDED and BRAKE are both "hold"; only one of them can arm)
+    custom_mode: tuple[int, str] | None = None
+    #: the mode the vehicle landed in (rtl or land): real autopilots stay in it, disarmed
+    landed_in: str | None = None
+    #: the mode a landing under way started in (rtl: its last phase; None: a land command or item)
+    landing_from: str | None = None
+    #: the mode the vehicle was in when told to return or land (PX4 reports it again once landed)
+    mode_before_landing: str | None = None
+    #: it disarmed since the mission was last started (PX4 then restarts a finished mission)
+    disarmed_since_start: bool = False
 
 
 #: The dynamics' time step (s): a step of the simulation is split into steps no longer.
@@ -179,17 +196,22 @@ def _substep(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.ndarray,
             s.hold_enu = tuple(pos)
         return _fly(s, limits, pos, np.array(s.hold_enu), None, h, cfg.cruise_speed_m_s), 0
     if s.mode == MODE_RTL:
-        if math.hypot(pos[0], pos[1]) > 0.5:
-            target = np.array([0.0, 0.0, max(pos[2], 10.0)])
+        home = home_enu(s, cfg)
+        if math.hypot(pos[0] - home[0], pos[1] - home[1]) > 0.5:
+            target = np.array([home[0], home[1], max(pos[2], 10.0)])
             return _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s), 0
-        s.mode = MODE_LAND
+        s.mode, s.landing_from = MODE_LAND, MODE_RTL
         return pos, 0
     if s.mode == MODE_LAND:
         target = np.array([pos[0], pos[1], 0.0])
         pos = _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s)
         if pos[2] <= 0.01:
             pos = np.array([pos[0], pos[1], 0.0])
-            s.in_air, s.armed, s.mode = False, False, MODE_READY
+            landing_mode = s.landing_from or MODE_LAND
+            if not model_for(cfg.autopilot).stays_in_landing_mode:
+                landing_mode = s.mode_before_landing or landing_mode
+            s.landed_in, s.landing_from, s.mode_before_landing = landing_mode, None, None
+            disarm(s, cfg)
             s.vel_enu, s.accel_m_s2 = (0.0, 0.0, 0.0), 0.0
         return pos, 0
     if s.mode == MODE_MISSION:
@@ -252,6 +274,7 @@ def _fly_item(s: SimState, cfg: SimConfig, limits: FlightLimits, item: StoredIte
         return abs(pos[2] - item.z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3), pos, True
     if cmd in (MavCmd.NAV_RETURN_TO_LAUNCH, MavCmd.NAV_LAND):
         s.mode = MODE_RTL if cmd == MavCmd.NAV_RETURN_TO_LAUNCH else MODE_LAND
+        s.landing_from = None
         return True, pos, False
     if cmd in _POSITIONAL:
         target = _item_enu(cfg, s, item, pos, targets)
@@ -347,3 +370,18 @@ def _fly(s: SimState, limits: FlightLimits, pos: np.ndarray, target: np.ndarray,
 def _horizontal_m(s: SimState, lat: float, lon: float) -> float:
     e, n, _u = pymap3d.geodetic2enu(lat, lon, s.alt_rel_m, s.lat_deg, s.lon_deg, s.alt_rel_m)
     return math.hypot(e, n)
+
+
+def home_enu(s: SimState, cfg: SimConfig) -> np.ndarray:
+    """The vehicle's home in the local frame (on the ground)."""
+    if s.home_lat_lon_deg is None:
+        return np.zeros(3)
+    return _to_enu(cfg, s.home_lat_lon_deg[0], s.home_lat_lon_deg[1], 0.0)
+
+
+def disarm(s: SimState, cfg: SimConfig) -> None:
+    """The vehicle disarms on the ground; ArduCopter also resets its mission to the first item."""
+    s.in_air, s.armed, s.mode = False, False, MODE_READY
+    s.disarmed_since_start = True
+    if model_for(cfg.autopilot).resets_mission_on_disarm:
+        s.current_seq = 0

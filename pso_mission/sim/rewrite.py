@@ -10,14 +10,12 @@ from __future__ import annotations
 from pymavlink.dialects.v20 import common as mavlink2
 
 from pso_mission.mavlink.mission import Autopilot
-
-from .config import SimConfig
-from .modes import custom_mode
+from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["rewrite_heartbeat", "rewrite_home"]
 
 
-def rewrite_heartbeat(msg, autopilot: Autopilot, *, armed: bool, mode: str, in_air: bool) -> None:
+def rewrite_heartbeat(msg, autopilot: Autopilot, *, armed: bool, custom: int, in_air: bool) -> None:
     msg.type = mavlink2.MAV_TYPE_QUADROTOR
     base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if armed:
@@ -28,11 +26,10 @@ def rewrite_heartbeat(msg, autopilot: Autopilot, *, armed: bool, mode: str, in_a
         msg.autopilot = mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
     else:
         msg.autopilot = mavlink2.MAV_AUTOPILOT_PX4
-    msg.custom_mode = custom_mode(autopilot, mode)
+    msg.custom_mode = int(custom)
 
 
-def rewrite_home(msg, cfg: SimConfig) -> None:
-    """telemetry_server drops the home altitude; send the configured one."""
-    home = cfg.home
+def rewrite_home(msg, home: GeoPoint) -> None:
+    """telemetry_server drops the home altitude; send the vehicle's ``home`` (where it is now, altitude included)."""
     msg.latitude, msg.longitude = round(home.lat_deg * 1e7), round(home.lon_deg * 1e7)
     msg.altitude = round(home.alt_m * 1000.0)

@@ -29,6 +29,7 @@ from pso_mission.mavlink.mission import Autopilot, MavCmd, MissionItem, MissionT
 from . import commands, physics
 from .config import SimConfig
 from .mission_protocol import MissionServer
+from .modes import reported_custom_mode
 from .physics import SimState, StoredItem
 from .rewrite import rewrite_heartbeat, rewrite_home
 from .telemetry import publish_loop
@@ -70,7 +71,7 @@ class SimVehicle:
         self.model = model_for(config.autopilot)
         self.missions = MissionServer(
             self.model, system_id=config.system_id, home=config.home, encoder=self._mav_out,
-            send=self._send_own, on_stored=self._on_stored, reject_seq=config.reject_seq,
+            send=self._send_own, on_stored=self._on_stored, on_current=self._on_set_current, reject_seq=config.reject_seq,
             receive_timeout_s=config.mission_timeout_s, request_retry_s=config.mission_retry_s,
         )
 
@@ -115,8 +116,8 @@ class SimVehicle:
             self._watch_arm(),
             self._watch_command(int(MavCmd.NAV_TAKEOFF), self._locked(commands.takeoff, self.config), ack=False),
             self._watch_command(int(MavCmd.MISSION_START), self._on_mission_start),
-            self._watch_command(int(MavCmd.NAV_LAND), self._locked(commands.land)),
-            self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl)),
+            self._watch_command(int(MavCmd.NAV_LAND), self._locked(commands.land, self.config)),
+            self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl, self.config)),
             self._physics_loop(),
             self._heartbeat_loop(),
             publish_loop(self._telemetry, self.config, self._snapshot),
@@ -196,6 +197,21 @@ class SimVehicle:
                 )
                 self._send_own(ack)
                 continue
+            if (
+                msg.get_type() == "COMMAND_LONG"
+                and msg.command == MavCmd.COMPONENT_ARM_DISARM
+                and msg.target_system == self.config.system_id
+                and msg.param1 == 1.0
+            ):
+                with self._lock:
+                    refusal = commands.arm_refusal(self._state, self.config)
+                if refusal is not None:
+                    # As ArduCopter does: the reason as STATUSTEXT, the command FAILED.
+                    self._send_own(self._mav_out.statustext_encode(mavlink2.MAV_SEVERITY_CRITICAL, refusal.encode()))
+                    self._send_own(self._mav_out.command_ack_encode(
+                        msg.command, mavlink2.MAV_RESULT_FAILED, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+                    ))
+                    continue
             passed.append(msg.get_msgbuf())
         return b"".join(passed)
 
@@ -223,13 +239,15 @@ class SimVehicle:
         if msg.get_type() == "HEARTBEAT":
             with self._lock:
                 s = self._state
-                armed, mode, in_air = s.armed, s.mode, s.in_air
-            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, mode=mode, in_air=in_air)
+                armed, custom, in_air = s.armed, reported_custom_mode(s, self.config.autopilot), s.in_air
+            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, custom=custom, in_air=in_air)
         elif msg.get_type() == "AUTOPILOT_VERSION":
             # Our mission server speaks MISSION_ITEM_INT (MAVSDK's client insists on the flag).
             msg.capabilities |= mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
         else:
-            rewrite_home(msg, self.config)
+            with self._lock:
+                home = commands.home(self._state, self.config)
+            rewrite_home(msg, home)
         header = msg.get_header()
         packer = mavlink2.MAVLink(None, srcSystem=header.srcSystem, srcComponent=header.srcComponent)
         packer.seq = header.seq
@@ -283,11 +301,10 @@ class SimVehicle:
             with self._lock:
                 s = self._state
                 if arm.arm:
-                    s.armed = True
+                    commands.armed(s, self.config)
+                    self.missions.home = commands.home(s, self.config)  # ArduPilot's seq 0
                 elif not s.in_air or arm.force:
-                    s.armed = False
-                    s.in_air = False
-                    s.mode = physics.MODE_READY
+                    physics.disarm(s, self.config)
 
     def _on_stored(self, mission_type: int, items: list[MissionItem]) -> None:
         """A store changed (called by the mission server under its lock): fly the new mission from its start."""
@@ -302,7 +319,14 @@ class SimVehicle:
         ]
         with self._lock:
             self._state.mission = stored
-            self._state.current_seq = 0
+            self._state.current_seq = self.missions.current_seq  # the autopilot model's rule (0 but for PX4)
+            self._state.loiter_since_s = None
+            self._state.reached_seq = -1
+
+    def _on_set_current(self, seq: int) -> None:
+        """MISSION_SET_CURRENT (called by the mission server under its lock)."""
+        with self._lock:
+            self._state.current_seq = int(seq)
             self._state.loiter_since_s = None
             self._state.reached_seq = -1
 
@@ -310,7 +334,7 @@ class SimVehicle:
         if self.missions.receiving:
             return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED  # an upload is still arriving
         with self._lock:
-            return commands.mission_start(self._state, fields)
+            return commands.mission_start(self._state, self.config, fields)
 
     async def _heartbeat_loop(self) -> None:
         """Extra heartbeats at ``config.heartbeat_hz`` (see :class:`SimConfig`)."""
@@ -321,8 +345,8 @@ class SimVehicle:
             msg = self._mav_out.heartbeat_encode(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_PX4, 0, 0, 0)
             with self._lock:
                 s = self._state
-                armed, mode, in_air = s.armed, s.mode, s.in_air
-            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, mode=mode, in_air=in_air)
+                armed, custom, in_air = s.armed, reported_custom_mode(s, self.config.autopilot), s.in_air
+            rewrite_heartbeat(msg, self.config.autopilot, armed=armed, custom=custom, in_air=in_air)
             self._send_own(msg)
 
     # ------------------------------------------------------------------ flight
@@ -354,7 +378,10 @@ class SimVehicle:
     def _step(self, dt_s: float) -> int:
         """Advance the simulation by ``dt_s``; return how many mission items completed."""
         with self._lock:
-            return physics.step(self._state, self.config, dt_s)
+            completed = physics.step(self._state, self.config, dt_s)
+            if commands.update_home(self._state, self.config):
+                self.missions.home = commands.home(self._state, self.config)
+            return completed
 
     def _snapshot(self) -> SimState:
         with self._lock:

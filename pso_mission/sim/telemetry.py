@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 from typing import Callable
 
+from .commands import home as home_of
 from .config import SimConfig
 from .physics import SimState
 
@@ -29,11 +30,12 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
     )
 
     period_s = 1.0 / cfg.position_hz
-    home = cfg.home
-    home_pos = Position(home.lat_deg, home.lon_deg, home.alt_m, 0.0)
+    home = cfg.home  # the ground's altitude
     tick = 0
     while True:
         s = snapshot()
+        here = home_of(s, cfg)  # where the autopilot keeps its home now
+        home_pos = Position(here.lat_deg, here.lon_deg, here.alt_m, 0.0)
         # Before its fix (cfg.fix_after_s) the vehicle reports NO_GPS, position 0 N 0 E and no
         # home, as ArduCopter SITL does right after boot.
         fixed = s.sim_time_s >= cfg.fix_after_s

@@ -21,7 +21,8 @@ from typing import AsyncIterator, Callable
 
 from pso_mission.vehicle.connection import DEFAULT_CONNECT_URL  # where MAVSDK apps listen for PX4 SITL (re-exported)
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mavlink.mission import Autopilot, Mission, MissionItem
+from pso_mission.mavlink.autopilot import model_for
+from pso_mission.mavlink.mission import Autopilot, MavCmd, Mission, MissionItem
 from pso_mission.model.geodesy import GeoPoint
 
 from .convert import from_mavsdk as _from_mavsdk
@@ -29,7 +30,6 @@ from .convert import to_mavsdk as _to_mavsdk
 from .items import adapt_items, fence_items
 from .mavsdk_setup import set_message_timeout
 from .udp_ground import GroundUdp, udp_address
-from pso_mission.mavlink.autopilot import model_for
 
 __all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "VehicleLink"]
 
@@ -162,6 +162,7 @@ class VehicleLink:
         self._mission = MissionRawAsync(system)
         self._telemetry = TelemetryAsync(system)
         self._action = ActionAsync(system)
+        self._direct = None  # MavlinkDirectAsync, made when first needed
         self._state: dict[str, object] = {"current": 0, "total": 0, "armed": False, "in_air": False, "mode": "UNKNOWN"}
         self._watchers: list[asyncio.Future] = []
         self._udp: GroundUdp | None = None
@@ -302,7 +303,7 @@ class VehicleLink:
             asyncio.get_running_loop().set_default_executor(ThreadPoolExecutor(thread_name_prefix="asyncio"))
         if self._udp is not None:
             self._udp.close()  # before MAVSDK goes: its reader feeds MAVSDK
-        for plugin in (self._action, self._telemetry, self._mission):
+        for plugin in (self._action, self._telemetry, self._mission, self._direct):
             inner = getattr(plugin, "_plugin", None)
             if inner is not None and hasattr(inner, "destroy"):
                 inner.destroy()
@@ -612,22 +613,25 @@ class VehicleLink:
 
         opts = self.options
         await self.ensure_single_vehicle()
-        await self._hold_before_arm()
-        # Arm and takeoff are retried as a pair: ArduPilot may arm in STABILIZE while GUIDED
-        # still refuses the takeoff, and then disarms itself after a few seconds.
+        # Mode, arm and takeoff are retried together: ArduPilot refuses GUIDED until it has
+        # a position, and disarms itself a few seconds after an arm without a takeoff.
         deadline = time.monotonic() + opts.arm_timeout_s
         step = "arming"
         while True:
             try:
+                step = "the mode change before arming"
+                await self._mode_for_arming()
                 step = "arming"
                 await asyncio.wait_for(self._action.arm(), opts.mode_timeout_s)
                 step = "takeoff"
                 await asyncio.wait_for(self._action.takeoff(), opts.mode_timeout_s)
                 break
-            except (ActionError, asyncio.TimeoutError) as exc:
+            except (ActionError, VehicleError, asyncio.TimeoutError) as exc:
                 if time.monotonic() >= deadline:
-                    reason = getattr(getattr(exc, "result", None), "name", "no answer")
-                    raise VehicleError(f"{step} refused by the vehicle for {opts.arm_timeout_s:g} s: {reason}") from exc
+                    reason = getattr(getattr(exc, "result", None), "name", None) or str(exc) or "no answer"
+                    said = self._state.get("status_text")
+                    said = f" (the vehicle said: {said})" if said else ""
+                    raise VehicleError(f"{step} refused by the vehicle for {opts.arm_timeout_s:g} s: {reason}{said}") from exc
             await asyncio.sleep(opts.retry_delay_s)
 
         async def airborne() -> None:
@@ -646,20 +650,65 @@ class VehicleLink:
                 f"the vehicle did not climb to {min_alt_rel_m:g} m within {opts.takeoff_timeout_s:g} s of takeoff"
             ) from None
 
-    async def _hold_before_arm(self) -> None:
-        """Switch a vehicle left in mission, return or land mode to hold before arming.
+    #: The flight modes (MAVSDK names) in which MAVSDK's ``arm()`` first switches to hold.
+    _HOLD_BEFORE_ARM = ("MISSION", "RETURN_TO_LAUNCH", "LAND")
 
-        MAVSDK's ``arm()`` does this itself, but when the vehicle refuses that mode
-        change MAVSDK 4.1 reports the arm result twice (``set_flight_mode_async``'s
-        callback reports the failure and still sends the arm command), which aborts the
-        process with ``std::future_error``: the second ``fly`` on a vehicle still in
-        mission mode did. Done here, a refusal is one clear error.
+    async def _mode_for_arming(self) -> None:
+        """Put the vehicle in a mode it can arm and take off in, as its autopilot model says.
+
+        ArduPilot: its ``launch_mode`` (GUIDED). A vehicle that landed stays in RTL or
+        LAND, where MAVSDK's ``arm()`` first asks for hold, which MAVSDK sends to
+        ArduCopter as BRAKE, and ArduCopter refuses to arm in BRAKE ("Arm: BRAKE mode not
+        armable", seen on SITL after every landing). GUIDED arms from a ground station and
+        is where MAVSDK's takeoff goes anyway.
+
+        PX4 and others: hold, if in mission, return or land mode. MAVSDK's ``arm()``
+        does this itself, but when the vehicle refuses that mode change MAVSDK 4.1 reports
+        the arm result twice (``set_flight_mode_async``'s callback reports the failure and
+        still sends the arm command), which aborts the process with ``std::future_error``:
+        the second ``fly`` on a vehicle still in mission mode did. Done here, a refusal is
+        one clear error.
         """
         from .commands import hold
 
+        launch_mode = model_for(self.autopilot).launch_mode
+        if launch_mode is not None:
+            await self._set_custom_mode(launch_mode)
+            return
         mode = await self._first_mode()
-        if mode in ("MISSION", "RETURN_TO_LAUNCH", "LAND"):
+        if mode in self._HOLD_BEFORE_ARM:
             await hold(self)
+
+    async def _set_custom_mode(self, custom_mode: int) -> None:
+        """DO_SET_MODE to the autopilot's ``custom_mode``; wait until MAVSDK no longer sees a mode its arm() would change."""
+        import json
+
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+        from mavsdk.plugins.mavlink_direct import MavlinkMessage
+
+        if self._direct is None:
+            self._direct = MavlinkDirectAsync(self._system)
+        fields = {
+            "target_system": self.system_id, "target_component": 1, "command": int(MavCmd.DO_SET_MODE),
+            "confirmation": 0, "param1": 1.0, "param2": float(custom_mode),  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            "param3": 0.0, "param4": 0.0, "param5": 0.0, "param6": 0.0, "param7": 0.0,
+        }
+        message = MavlinkMessage("COMMAND_LONG", 0, 0, self.system_id, 1, json.dumps(fields))
+        timeout_s = self.options.mode_timeout_s
+        try:
+            ack = await asyncio.wait_for(self._direct.send_command(message), timeout_s)
+        except asyncio.TimeoutError:
+            raise VehicleError(f"no answer to the mode change within {timeout_s:g} s") from None
+        except Exception as exc:  # MavlinkDirectError: no final answer
+            raise VehicleError(f"no answer to the mode change: {exc}") from exc
+        result = json.loads(ack.fields_json or "{}").get("result")
+        if result != 0:
+            raise VehicleError(f"the vehicle refused mode {custom_mode} (MAV_RESULT {result})")
+        deadline = time.monotonic() + timeout_s
+        while (await self._first_mode()) in self._HOLD_BEFORE_ARM:
+            if time.monotonic() >= deadline:
+                raise VehicleError(f"the vehicle accepted mode {custom_mode} but still reports its old mode")
+            await asyncio.sleep(0.2)
 
     async def _first_mode(self, timeout_s: float = 2.0) -> str | None:
         agen = self._telemetry.subscribe_flight_mode()
@@ -676,11 +725,28 @@ class VehicleLink:
 
         PX4 acknowledges the start even when it refuses the mission (AUTOPILOT-NOTES),
         so the flight mode is watched, not just the answer.
+
+        The mission starts at its first item. PX4 resumes at its current item, which an
+        upload of the same mission does not reset (the autopilot model's
+        ``current_after_upload``): after a flight that ended early (a hold, then a return),
+        it would skip the first legs and cut straight to a later waypoint. So on an
+        autopilot that does not reset its mission on disarming, item 0 is made current first.
         """
         from mavsdk.plugins.mission_raw import MissionRawError
         from mavsdk.plugins.telemetry import FlightMode
 
         await self.ensure_single_vehicle()
+        if not model_for(self.autopilot).resets_mission_on_disarm:
+            # MAVSDK sets an item only of a mission whose progress it has seen reported.
+            deadline = time.monotonic() + self.options.mode_timeout_s
+            while self.mission_progress is None and time.monotonic() < deadline:
+                await asyncio.sleep(0.1)
+            try:
+                await asyncio.wait_for(self._mission.set_current_mission_item(0), self.options.mode_timeout_s)
+            except MissionRawError as exc:
+                raise VehicleError(f"the vehicle refused to restart the mission at its first item: {exc.result.name}") from exc
+            except asyncio.TimeoutError:
+                raise VehicleError("no answer when setting the mission's first item as current") from None
         try:
             await asyncio.wait_for(self._mission.start_mission(), self.options.mode_timeout_s)
         except MissionRawError as exc:
@@ -730,6 +796,8 @@ class VehicleLink:
             asyncio.ensure_future(follow(self._telemetry.subscribe_armed(), lambda v: state.update(armed=bool(v), armed_seen=True))),
             asyncio.ensure_future(follow(self._telemetry.subscribe_in_air(), lambda v: state.update(in_air=bool(v)))),
             asyncio.ensure_future(follow(self._telemetry.subscribe_home(), on_home)),
+            # The vehicle's last words (ArduPilot says why it refuses to arm).
+            asyncio.ensure_future(follow(self._telemetry.subscribe_status_text(), lambda t: state.update(status_text=t.text))),
             asyncio.ensure_future(
                 follow(self._telemetry.subscribe_flight_mode(), lambda v: state.update(mode=getattr(v, "name", str(v))))
             ),
