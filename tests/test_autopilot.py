@@ -141,3 +141,40 @@ def test_every_shipped_plan_uploads_to_both_conventions(path):
         with sim_running(autopilot=autopilot) as (url, _sim):
             report = upload_mission(url, mission, options=FAST)
         assert len(report.items) == len(adapt_items(mission, autopilot))
+
+
+# -- vehicle rules after a flight (#11; ArduCopter and PX4 sources, and their SITLs) ------
+def test_ardupilot_arms_in_guided_but_not_in_brake_rtl_land_or_auto():
+    from pso_mission.mavlink.mission import CopterMode
+
+    model = model_for(Autopilot.ARDUPILOT)
+    assert model.launch_mode == CopterMode.GUIDED and model.arm_refusal(model.launch_mode) is None
+    assert model.arm_refusal(CopterMode.STABILIZE) is None and model.arm_refusal(CopterMode.LOITER) is None
+    # AP_Arming_Copter::arm_checks: check_failed("%s mode not armable", flightmode->name()) while arming ("Arm: ").
+    for mode in (CopterMode.BRAKE, CopterMode.RTL, CopterMode.LAND, CopterMode.AUTO):
+        assert model.arm_refusal(mode) == f"Arm: {mode.name} mode not armable"
+    assert model_for(Autopilot.PX4).arm_refusal(0) is None  # not restricted by mode in the model
+
+
+def test_px4_ignores_an_upload_of_the_same_mission_and_keeps_its_current_item():
+    model = model_for(Autopilot.PX4)
+    items = [wp(k, current=int(k == 0), z=10.0 + k) for k in range(4)]
+    # The CRC covers frame, command, autocontinue, params and position, not current.
+    flagged_elsewhere = [MissionItem(i.seq, i.frame, i.command, current=int(i.seq == 3), z=i.z) for i in items]
+    assert model.current_after_upload(items, flagged_elsewhere, 2) == 2
+    changed = items[:3] + [wp(3, z=99.0)]
+    assert model.current_after_upload(items, changed, 2) == 0  # a new mission starts at its flagged item
+    assert model.start_seq(2, 4) == 2 and model.start_seq(3, 4) == 0  # resumes; restarts a finished one
+    ardupilot = model_for(Autopilot.ARDUPILOT)
+    assert ardupilot.current_after_upload(items, items, 2) == 0 and ardupilot.start_seq(2, 4) == 0
+
+
+def test_px4_read_back_with_another_current_item_verifies_but_a_changed_item_does_not():
+    model = model_for(Autopilot.PX4)
+    sent = [wp(k, current=int(k == 0), z=10.0) for k in range(3)]
+    back = [MissionItem(i.seq, MavFrame.GLOBAL_RELATIVE_ALT_INT, i.command, current=int(i.seq == 2), z=i.z) for i in sent]
+    assert model.compare(sent, back) == ()
+    wrong = back[:2] + [MissionItem(2, MavFrame.GLOBAL_RELATIVE_ALT_INT, MavCmd.NAV_WAYPOINT, current=1, z=11.0)]
+    assert any("item 2: z" in p for p in model.compare(sent, wrong))
+    # A generic autopilot is compared exactly, current flag included.
+    assert model_for(Autopilot.GENERIC).compare(sent, [MissionItem(i.seq, i.frame, i.command, current=0, z=i.z) for i in sent])

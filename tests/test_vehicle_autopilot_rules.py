@@ -19,6 +19,8 @@ import contextlib
 import io
 import json
 import math
+import threading
+import time
 
 import pytest
 from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running, wait_until
@@ -27,7 +29,6 @@ from pso_mission.cli import main
 from pso_mission.mavlink.files import read_mission
 from pso_mission.mavlink.mission import Autopilot
 from pso_mission.vehicle import LinkOptions, VehicleLink
-from pso_mission.vehicle.flightlog import read_csv
 
 SPEEDUP = 40.0
 USER = {"lat_deg": HOME.lat_deg + 3e-4, "lon_deg": HOME.lon_deg, "alt_m": HOME.alt_m}
@@ -125,8 +126,7 @@ def test_home_moves_where_each_autopilot_moves_it(tmp_path, autopilot):
 
 
 def test_px4_a_second_upload_verifies_and_the_next_flight_starts_at_the_first_item(tmp_path):
-    path = the_mission(tmp_path)
-    log = tmp_path / "second.csv"
+    path = the_mission(tmp_path)  # 0 takeoff, 1 speed, 2 and 3 waypoints, 4 the hold
     with sim_running(autopilot=Autopilot.PX4, speedup=SPEEDUP, heartbeat_hz=10.0) as (url, sim):
         fly(path, url)
         assert run(["rtl", "--connect", url])[0] == 0
@@ -142,12 +142,28 @@ def test_px4_a_second_upload_verifies_and_the_next_flight_starts_at_the_first_it
             async with await VehicleLink.connect(url, LINK) as link:
                 return [item.current for item in await link.download_mission()]
 
-        asyncio.run(set_current(2))
+        asyncio.run(set_current(3))
         code, _, err = run(["upload", path, "--connect", url])  # the same mission again
         assert code == 0, err  # read back with item 0 not current: still verified
         flags = asyncio.run(current_flags())
-        assert flags.index(1) == 2 and sum(flags) == 1  # PX4 kept its current item across the same upload
-        fly(path, url, "--log", str(log))
-    flight = read_csv(log)
-    current = [int(c) for c, alt in zip(flight["mission_item"], flight["alt_rel_m"]) if float(alt) > 0.5]
-    assert min(current) < 2  # it flew the first legs, not from item 2 on
+        assert flags.index(1) == 3 and sum(flags) == 1  # PX4 kept its current item across the same upload
+
+        # Which items the vehicle works on in mission mode, seen every 2 ms (an item lasts ~40 ms here).
+        seen: set[int] = set()
+        stop = threading.Event()
+
+        def watch() -> None:
+            while not stop.is_set():
+                _lat, _lon, _alt, mode, current = sim.sim.state_snapshot()
+                if mode == "mission":
+                    seen.add(current)
+                time.sleep(0.002)
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            fly(path, url)
+        finally:
+            stop.set()
+            watcher.join(2.0)
+    assert 2 in seen  # it flew the first legs, not from item 3 on

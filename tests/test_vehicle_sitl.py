@@ -6,12 +6,28 @@ defaults are taken from the source tree it was built in, or from
 folder (``build/px4_sitl_default``, with ``bin/px4`` and ``etc``; SIH quadrotor, no
 Gazebo). Each test starts the simulator, flies to the serving point with
 ``pso-mission fly`` and checks the log, then stops the simulator.
+
+Both simulators bind ports on every network interface (ArduPilot TCP 5760 and UDP 5501,
+PX4 five UDP ports). Where ``unshare`` can make a network namespace (root, or user
+namespaces), each test runs itself again inside a fresh loopback-only one
+(``unshare -n``, or ``unshare -rn``), the simulator and the ground side together, and
+passes or fails with that run; ``PSO_MISSION_SITL_NETNS=host`` runs it in the caller's
+network instead. On a shared machine run them one at a time, e.g.::
+
+    flock SITL.lock python -m pytest tests/test_vehicle_sitl.py
+
+or isolate the whole run by hand: ``unshare -n sh -c 'ip link set lo up; python -m pytest ...'``.
 """
 
 from __future__ import annotations
 
+import functools
+import json
 import math
 import os
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -26,6 +42,42 @@ from pso_mission.model.geodesy import GeoPoint
 ARDUPILOT_BIN = os.environ.get("PSO_MISSION_ARDUPILOT_BIN")
 PX4_DIR = os.environ.get("PSO_MISSION_PX4_DIR")
 SPEEDUP = 5
+NETNS = "PSO_MISSION_SITL_NETNS"  # "inside": this run is the isolated one; "host": do not isolate
+
+
+@functools.lru_cache(maxsize=1)
+def _unshare_argv() -> tuple[str, ...] | None:
+    """How to enter a fresh network namespace here (``unshare -n``, else ``-rn``); None if neither works."""
+    if shutil.which("unshare") is None or shutil.which("ip") is None:
+        return None
+    for argv in (("unshare", "-n"), ("unshare", "-rn")):
+        probe = subprocess.run([*argv, "sh", "-c", "ip link set lo up"], capture_output=True)
+        if probe.returncode == 0:
+            return argv
+    return None
+
+
+def in_private_network(test):
+    """Run ``test`` again, alone, inside a loopback-only network namespace when one can be made.
+
+    The outer run passes or fails with the inner one (its output is shown on failure);
+    inside, or with ``PSO_MISSION_SITL_NETNS=host``, or without ``unshare``, the test runs here.
+    """
+
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        unshare = _unshare_argv()
+        if os.environ.get(NETNS) in ("inside", "host") or unshare is None:
+            return test(*args, **kwargs)
+        nodeid = os.environ["PYTEST_CURRENT_TEST"].rsplit(" (", 1)[0]
+        inner = f"ip link set lo up && exec {sys.executable} -m pytest -q -p no:cacheprovider -x \"$0\""
+        proc = subprocess.run([*unshare, "sh", "-c", inner, nodeid], env=dict(os.environ, **{NETNS: "inside"}),
+                              capture_output=True, text=True, timeout=1800)
+        assert proc.returncode == 0 and " passed" in proc.stdout, (
+            f"{nodeid} in a private network namespace: exit {proc.returncode}\n{proc.stdout[-4000:]}{proc.stderr[-2000:]}"
+        )
+
+    return run
 
 
 def haversine_m(lat1, lon1, lat2, lon2, radius_m=6371008.8):
@@ -75,6 +127,7 @@ def _ardupilot(tmp_path, home: GeoPoint, port: int | None = None):
 
 
 @pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
+@in_private_network
 def test_ardupilot_sitl_upload_and_fly(tmp_path, capsys):
     home = GeoPoint(-35.3632621, 149.1652374, 584.0)
     proc, url = _ardupilot(tmp_path, home)
@@ -85,6 +138,7 @@ def test_ardupilot_sitl_upload_and_fly(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not ARDUPILOT_BIN, reason="set PSO_MISSION_ARDUPILOT_BIN to an arducopter SITL binary to run")
+@in_private_network
 def test_ardupilot_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     """plan (home from the vehicle, buildings, fence) -> .waypoints -> upload -> fly -> log."""
     home = GeoPoint(47.397742, 8.545594, 488.0)
@@ -119,6 +173,7 @@ def _px4(tmp_path):
 
 
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
+@in_private_network
 def test_px4_sitl_upload_and_fly(tmp_path, capsys):
     proc, console = _px4(tmp_path)
     try:
@@ -133,6 +188,7 @@ def test_px4_sitl_upload_and_fly(tmp_path, capsys):
 
 
 @pytest.mark.skipif(not PX4_DIR, reason="set PSO_MISSION_PX4_DIR to a PX4 SITL build folder (bin/px4, etc) to run")
+@in_private_network
 def test_px4_sitl_flies_a_planned_city_mission(tmp_path, capsys):
     """plan (home from the vehicle, buildings) -> .plan -> upload -> fly -> log, on PX4."""
     city = Path(__file__).resolve().parent.parent / "missions" / "city" / "city.geojson"
@@ -194,6 +250,7 @@ SITL_KINDS = [
 
 
 @pytest.mark.parametrize("kind", SITL_KINDS)
+@in_private_network
 def test_sitl_lossy_uploads_verify_or_fail_cleanly(kind, tmp_path):
     """A few uploads at 20 % loss each way; a clean download after each is the judge."""
     from pso_mission.mavlink.mission import Autopilot
@@ -222,6 +279,7 @@ def test_sitl_lossy_uploads_verify_or_fail_cleanly(kind, tmp_path):
 
 
 @pytest.mark.parametrize("kind", SITL_KINDS)
+@in_private_network
 def test_sitl_a_stalled_upload_is_read_back_and_sent_again_never_falsely_verified(kind, tmp_path):
     """The first upload stalls at item 3 (items and the vehicle's re-requests lost).
 
@@ -268,3 +326,39 @@ def test_sitl_a_stalled_upload_is_read_back_and_sent_again_never_falsely_verifie
             close()
     assert report.attempts >= 2
     assert echoes_exactly(adapt_items(mission, Autopilot(kind)), report.read_back, Autopilot(kind))
+
+
+# -- issue #11 on real autopilots: the flight after a landing ----------------------
+@pytest.mark.parametrize("kind", SITL_KINDS)
+@in_private_network
+def test_sitl_flies_again_after_returning_home(kind, tmp_path, capsys):
+    """fly, rtl (it lands at home and stays in RTL on ArduCopter), fly again: both flights verified and flown.
+
+    ArduCopter refused every arm after a landing ("Arm: BRAKE mode not armable": MAVSDK's
+    hold is BRAKE there); PX4 moves its home to where it landed and keeps its current item.
+    """
+    import time
+
+    from pso_mission.vehicle import LinkOptions, read_home
+
+    port = free_udp_port() if kind == "ardupilot" else 14540
+    _proc, close = _sitl_behind(kind, tmp_path, port)
+    url = f"udpin://127.0.0.1:{port}"
+    try:
+        home = read_home(url, options=LinkOptions(connect_timeout_s=60.0))
+        for k in range(2):
+            (tmp_path / str(k)).mkdir()
+            fly_and_check(tmp_path / str(k), url, home, capsys)
+            assert main(["rtl", "--connect", url, "--connect-timeout", "60"]) == 0, capsys.readouterr().err
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline:
+                assert main(["status", "--json", "--connect", url, "--connect-timeout", "60"]) == 0
+                state = json.loads(capsys.readouterr().out)
+                if state["armed"] is False and state["on_ground"]:
+                    break
+                time.sleep(1.0)
+            else:
+                raise AssertionError("the vehicle did not land within 300 s of rtl")
+            home = GeoPoint(state["home"]["lat_deg"], state["home"]["lon_deg"], state["home"]["alt_m"])
+    finally:
+        close()

@@ -8,8 +8,14 @@ each as its own ``python -m pso_mission`` process, printing every command and it
 2. a city mission planned from the vehicle's home (``missions/city/city.geojson``), flown
    with ``fly --log``: the summary's service share at the hold and minimum clearance, and
    an independent check of the logged track against the buildings (shapely footprints);
-3. ``--rounds`` rounds of upload, fly, status, download, hold and a return or landing on
-   the same vehicle, counting the exit codes.
+3. ``--rounds`` rounds of upload, fly, status, download, hold and a return home (the last
+   round lands at the serving point instead) on the same vehicle, counting the exit codes;
+   then a ``fly`` from where it landed, which preflight must refuse (it stands away from the
+   planned home), and the home the vehicle reports there.
+
+Run it in a loopback-only network namespace (PX4 and ArduPilot bind ports on every interface)::
+
+    flock SITL.lock unshare -n sh -c 'ip link set lo up; python tools/sitl_flight.py ...'
 
 Examples (run real SITL only under the team's SITL lock)::
 
@@ -174,17 +180,34 @@ def main(argv=None) -> int:
         code, _, err = run(["plan", "--connect", url, "--user", f"{home['lat_deg'] + 6e-4},{home['lon_deg']}",
                             "--autopilot", args.autopilot, "--altitude", "20", "--out", line])
         codes: list[tuple[int, str, int]] = []
+        shares: list[str] = []
+        started = time.monotonic()
         for k in range(args.rounds):
+            # Each round returns home (RTL), where the next one's fly starts, as tests/test_vehicle_repeat.py
+            # does; the last one lands at the serving point, from where fly must refuse (preflight).
             steps = [["upload", line, *link], ["fly", line, *link, *scale, "--serve-s", "3", "--flight-timeout", "300"],
                      ["status", *cmd], ["download", work / f"back{k}.{ext}", *link], ["hold", *cmd],
-                     ["rtl" if k % 2 else "land", *cmd]]
+                     ["land" if k == args.rounds - 1 else "rtl", *cmd]]
             for step in steps:
-                code, _, _ = run(step)
+                code, out, _ = run(step)
                 codes.append((k, step[0], code))
+                if step[0] == "fly":
+                    shares.append(summary_line(out, "service at hold"))
             wait_for(url, lambda s: s.get("armed") is False and s.get("on_ground"), 600.0, "landed")
         figures["rounds"] = args.rounds
         figures["round_commands"] = len(codes)
         figures["round_nonzero"] = [c for c in codes if c[2] != 0]
+        figures["round_fly_exit0"] = sum(1 for _, name, code in codes if name == "fly" and code == 0)
+        figures["round_upload_exit0"] = sum(1 for _, name, code in codes if name == "upload" and code == 0)
+        figures["round_service_at_hold"] = shares
+        figures["rounds_wall_s"] = round(time.monotonic() - started, 1)
+        if args.rounds:
+            # 1c. preflight: landed away from the planned home (its home moved there on PX4, not on ArduPilot)
+            code, _, err = run(["fly", line, *link, *scale, "--serve-s", "3", "--flight-timeout", "300"])
+            figures["refused_landed_elsewhere"] = (code, err.strip().splitlines()[-1] if err.strip() else "")
+            after = status(url)
+            figures["home_after_landing_elsewhere"] = after.get("home")
+            figures["position_after_landing_elsewhere"] = after.get("position")
     finally:
         stop(proc)
         if console is not None:

@@ -43,16 +43,7 @@ import struct
 from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
-from pso_mission.mavlink.mission import (
-    Autopilot,
-    CopterMode,
-    MavCmd,
-    MavFrame,
-    MissionItem,
-    MissionResult,
-    MissionType,
-    deg_to_e7,
-)
+from pso_mission.mavlink.mission import Autopilot, CopterMode, MavCmd, MavFrame, MissionItem, MissionResult, MissionType, deg_to_e7
 from pso_mission.model.geodesy import GeoPoint
 
 __all__ = ["AutopilotModel", "Echo", "model_for", "compare_items"]

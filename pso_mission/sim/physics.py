@@ -204,6 +204,12 @@ def _substep(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.ndarray,
         return pos, 0
     if s.mode == MODE_LAND:
         target = np.array([pos[0], pos[1], 0.0])
+        if s.landing_from == MODE_RTL:
+            # A return lands on home itself, as both autopilots do (it arrived within 0.5 m):
+            # landing where it stopped, each round drifted home a little further (PX4
+            # moves home to where it lands, and both to where they arm).
+            home = home_enu(s, cfg)
+            target = np.array([home[0], home[1], 0.0])
         pos = _fly(s, limits, pos, target, None, h, cfg.cruise_speed_m_s)
         if pos[2] <= 0.01:
             pos = np.array([pos[0], pos[1], 0.0])
