@@ -1,5 +1,6 @@
 from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from pso_mission.errors import InfeasibleError, InputError
@@ -33,15 +34,18 @@ def test_unreachable_requirement(scenario):
         plan(problem, "paper")
 
 
-def test_a_user_outside_the_area_is_bad_input(scenario):
-    """Like the start (and like a sweep, which does not plan such a user): not "infeasible"."""
+def test_a_user_whose_serving_region_cannot_reach_the_area_is_bad_input(scenario):
+    """Like a start outside the area: not "infeasible". A user just outside, whose region reaches in, is fine."""
     world = World.of([], area_m=((0, 2000), (0, 2000)))
-    for user in [(3000.0, 1000.0, 0.0), (1000.0, -0.5, 0.0), (-1e-6, 2000.0, 0.0)]:
+    low, high = scenario.problem.altitude_range_m
+    reach_m = max(scenario.problem.region.radius_at(z) for z in np.linspace(low, high, 5))
+    for user in [(2000.0 + reach_m + 1.0, 1000.0, 0.0), (1000.0, -reach_m - 50.0, 0.0)]:
         problem = replace(scenario.problem, user_enu=user, world=world)
         with pytest.raises(InputError, match=r"user_enu .* lies outside the planning area .*widen area_m") as info:
             plan(problem, "paper")
         assert info.value.field == "user_enu" and not isinstance(info.value, InfeasibleError)
-    replace(scenario.problem, user_enu=(2000.0, 0.0, 0.0), world=world).validate()  # the area is closed
+    for user in [(2000.0, 0.0, 0.0), (1000.0, -0.5, 0.0), (2000.0 + 0.5 * reach_m, 1000.0, 0.0)]:
+        replace(scenario.problem, user_enu=user, world=world).validate()
 
 
 def test_user_beside_a_wall_within_the_uav_clearance_is_fine(scenario):

@@ -248,14 +248,8 @@ class PlanProblem:
                 f"obstacle {_obstacle_name(self.world, near[0])}: move it or lower the clearance",
                 field="start_enu",
             )
-        for name, point in (("start_enu", start), ("user_enu", self.user)):
-            if not self.world.points_in_area(point)[0]:
-                (x0, x1), (y0, y1) = self.world.area_m
-                raise InputError(
-                    f"{name} ({point[0]:g}, {point[1]:g}) lies outside the planning area (x {x0:g}..{x1:g}, "
-                    f"y {y0:g}..{y1:g} m): move it inside or widen area_m",
-                    field=name,
-                )
+        if not self.world.points_in_area(start)[0]:
+            raise InputError(f"start_enu {self._outside_area(start)}: move it inside or widen area_m", field="start_enu")
         if self.world.terrain_blocked(start):
             terrain = self.world.terrain
             top = float(terrain.top_under(start[None, :])[0])
@@ -280,6 +274,15 @@ class PlanProblem:
             )
         altitudes = np.linspace(low, high, 5)
         radii = np.array([self.region.radius_at(z) for z in altitudes])
+        # A user may stand outside the area (the UAV flies inside it) as long as its serving
+        # region reaches in; one so far out that no serving point can be inside is bad input.
+        out_m = self._distance_outside_area_m(self.user)
+        if out_m > 0.0 and out_m >= radii.max(initial=-1.0):
+            raise InputError(
+                f"user_enu {self._outside_area(self.user)}, {out_m:.0f} m from it, farther than any point that "
+                f"serves it reaches ({max(radii.max(), 0.0):.0f} m): move it inside or widen area_m",
+                field="user_enu",
+            )
         if np.all(radii < 0):
             raise InfeasibleError(
                 f"no point at {low:g}-{high:g} m meets {self.requirement.describe()}: "
@@ -290,6 +293,17 @@ class PlanProblem:
                 f"every point that meets {self.requirement.describe()} lies inside an obstacle or outside "
                 "the planning area: raise the altitude, relax the requirement or lower the clearance"
             )
+
+    def _distance_outside_area_m(self, point: np.ndarray) -> float:
+        """Horizontal distance from ``point`` to the planning area (0 inside, or with no area)."""
+        if self.world.area_m is None:
+            return 0.0
+        (x0, x1), (y0, y1) = self.world.area_m
+        return float(np.hypot(max(x0 - point[0], 0.0, point[0] - x1), max(y0 - point[1], 0.0, point[1] - y1)))
+
+    def _outside_area(self, point: np.ndarray) -> str:
+        (x0, x1), (y0, y1) = self.world.area_m
+        return f"({point[0]:g}, {point[1]:g}) lies outside the planning area (x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m)"
 
     def _free_region_samples(self, altitudes_m: np.ndarray, radii_m: np.ndarray, n: int = 4096) -> np.ndarray:
         """Whether sample points of the serving discs are free and in the area, ``(len * n,)``."""
