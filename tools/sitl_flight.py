@@ -57,7 +57,11 @@ def run(argv, *, quiet: bool = False, timeout_s: float = 900.0) -> tuple[int, st
         return -1, "", "timed out"
     if not quiet:
         last = [line for line in proc.stderr.strip().splitlines() if line.startswith("pso-mission:")][-1:]
-        print(f"  exit {proc.returncode} {last[0] if last else ''}", flush=True)
+        print(f"  {time.strftime('%H:%M:%S')} exit {proc.returncode} {last[0] if last else ''}", flush=True)
+        if proc.returncode not in (0, 4) or (proc.returncode and not last):
+            # Not one line of ours: show what ended it (a traceback, MAVSDK's abort).
+            for line in proc.stderr.strip().splitlines()[-12:]:
+                print(f"    | {line}", flush=True)
     return proc.returncode, proc.stdout, proc.stderr
 
 
