@@ -278,11 +278,16 @@ class World:
         return World(tuple(obstacles), clearance or Clearance(), area_m, terrain)
 
     def with_clearance(self, clearance: Clearance) -> "World":
-        return World(self.obstacles, clearance, self.area_m, self.terrain)
+        return World(self.obstacles, clearance, self.area_m, self.terrain, self._shared_cache())
+
+    def _shared_cache(self) -> dict:
+        """A cache for a copy: it shares (by reference) the compiled arrays that do not depend on
+        the clearance or the terrain, whichever of the copies compiles them first."""
+        return {"shared": self._cache.setdefault("shared", {})}
 
     def without_terrain(self) -> "World":
         """The same obstacles and clearance on flat ground (the buildings keep their bases)."""
-        return World(self.obstacles, self.clearance, self.area_m)
+        return World(self.obstacles, self.clearance, self.area_m, None, self._shared_cache())
 
     def ground_m(self, points_enu: np.ndarray) -> np.ndarray:
         """Ground under local points ``(n, 2|3)`` relative to the origin, ``(n,)`` (0 without terrain)."""
@@ -303,16 +308,23 @@ class World:
         return self._cache["cyl"]
 
     @property
-    def _pieces(self) -> _Pieces:
-        if "pieces" not in self._cache:
-            polys, internal, tops, owners = [], [], [], []
-            prisms = [i for i, o in enumerate(self.obstacles) if isinstance(o, Prism)]
+    def _raw_pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Clearance-independent convex pieces: (vertices (P, V, 2), internal (P, V), top (P,), owner (P,)).
+
+        Convex footprints (most buildings) are their own piece, handled in bulk per
+        vertex count; only the others are split one by one. Shared by
+        :meth:`with_clearance` copies.
+        """
+        shared = self._cache.setdefault("shared", {})
+        if "raw_pieces" not in shared:
+            groups: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
             by_count: dict[int, list[int]] = {}
-            for i in prisms:
-                by_count.setdefault(len(self.obstacles[i].vertices_m), []).append(i)
+            for i, o in enumerate(self.obstacles):
+                if isinstance(o, Prism):
+                    by_count.setdefault(len(o.vertices_m), []).append(i)
             for n_v, ids in by_count.items():
-                # Convex footprints (most buildings) are their own piece: vectorised per vertex count.
                 verts = np.array([self.obstacles[i].vertices_m for i in ids], dtype=float).reshape(len(ids), n_v, 2)
+                tops = np.array([self.obstacles[i].top_m for i in ids], dtype=float)
                 area = 0.5 * np.sum(verts[..., 0] * np.roll(verts[..., 1], -1, axis=1)
                                     - np.roll(verts[..., 0], -1, axis=1) * verts[..., 1], axis=1)
                 verts = np.where((area < 0)[:, None, None], verts[:, ::-1], verts)
@@ -321,35 +333,36 @@ class World:
                 turn = _cross(edges[..., 0], edges[..., 1], nxt[..., 0], nxt[..., 1])
                 distinct = np.all(np.any(np.abs(edges) > 0, axis=2), axis=1)
                 convex = np.all(turn >= -1e-12, axis=1) & distinct & (n_v >= 3)
-                for k, i in enumerate(ids):
-                    height = self.obstacles[i].top_m + self.clearance.vertical_m
-                    if convex[k]:
-                        polys.append(verts[k])
-                        internal.append(np.zeros(n_v, dtype=bool))
-                        tops.append(height)
-                        owners.append(i)
-                        continue
+                ids_arr = np.array(ids, dtype=int)
+                groups.append((verts[convex], np.zeros((int(convex.sum()), n_v), bool), tops[convex], ids_arr[convex]))
+                for k in np.nonzero(~convex)[0]:
+                    i = ids[k]
                     polygon = np.asarray(self.obstacles[i].vertices_m, dtype=float)
                     for piece in _convex_pieces(polygon):
-                        polys.append(piece)
-                        internal.append(_internal_edges(piece, polygon))
-                        tops.append(height)
-                        owners.append(i)
-            order = np.argsort(owners, kind="stable")  # pieces in obstacle order
-            polys = [polys[k] for k in order]
-            internal = [internal[k] for k in order]
-            tops = [tops[k] for k in order]
-            owners = [owners[k] for k in order]
-            n_vertices = max((len(p) for p in polys), default=3)
-            padded = np.zeros((len(polys), n_vertices, 2))
-            padded_internal = np.zeros((len(polys), n_vertices), dtype=bool)
-            for k, piece in enumerate(polys):
-                padded[k, : len(piece)] = piece
-                padded[k, len(piece):] = piece[-1]
-                padded_internal[k, : len(piece)] = internal[k]
+                        groups.append((piece[None], _internal_edges(piece, polygon)[None], tops[k : k + 1],
+                                       np.array([i])))
+            width = max((g[0].shape[1] for g in groups if len(g[0])), default=3)
+            padded = [np.concatenate([g[0], np.repeat(g[0][:, -1:], width - g[0].shape[1], axis=1)], axis=1)
+                      for g in groups if len(g[0])]
+            internal = [np.concatenate([g[1], np.zeros((len(g[1]), width - g[1].shape[1]), bool)], axis=1)
+                        for g in groups if len(g[0])]
+            if padded:
+                owner = np.concatenate([g[3] for g in groups if len(g[0])])
+                order = np.argsort(owner, kind="stable")  # pieces in obstacle order
+                raw = (np.concatenate(padded)[order], np.concatenate(internal)[order],
+                       np.concatenate([g[2] for g in groups if len(g[0])])[order], owner[order])
+            else:
+                raw = (np.zeros((0, width, 2)), np.zeros((0, width), bool), np.zeros(0), np.zeros(0, int))
+            shared["raw_pieces"] = raw
+        return shared["raw_pieces"]
+
+    @property
+    def _pieces(self) -> _Pieces:
+        if "pieces" not in self._cache:
+            vertices, internal, tops, owners = self._raw_pieces
             c = self.clearance.horizontal_m
-            bbox = np.concatenate([padded.min(axis=1) - c, padded.max(axis=1) + c], axis=1) if polys else np.zeros((0, 4))
-            self._cache["pieces"] = _Pieces(padded, padded_internal, np.array(tops, dtype=float), np.array(owners, dtype=int), bbox)
+            bbox = np.concatenate([vertices.min(axis=1) - c, vertices.max(axis=1) + c], axis=1) if len(vertices) else np.zeros((0, 4))
+            self._cache["pieces"] = _Pieces(vertices, internal, tops + self.clearance.vertical_m, owners, bbox)
         return self._cache["pieces"]
 
     @property

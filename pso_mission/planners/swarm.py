@@ -93,6 +93,9 @@ DEFAULTS: dict[str, Any] = {
     "refine_seed": False,
 }
 
+# More blocking obstacles than this across the straight line: a dense map (local graph only).
+DENSE_LINE_HITS = 16
+
 # Routes whose shortcut energy is more than this times the best one's are not refined.
 ROUTE_KEEP_RATIO = 1.25
 
@@ -383,15 +386,26 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     """
     problem = setup.problem
     n_circle = int(opt["n_circle"])
-    polys = visgraph.obstacle_polygons(problem.world, outer=True, n_circle=n_circle)
-    blockers = visgraph.Blockers(polys)
     z_end = setup.end_alt_m[0]
-    radius = float(setup.radius_m(np.array(z_end)))
     start = setup.start
+    # A dense map (many blocking buildings across the straight line): the exact lazy
+    # graph cannot fit, only the local graph among octagons is tried (and the finer
+    # polygons are never built).
+    skip_exact = False
+    if len(problem.world.obstacles) > DENSE_LINE_HITS * 10:
+        octagons = _octagons(problem.world)
+        z_block = z_end if setup.flat else setup.z_range_m[1]
+        _, line_hits = visgraph.Blockers(octagons).hits(start[None, :2], setup.b_xy[None], octagons.top_m > z_block)
+        skip_exact = len(np.unique(line_hits)) > DENSE_LINE_HITS
+    polys = _octagons(problem.world) if skip_exact or n_circle == 8 else visgraph.obstacle_polygons(
+        problem.world, outer=True, n_circle=n_circle)
+    blockers = visgraph.Blockers(polys)
+    radius = float(setup.radius_m(np.array(z_end)))
     info: dict[str, Any] = {}
     if setup.flat:
         allowed = polys.top_m > z_end
-        route, exact = _route(setup, opt, blockers, radius, allowed)  # the one route: whatever the deadline
+        # The one route: whatever the deadline.
+        route, exact = _route(setup, opt, blockers, radius, allowed, skip_exact=skip_exact)
         info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
         if route.path_xy is None:
             return _Seeds([], -math.inf, False, info)
@@ -439,7 +453,7 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
             # a hundred MiB each) is not tried for the alternatives.
             route, exact = _route(setup, opt, level_blockers, radius, avoid, start_hint,
                                   deadline=deadline if paths else math.inf, terrain_level=level,
-                                  dense=not (problem.world.terrain is not None and paths))
+                                  dense=not (problem.world.terrain is not None and paths), skip_exact=skip_exact)
             if route.path_xy is None:
                 break
             hint = route.active
@@ -494,32 +508,43 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
 
 
-def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
-           deadline: float = math.inf, terrain_level: float | None = None, dense: bool = True):
-    """The exact lazy route, or on a dense map (too many obstacles near the route) the
-    local-graph route pulled straight; (route, exact?)."""
-    start = setup.start
-    route = visgraph.shortest_route(
-        blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=hint,
-        max_nodes=int(opt["max_graph_nodes"]), deadline=deadline,
-    )
-    if route.complete:
-        return route, True
-    # Octagons (corners cut at 22.5 degrees) have a quarter of the corners: the exact
-    # lazy graph may still fit, warm-started with the obstacles found so far.
-    world = setup.problem.world
+def _octagons(world):
+    """The world's obstacles as circumscribed octagons, built once per world."""
     if "octagons" not in world._cache:  # the same for every route of this plan
         world._cache["octagons"] = visgraph.obstacle_polygons(world, outer=True, n_circle=8)
-    coarse = terrain_routes.with_terrain_boxes(world._cache["octagons"], world, terrain_level)
-    coarse_blockers = visgraph.Blockers(coarse)  # same polygon order as ``blockers``
-    octagons = visgraph.shortest_route(
-        coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=route.active,
-        max_nodes=int(opt["max_graph_nodes"]), deadline=deadline, max_rounds=2,
-    )
-    if octagons.complete and octagons.path_xy is not None:
-        return octagons, True
+    return world._cache["octagons"]
+
+
+def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
+           deadline: float = math.inf, terrain_level: float | None = None, dense: bool = True,
+           skip_exact: bool = False):
+    """The exact lazy route, or on a dense map (too many obstacles near the route, or
+    ``skip_exact``: too many across the straight line to try) the local-graph route
+    among octagons pulled straight (not tried without ``dense``); (route, exact?)."""
+    start = setup.start
+    world = setup.problem.world
+    if not skip_exact:
+        route = visgraph.shortest_route(
+            blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=hint,
+            max_nodes=int(opt["max_graph_nodes"]), deadline=deadline,
+        )
+        if route.complete:
+            return route, True
+    # Octagons (corners cut at 22.5 degrees) have a quarter of the corners: the exact
+    # lazy graph may still fit, warm-started with the obstacles found so far.
+    coarse = terrain_routes.with_terrain_boxes(_octagons(world), world, terrain_level)
+    coarse_blockers = blockers if coarse is blockers.polys else visgraph.Blockers(coarse)  # same polygon order
+    n_active = n_rounds = 0
+    if not skip_exact:
+        octagons = visgraph.shortest_route(
+            coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, initial_active=route.active,
+            max_nodes=int(opt["max_graph_nodes"]), deadline=deadline, max_rounds=2,
+        )
+        if octagons.complete and octagons.path_xy is not None:
+            return octagons, True
+        n_active, n_rounds = octagons.n_active, octagons.n_rounds
     if not dense:
-        return visgraph.Route(math.inf, None, octagons.n_active, octagons.n_rounds, None, complete=False), False
+        return visgraph.Route(math.inf, None, n_active, n_rounds, None, complete=False), False
     # Dense map: the local graph among octagons.
     local = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
     if local.path_xy is None:

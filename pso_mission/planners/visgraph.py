@@ -180,6 +180,17 @@ class Blockers:
     def __init__(self, polys: Polygons) -> None:
         self.polys = polys
         self.index = GridIndex.build(polys.bbox) if len(polys) else None
+        self._centres = None
+
+    def centres(self):
+        """(centres (n, 2), bounding-box diagonals (n,), a KD-tree of the centres), built once."""
+        if self._centres is None:
+            from scipy.spatial import cKDTree
+
+            centre = 0.5 * (self.polys.bbox[:, :2] + self.polys.bbox[:, 2:])
+            size = np.hypot(self.polys.bbox[:, 2] - self.polys.bbox[:, 0], self.polys.bbox[:, 3] - self.polys.bbox[:, 1])
+            self._centres = (centre, size, cKDTree(centre) if len(centre) else None)
+        return self._centres
 
     def hits(self, a: np.ndarray, b: np.ndarray, active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(segment index, polygon index) pairs where segment a->b (m, 2) enters a polygon."""
@@ -492,23 +503,33 @@ def local_route(
     seg_a, seg_d = line[:-1], np.diff(line, axis=0)
     seg_len2 = np.maximum(np.einsum("ij,ij->i", seg_d, seg_d), 1e-18)
 
-    def off_axis(p):
-        """Distance of points (m, 2) from the polyline ``line``, in chunks of points."""
-        out = np.empty(len(p))
-        step = max(1, 2_000_000 // max(len(seg_a), 1))
-        for lo in range(0, len(p), step):
-            q = p[lo : lo + step, None, :] - seg_a[None]
-            t = np.clip(np.einsum("mkj,kj->mk", q, seg_d) / seg_len2, 0.0, 1.0)
-            out[lo : lo + step] = np.hypot(*(q - t[..., None] * seg_d).transpose(2, 0, 1)).min(axis=1)
-        return out
+    seg_len = np.sqrt(seg_len2)
+
+    def samples_along(spacing_m: float) -> np.ndarray:
+        """Points along the axis at most ``spacing_m`` apart, both ends included, ``(s, 2)``."""
+        k = np.maximum(np.ceil(seg_len / spacing_m).astype(int), 1)
+        t = np.concatenate([np.arange(j) / j for j in k] + [np.ones(1)])
+        seg_of = np.concatenate([np.repeat(np.arange(len(seg_a)), k), [len(seg_a) - 1]])
+        return seg_a[seg_of] + t[:, None] * seg_d[seg_of]
 
     rounds = 0
-    poly_centre = polys.vertices.mean(axis=1)
-    poly_size = np.hypot(polys.bbox[:, 2] - polys.bbox[:, 0], polys.bbox[:, 3] - polys.bbox[:, 1])
+    poly_centre, poly_size, centre_tree = blockers.centres()
+    max_size = float(poly_size.max()) if len(poly_size) else 0.0
     while rounds < 6:
         rounds += 1
-        near = allowed & (off_axis(poly_centre) <= corridor_m + poly_size)
-        sub_ids = np.nonzero(near)[0]
+        # Corridor culling: the corridor is the points within ``corridor_m`` of a sample of
+        # the axis (samples a quarter of that apart: within an eighth of the true distance).
+        dense = samples_along(corridor_m / 4)
+        axis_tree = cKDTree(dense)
+
+        def off_axis(p):
+            return axis_tree.query(p)[0] if len(p) else np.zeros(0)
+
+        sparse = samples_along(corridor_m)
+        hits = centre_tree.query_ball_point(sparse, 1.5 * corridor_m + max_size) if len(poly_size) else []
+        cand = np.unique(np.concatenate([np.asarray(h, dtype=int) for h in hits])) if len(hits) else np.zeros(0, int)
+        cand = cand[allowed[cand]]
+        sub_ids = cand[off_axis(poly_centre[cand]) <= corridor_m + poly_size[cand]]
         sub = polys.subset(sub_ids)
         k = sub.vertices.shape[1]
         real = np.arange(k)[None, :] < sub.count[:, None]
