@@ -51,6 +51,7 @@ from shapely.geometry import LineString, Point, Polygon
 from ..errors import InputError
 from ..model.world import Cylinder, World
 from .base import PlanProblem
+from .visgraph import _circle_hits  # the circle crossings are plain algebra: shared
 
 __all__ = ["Reference", "shortest_path_2d", "reference_solution"]
 
@@ -146,23 +147,6 @@ def _in_area(world: World, xy: np.ndarray) -> np.ndarray:
         return np.ones(len(xy), dtype=bool)
     (x0, x1), (y0, y1) = world.area_m
     return (xy[:, 0] >= x0) & (xy[:, 0] <= x1) & (xy[:, 1] >= y0) & (xy[:, 1] <= y1)
-
-
-def _circle_hits(a: np.ndarray, b: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
-    """Points where segments a->b (m, 2) cross the circle, (k, 2)."""
-    d = b - a
-    f = a - centre
-    qa = np.einsum("ij,ij->i", d, d)
-    qb = 2 * np.einsum("ij,ij->i", f, d)
-    qc = np.einsum("ij,ij->i", f, f) - radius**2
-    disc = qb**2 - 4 * qa * qc
-    ok = (disc >= 0) & (qa > 0)
-    out = []
-    for sign in (-1.0, 1.0):
-        t = (-qb[ok] + sign * np.sqrt(disc[ok])) / (2 * qa[ok])
-        keep = (t >= 0) & (t <= 1)
-        out.append(a[ok][keep] + t[keep, None] * d[ok][keep])
-    return np.concatenate(out) if out else np.zeros((0, 2))
 
 
 def shortest_path_2d(

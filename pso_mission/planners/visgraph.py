@@ -39,6 +39,7 @@ __all__ = ["Polygons", "Blockers", "obstacle_polygons", "Route", "shortest_route
 
 _OUTSET_M = 1e-6  # circumscribed shapes grow by this: tangent legs stay clear of rounding
 _CHUNK = 50_000  # segment x polygon pairs tested at once (bounds the memory)
+_SHRINK_M = 1e-7  # pieces of a split segment: rounding puts them a hair off a side they run along
 
 
 @dataclass(frozen=True)
@@ -136,10 +137,13 @@ def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
-def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarray,
+               shrink_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Open parameter interval ``(t0, t1)`` where ``a + t (b - a)`` is inside each convex polygon.
 
     a, b: (m, 2); verts: (m, V, 2) padded CCW; count: (m,). Returns two (m,) arrays.
+    ``shrink_m``: the polygons shrunk by that much (a segment along a side, rounded a
+    hair inside, does not count as entering).
     """
     v0 = verts
     v1 = np.roll(verts, -1, axis=1)
@@ -151,6 +155,8 @@ def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarra
     d = b - a
     rel = a[:, None, :] - v0
     num = _cross(e[..., 0], e[..., 1], rel[..., 0], rel[..., 1])  # > 0: inside of edge
+    if shrink_m:
+        num = num - shrink_m * np.hypot(e[..., 0], e[..., 1])
     den = _cross(e[..., 0], e[..., 1], d[:, None, 0], d[:, None, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
         root = -num / den
@@ -162,12 +168,12 @@ def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarra
     return lo.max(axis=1), hi.min(axis=1)
 
 
-def _pairs_hit(a, b, verts, count, tol: float = 1e-9) -> np.ndarray:
+def _pairs_hit(a, b, verts, count, tol: float = 1e-9, shrink_m: float = 0.0) -> np.ndarray:
     """Whether segment a->b (m, 2) enters the interior of polygon (m, V, 2), ``(m,)``."""
     out = np.zeros(len(a), dtype=bool)
     for s in range(0, len(a), _CHUNK):
         sl = slice(s, s + _CHUNK)
-        t0, t1 = _intervals(a[sl], b[sl], verts[sl], count[sl])
+        t0, t1 = _intervals(a[sl], b[sl], verts[sl], count[sl], shrink_m)
         lo, hi = np.maximum(t0, 0.0), np.minimum(t1, 1.0)
         length = np.linalg.norm(b[sl] - a[sl], axis=1)
         out[sl] = (hi - lo) * np.maximum(length, 1e-12) > tol
@@ -192,8 +198,10 @@ class Blockers:
             self._centres = (centre, size, cKDTree(centre) if len(centre) else None)
         return self._centres
 
-    def hits(self, a: np.ndarray, b: np.ndarray, active: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """(segment index, polygon index) pairs where segment a->b (m, 2) enters a polygon."""
+    def hits(self, a: np.ndarray, b: np.ndarray, active: np.ndarray | None = None,
+             shrink_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """(segment index, polygon index) pairs where segment a->b (m, 2) enters a polygon
+        (deeper than ``shrink_m``)."""
         if self.index is None or len(a) == 0:
             return np.zeros(0, int), np.zeros(0, int)
         seg_out, poly_out = [], []
@@ -209,13 +217,14 @@ class Blockers:
             hi = np.maximum(a[si], b[si])
             keep = (lo[:, 0] <= box[:, 2]) & (hi[:, 0] >= box[:, 0]) & (lo[:, 1] <= box[:, 3]) & (hi[:, 1] >= box[:, 1])
             si, pi = si[keep], pi[keep]
-            hit = _pairs_hit(a[si], b[si], self.polys.vertices[pi], self.polys.count[pi])
+            hit = _pairs_hit(a[si], b[si], self.polys.vertices[pi], self.polys.count[pi], shrink_m=shrink_m)
             seg_out.append(si[hit])
             poly_out.append(pi[hit])
         return np.concatenate(seg_out), np.concatenate(poly_out)
 
-    def blocked(self, a: np.ndarray, b: np.ndarray, active: np.ndarray | None = None) -> np.ndarray:
-        si, _ = self.hits(a, b, active)
+    def blocked(self, a: np.ndarray, b: np.ndarray, active: np.ndarray | None = None,
+                shrink_m: float = 0.0) -> np.ndarray:
+        si, _ = self.hits(a, b, active, shrink_m)
         out = np.zeros(len(a), dtype=bool)
         out[si] = True
         return out
@@ -279,143 +288,83 @@ def _circle_hits(a, b, centre, radius):
     return np.concatenate(out)
 
 
-def shortest_route(
-    blockers: "Blockers",
-    start_xy: np.ndarray,
-    b_xy: np.ndarray,
-    radius_m: float,
-    area: tuple[float, float, float, float] | None,
-    *,
-    allowed: np.ndarray | None = None,
-    initial_active: np.ndarray | None = None,
-    max_rounds: int = 200,
-    max_nodes: int | None = None,
-    deadline: float = math.inf,
-) -> Route:
+def _in_area(area, p: np.ndarray) -> np.ndarray:
+    """Whether points ``(m, 2)`` lie in ``area`` (xmin, xmax, ymin, ymax; None: everywhere), ``(m,)``."""
+    if area is None:
+        return np.ones(len(p), bool)
+    return (p[:, 0] >= area[0]) & (p[:, 0] <= area[1]) & (p[:, 1] >= area[2]) & (p[:, 1] <= area[3])
+
+
+def _corners(sub: Polygons) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every real corner of the polygons, with the corners before and after it: three ``(k, 2)``."""
+    k = sub.vertices.shape[1]
+    real = np.arange(k)[None, :] < sub.count[:, None]
+    op, iv = np.nonzero(real)
+    cnt = sub.count[op]
+    return sub.vertices[op, iv], sub.vertices[op, (iv - 1) % cnt], sub.vertices[op, (iv + 1) % cnt]
+
+
+def _disc_crossings(sub: Polygons, centre: np.ndarray, radius: float, area) -> np.ndarray:
+    """Where the circle crosses the sides of the polygons near it and the area's edge, ``(k, 2)``,
+    pulled a hair inside the disc."""
+    crossings = [np.zeros((0, 2))]
+    if area is not None:
+        x0, x1, y0, y1 = area
+        box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
+        crossings.append(_circle_hits(box[:-1], box[1:], centre, radius))
+    if len(sub):
+        mid = 0.5 * (sub.bbox[:, :2] + sub.bbox[:, 2:])
+        size = np.hypot(sub.bbox[:, 2] - sub.bbox[:, 0], sub.bbox[:, 3] - sub.bbox[:, 1])
+        near = np.hypot(*(mid - centre).T) < radius + size
+        if np.any(near):
+            ring_a = sub.vertices[near]
+            ring_b = np.roll(ring_a, -1, axis=1)
+            ring_b[np.arange(len(ring_a)), sub.count[near] - 1] = ring_a[:, 0]
+            crossings.append(_circle_hits(ring_a.reshape(-1, 2), ring_b.reshape(-1, 2), centre, radius))
+    cross = np.concatenate(crossings)
+    return centre + (cross - centre) * (1 - 1e-9)
+
+
+def _tangent_pairs(xy, prv, nxt, ii, jj) -> np.ndarray:
+    """Whether the edges ``ii - jj`` (node 0, the start, has no corner) are tangent at both ends."""
+    good = np.ones(len(ii), dtype=bool)
+    for u, v in ((ii, jj), (jj, ii)):
+        corner = u > 0
+        good[corner] &= _tangent(xy[u[corner]], prv[u[corner]], nxt[u[corner]], xy[v[corner]])
+    return good
+
+
+def _solve(points: np.ndarray, rows, cols, w, goal_cost_of) -> tuple[float, np.ndarray | None, np.ndarray]:
+    """Dijkstra from node 0 over the edges ``rows -> cols`` (weights ``w``) among ``points (t, 2)``;
+    ``goal_cost_of(dist)`` gives each node's cost as an end. Returns (length, path (k, 2) or
+    None, the start distances (t,))."""
+    total = len(points)
+    graph = csr_matrix((np.maximum(w, 1e-12), (rows, cols)), shape=(total, total))
+    dist_s, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
+    goal_cost = goal_cost_of(dist_s)
+    goal = int(np.argmin(goal_cost))
+    if not np.isfinite(goal_cost[goal]):
+        return math.inf, None, dist_s
+    chain = [goal]
+    while chain[-1] != 0:
+        chain.append(int(pred[chain[-1]]))
+    return float(goal_cost[goal]), points[chain[::-1]], dist_s
+
+
+def shortest_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, radius_m: float,
+                   area: tuple[float, float, float, float] | None, *, max_rounds: int = 200, **options) -> Route:
     """Shortest route from ``start_xy`` into the disc (``b_xy``, ``radius_m``) avoiding polygons.
 
     blockers: the polygons with their index; ``allowed`` (n,) bool selects the ones to
     avoid (default all). Lazy: the visibility graph grows only by the polygons that
     some intermediate shortest path enters, starting from ``initial_active``.
-    ``area``: (xmin, xmax, ymin, ymax) or None. With ``max_nodes``, gives up (a route
-    with ``complete=False`` and no path) once the graph would hold more corners: it
-    costs their square; also once ``deadline`` (``time.perf_counter()``) has passed.
+    ``area``: (xmin, xmax, ymin, ymax) or None. Options (keywords) ``allowed``,
+    ``initial_active``, ``max_nodes``, ``deadline`` as for :func:`bounded_route` (this
+    is it without an incumbent): with ``max_nodes``, gives up (a route with
+    ``complete=False`` and no path) once the graph would hold more corners (it costs
+    their square), also once ``deadline`` (``time.perf_counter()``) has passed.
     """
-    polys = blockers.polys
-    start = np.asarray(start_xy, dtype=float)
-    centre = np.asarray(b_xy, dtype=float)
-    radius = float(radius_m) * (1 - 1e-9)  # rounding never puts the endpoint outside
-    if radius < 0:
-        return Route(math.inf, None, 0, 0)
-    n_all = len(polys)
-    allowed = np.ones(n_all, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
-    active = np.zeros(n_all, dtype=bool) if initial_active is None else (np.asarray(initial_active, bool) & allowed)
-    if n_all and blockers.inside(start[None], allowed)[0]:
-        return Route(math.inf, None, 0, 0)
-    # Area edge crossings of the circle are fixed targets.
-    fixed_targets = np.zeros((0, 2))
-    if area is not None:
-        x0, x1, y0, y1 = area
-        box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-        fixed_targets = _circle_hits(box[:-1], box[1:], centre, radius)
-
-    def in_area(p):
-        if area is None:
-            return np.ones(len(p), bool)
-        return (p[:, 0] >= area[0]) & (p[:, 0] <= area[1]) & (p[:, 1] >= area[2]) & (p[:, 1] <= area[3])
-
-    rounds = 0
-    while rounds < max_rounds:
-        if (max_nodes is not None and int(polys.count[active].sum()) > max_nodes) or (
-            rounds and time.perf_counter() > deadline
-        ):
-            return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
-        rounds += 1
-        ids = np.nonzero(active)[0]
-        sub = polys.subset(ids)
-        # Nodes: start + every vertex of the active polygons that is not inside another one.
-        k = sub.vertices.shape[1]
-        real = np.arange(k)[None, :] < sub.count[:, None]
-        vert = sub.vertices[real]
-        idx_in_poly = np.nonzero(real)[1]
-        owner_poly = np.nonzero(real)[0]
-        cnt = sub.count[owner_poly]
-        prev = sub.vertices[owner_poly, (idx_in_poly - 1) % cnt]
-        nxt = sub.vertices[owner_poly, (idx_in_poly + 1) % cnt]
-        ok = in_area(vert)
-        if len(vert):
-            ok &= ~blockers.inside(vert, active)
-        vert, prev, nxt = vert[ok], prev[ok], nxt[ok]
-        nodes = np.vstack([start[None], vert])
-        n = len(nodes)
-        # Node-to-node edges, tangent at both ends (the start has no corner).
-        ii, jj = np.triu_indices(n, k=1)
-        good = np.ones(len(ii), dtype=bool)
-        vi = ii > 0
-        good[vi] &= _tangent(nodes[ii[vi]], prev[ii[vi] - 1], nxt[ii[vi] - 1], nodes[jj[vi]])
-        good &= _tangent(nodes[jj], prev[jj - 1], nxt[jj - 1], nodes[ii])
-        ii, jj = ii[good], jj[good]
-        if len(ids) and len(ii):
-            vis = ~blockers.blocked(nodes[ii], nodes[jj], active)
-            ii, jj = ii[vis], jj[vis]
-        length = np.hypot(*(nodes[jj] - nodes[ii]).T)
-        # Targets: radial projections, circle crossings with active polygons and the area edge.
-        offset = nodes - centre
-        dist = np.hypot(*offset.T)
-        inside_disc = dist <= radius
-        radial = centre + offset * (radius / np.maximum(dist, 1e-12))[:, None]
-        src = [np.nonzero(~inside_disc)[0]]
-        dst = [radial[~inside_disc]]
-        crossings = [fixed_targets]
-        if len(ids):
-            ring_a = sub.vertices
-            ring_b = np.roll(sub.vertices, -1, axis=1)
-            ring_b[np.arange(len(sub)), sub.count - 1] = sub.vertices[:, 0]
-            near = np.hypot(*(sub.vertices.mean(axis=1) - centre).T) < radius + np.hypot(
-                sub.bbox[:, 2] - sub.bbox[:, 0], sub.bbox[:, 3] - sub.bbox[:, 1]
-            )
-            if np.any(near):
-                crossings.append(_circle_hits(ring_a[near].reshape(-1, 2), ring_b[near].reshape(-1, 2), centre, radius))
-        cross = np.concatenate(crossings)
-        if len(cross):
-            cross = centre + (cross - centre) * (1 - 1e-9)
-            src.append(np.repeat(np.arange(n), len(cross)))
-            dst.append(np.tile(cross, (n, 1)))
-        src = np.concatenate(src)
-        dst = np.concatenate(dst)
-        keep = in_area(dst)
-        if len(ids) and len(dst):
-            keep &= ~blockers.inside(dst, active)
-        vsrc = src > 0
-        tan_ok = np.ones(len(src), dtype=bool)
-        tan_ok[vsrc] = _tangent(nodes[src[vsrc]], prev[src[vsrc] - 1], nxt[src[vsrc] - 1], dst[vsrc])
-        keep &= tan_ok
-        src, dst = src[keep], dst[keep]
-        if len(ids) and len(src):
-            vis = ~blockers.blocked(nodes[src], dst, active)
-            src, dst = src[vis], dst[vis]
-        total = n + len(dst)
-        rows = np.concatenate([ii, jj, src])
-        cols = np.concatenate([jj, ii, n + np.arange(len(dst))])
-        w = np.concatenate([length, length, np.hypot(*(dst - nodes[src]).T)])
-        graph = csr_matrix((np.maximum(w, 1e-12), (rows, cols)), shape=(total, total))
-        dist_s, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
-        goal_cost = np.concatenate([np.where(inside_disc, dist_s[:n], np.inf), dist_s[n:]])
-        goal = int(np.argmin(goal_cost))
-        if not np.isfinite(goal_cost[goal]):
-            return Route(math.inf, None, int(active.sum()), rounds, active)
-        points = np.vstack([nodes, dst])
-        chain = [goal]
-        while chain[-1] != 0:
-            chain.append(int(pred[chain[-1]]))
-        path = points[chain[::-1]]
-        if len(path) == 1:
-            return Route(0.0, path, int(active.sum()), rounds, active)
-        _, hit = blockers.hits(path[:-1], path[1:], allowed & ~active)
-        if len(hit) == 0:
-            return Route(float(goal_cost[goal]), path, int(active.sum()), rounds, active)
-        active[hit] = True
-    return Route(math.inf, None, int(active.sum()), rounds, active, complete=False)
+    return bounded_route(blockers, start_xy, b_xy, radius_m, area, max_rounds=max_rounds, give_up=True, **options)
 
 
 # -- 3D: a 2D route among the obstacles it cannot fly over, a taut climb over the rest --
@@ -467,18 +416,9 @@ def lift(route_xy: np.ndarray, s_prof: np.ndarray, z_prof: np.ndarray) -> np.nda
     return np.column_stack([x, y, z])
 
 
-def local_route(
-    blockers: "Blockers",
-    start_xy: np.ndarray,
-    b_xy: np.ndarray,
-    radius_m: float,
-    area: tuple[float, float, float, float] | None,
-    *,
-    allowed: np.ndarray | None = None,
-    edge_m: float = 150.0,
-    corridor_m: float = 300.0,
-    axis_xy: np.ndarray | None = None,
-) -> Route:
+def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, radius_m: float,
+                area: tuple[float, float, float, float] | None, *, allowed: np.ndarray | None = None,
+                edge_m: float = 150.0, corridor_m: float = 300.0, axis_xy: np.ndarray | None = None) -> Route:
     """A short route on the *local* visibility graph: edges no longer than ``edge_m``.
 
     For dense maps, where the lazy full graph grows with the square of the obstacles
@@ -531,29 +471,16 @@ def local_route(
         cand = cand[allowed[cand]]
         sub_ids = cand[off_axis(poly_centre[cand]) <= corridor_m + poly_size[cand]]
         sub = polys.subset(sub_ids)
-        k = sub.vertices.shape[1]
-        real = np.arange(k)[None, :] < sub.count[:, None]
-        owner_poly, idx_in_poly = np.nonzero(real)
-        vert = sub.vertices[owner_poly, idx_in_poly]
-        cnt = sub.count[owner_poly]
-        prev = sub.vertices[owner_poly, (idx_in_poly - 1) % cnt]
-        nxt = sub.vertices[owner_poly, (idx_in_poly + 1) % cnt]
-        ok = off_axis(vert) <= corridor_m
-        if area is not None:
-            ok &= (vert[:, 0] >= area[0]) & (vert[:, 0] <= area[1]) & (vert[:, 1] >= area[2]) & (vert[:, 1] <= area[3])
+        vert, prev, nxt = _corners(sub)
+        ok = (off_axis(vert) <= corridor_m) & _in_area(area, vert)
         if np.any(ok):
             ok[ok] &= ~blockers.inside(vert[ok], allowed)
-        vert, prev, nxt = vert[ok], prev[ok], nxt[ok]
-        nodes = np.vstack([start[None], vert])
+        nodes = np.vstack([start[None], vert[ok]])
+        prev, nxt = np.vstack([start[None], prev[ok]]), np.vstack([start[None], nxt[ok]])
         n = len(nodes)
-        tree = cKDTree(nodes)
-        pairs = tree.query_pairs(edge_m, output_type="ndarray")
+        pairs = cKDTree(nodes).query_pairs(edge_m, output_type="ndarray")
         ii, jj = pairs[:, 0], pairs[:, 1]
-        good = np.ones(len(ii), dtype=bool)
-        vi = ii > 0
-        good[vi] &= _tangent(nodes[ii[vi]], prev[ii[vi] - 1], nxt[ii[vi] - 1], nodes[jj[vi]])
-        vj = jj > 0
-        good[vj] &= _tangent(nodes[jj[vj]], prev[jj[vj] - 1], nxt[jj[vj] - 1], nodes[ii[vj]])
+        good = _tangent_pairs(nodes, prev, nxt, ii, jj)
         ii, jj = ii[good], jj[good]
         vis = ~blockers.blocked(nodes[ii], nodes[jj], allowed)
         ii, jj = ii[vis], jj[vis]
@@ -565,51 +492,245 @@ def local_route(
         close = ~inside_disc & (dist <= radius + edge_m)
         src = [np.nonzero(close)[0]]
         dst = [(centre + offset * (radius / np.maximum(dist, 1e-12))[:, None])[close]]
-        near_disc = np.hypot(*(sub.vertices.mean(axis=1) - centre).T) < radius + np.hypot(
-            sub.bbox[:, 2] - sub.bbox[:, 0], sub.bbox[:, 3] - sub.bbox[:, 1])
-        crossings = []
-        if np.any(near_disc):
-            ring_a = sub.vertices[near_disc]
-            ring_b = np.roll(ring_a, -1, axis=1)
-            ring_b[np.arange(len(ring_a)), sub.count[near_disc] - 1] = ring_a[:, 0]
-            crossings.append(_circle_hits(ring_a.reshape(-1, 2), ring_b.reshape(-1, 2), centre, radius))
-        if area is not None:
-            x0, x1, y0, y1 = area
-            box = np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1], [x0, y0]])
-            crossings.append(_circle_hits(box[:-1], box[1:], centre, radius))
-        cross = np.concatenate(crossings) if crossings else np.zeros((0, 2))
+        cross = _disc_crossings(sub, centre, radius, area)
         if len(cross):
-            cross = centre + (cross - centre) * (1 - 1e-9)
             near_nodes = np.nonzero(dist <= radius + edge_m)[0]
             src.append(np.repeat(near_nodes, len(cross)))
             dst.append(np.tile(cross, (len(near_nodes), 1)))
         src, dst = np.concatenate(src), np.concatenate(dst)
-        keep = np.hypot(*(dst - nodes[src]).T) <= 2 * edge_m + 2 * radius
-        if area is not None:
-            keep &= (dst[:, 0] >= area[0]) & (dst[:, 0] <= area[1]) & (dst[:, 1] >= area[2]) & (dst[:, 1] <= area[3])
+        keep = (np.hypot(*(dst - nodes[src]).T) <= 2 * edge_m + 2 * radius) & _in_area(area, dst)
         src, dst = src[keep], dst[keep]
         if len(dst):
-            free = ~blockers.inside(dst, allowed)
-            vsrc = src > 0
-            tan_ok = np.ones(len(src), dtype=bool)
-            tan_ok[vsrc] = _tangent(nodes[src[vsrc]], prev[src[vsrc] - 1], nxt[src[vsrc] - 1], dst[vsrc])
-            src, dst = src[free & tan_ok], dst[free & tan_ok]
+            keep = ~blockers.inside(dst, allowed) & _tangent_pairs(
+                np.vstack([nodes, dst]), np.vstack([prev, dst]), np.vstack([nxt, dst]), src, n + np.arange(len(dst)))
+            src, dst = src[keep], dst[keep]
             vis = ~blockers.blocked(nodes[src], dst, allowed)
             src, dst = src[vis], dst[vis]
-        total = n + len(dst)
         rows = np.concatenate([ii, jj, src])
         cols = np.concatenate([jj, ii, n + np.arange(len(dst))])
         w = np.concatenate([length, length, np.hypot(*(dst - nodes[src]).T)])
-        graph = csr_matrix((np.maximum(w, 1e-12), (rows, cols)), shape=(total, total))
-        dist_s, pred = dijkstra(graph, directed=True, indices=0, return_predecessors=True)
-        goal_cost = np.concatenate([np.where(inside_disc, dist_s[:n], np.inf), dist_s[n:]])
-        goal = int(np.argmin(goal_cost))
-        if np.isfinite(goal_cost[goal]):
-            points = np.vstack([nodes, dst])
-            chain = [goal]
-            while chain[-1] != 0:
-                chain.append(int(pred[chain[-1]]))
-            return Route(float(goal_cost[goal]), points[chain[::-1]], len(sub_ids), rounds)
+        found, path, _ = _solve(np.vstack([nodes, dst]), rows, cols, w,
+                                lambda d: np.concatenate([np.where(inside_disc, d[:n], np.inf), d[n:]]))
+        if path is not None:
+            return Route(found, path, len(sub_ids), rounds)
         corridor_m *= 2
         edge_m *= 1.5
     return Route(math.inf, None, 0, rounds)
+
+
+# -- an incremental lazy graph, pruned by an upper bound: lower bounds on large maps --
+
+
+def _blocked_by(polys: Polygons, ids: np.ndarray, a: np.ndarray, b: np.ndarray, pieces_m=(100.0, 400.0, 1600.0)) -> np.ndarray:
+    """Whether segments a->b ``(m, 2)`` enter polygons ``ids`` of ``polys``, ``(m,)``.
+
+    Long segments are tested a piece at a time (the first ``pieces_m[0]`` metres, then
+    up to ``pieces_m[1]``, ...): most long candidate edges among buildings are blocked
+    near their start, so the rest is never visited.
+    """
+    out = np.zeros(len(a), dtype=bool)
+    if len(ids) == 0 or len(a) == 0:
+        return out
+    if len(ids) * len(a) <= 100_000:
+        # Few pairs: every segment against every box, no index, in one piece.
+        box = polys.bbox[ids]
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        si, pi = np.nonzero((lo[:, None, 0] <= box[None, :, 2]) & (hi[:, None, 0] >= box[None, :, 0])
+                            & (lo[:, None, 1] <= box[None, :, 3]) & (hi[:, None, 1] >= box[None, :, 1]))
+        hit = _pairs_hit(a[si], b[si], polys.vertices[ids[pi]], polys.count[ids[pi]], shrink_m=_SHRINK_M)
+        out[si[hit]] = True
+        return out
+    sub = Blockers(polys.subset(ids))
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    alive = np.arange(len(a))
+    lo_m = 0.0
+    for hi_m in (*pieces_m, math.inf):
+        sel = alive[length[alive] > lo_m] if lo_m > 0 else alive
+        if len(sel) == 0:
+            break
+        scale = np.maximum(length[sel], 1e-300)
+        t0 = np.minimum(lo_m / scale, 1.0)
+        t1 = np.minimum(hi_m / scale, 1.0) if math.isfinite(hi_m) else np.ones(len(sel))
+        hit = sub.blocked(a[sel] + t0[:, None] * d[sel], a[sel] + t1[:, None] * d[sel], shrink_m=_SHRINK_M)
+        out[sel[hit]] = True
+        alive = sel[~hit & (length[sel] > hi_m)]
+        lo_m = hi_m
+    return out
+
+
+def bounded_route(
+    blockers: "Blockers",
+    start_xy: np.ndarray,
+    b_xy: np.ndarray,
+    radius_m: float,
+    area: tuple[float, float, float, float] | None,
+    *,
+    allowed: np.ndarray | None = None,
+    upper_m: float = math.inf,
+    initial_active: np.ndarray | None = None,
+    deadline: float = math.inf,
+    max_rounds: int = 400,
+    max_nodes: int | None = None,
+    give_up: bool = False,
+    pair_chunk: int = 2_000_000,
+) -> Route:
+    """The lazy visibility graph, built incrementally and pruned by an incumbent.
+
+    Each round adds the polygons the last shortest path ran into; the graph is kept
+    between rounds (old edges are re-tested against the new polygons only, new corners
+    are paired with every live corner). ``upper_m`` is the length of a path known to
+    avoid these polygons (an incumbent): a corner ``u`` with ``g(u) + h(u) > upper_m``
+    (``g`` the shortest distance from the start in the previous round's graph, which
+    only grows as polygons are added; ``h`` the straight distance into the disc) and an
+    edge ``u-v`` with ``g(u) + |uv| + h(v) > upper_m`` lie on no path shorter than the
+    incumbent and are dropped: only the ellipse with foci start and disc and major axis
+    ``upper_m`` is searched, and within it only what can still beat the incumbent.
+
+    ``length_m`` of the result is the shortest path among the polygons in the graph
+    after the last completed round (``upper_m`` when none is shorter): for inscribed
+    polygons a proven lower bound on every path's length after any round (fewer
+    obstacles never lengthen a shortest path). ``complete``: the path is free of every
+    allowed polygon, so it is the shortest path. Without ``give_up`` it stops after
+    the round that passes ``deadline`` (``time.perf_counter()``) or ``max_rounds`` with
+    that bound; with ``give_up`` it returns no path instead, and also once the graph
+    would hold more than ``max_nodes`` corners.
+    """
+    polys = blockers.polys
+    start = np.asarray(start_xy, dtype=float)
+    centre = np.asarray(b_xy, dtype=float)
+    radius = float(radius_m) * (1 - 1e-9)  # rounding never puts the endpoint outside
+    n_all = len(polys)
+    allowed = np.ones(n_all, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+    active = np.zeros(n_all, dtype=bool)
+    if radius < 0 or (n_all and blockers.inside(start[None], allowed)[0]):
+        return Route(math.inf, None, 0, 0)
+    upper = float(upper_m) * (1 + 1e-9) + 1e-9
+
+    def h_of(p):
+        return np.maximum(np.hypot(*(p - centre).T) - radius, 0.0)
+
+    def radial(p):
+        return centre + (p - centre) * (radius / np.maximum(np.hypot(*(p - centre).T), 1e-12))[:, None]
+
+    # Nodes: 0 is the start; the others corners (xy, previous and next corner of their polygon).
+    xy, prv, nxt = start[None].copy(), start[None].copy(), start[None].copy()
+    alive = np.ones(1, dtype=bool)
+    g = np.zeros(1)  # a lower bound on each node's start distance
+    ei, ej = np.zeros(0, np.int64), np.zeros(0, np.int64)  # visible edges
+    radial_ok = np.zeros(1, dtype=bool)  # free leg to the node's radial projection
+    add = np.zeros(n_all, dtype=bool)
+    if initial_active is not None:
+        add |= np.asarray(initial_active, bool) & allowed
+    if not np.any(add):
+        _, first = blockers.hits(start[None], centre[None], allowed)
+        add[first] = True
+    best = Route(math.inf, None, 0, 0, active.copy(), complete=False)
+    rounds = 0
+    while rounds == 0 or np.any(add):
+        out_of_time = rounds and time.perf_counter() > deadline
+        too_big = max_nodes is not None and int(polys.count[active | add].sum()) > max_nodes
+        if rounds >= max_rounds or out_of_time or too_big:
+            return Route(math.inf, None, int(active.sum()), rounds, active, complete=False) if give_up else best
+        rounds += 1
+        new_ids = np.nonzero(add & ~active)[0]
+        active |= add
+        act_ids = np.nonzero(active)[0]
+        new_mask = np.zeros(n_all, dtype=bool)
+        new_mask[new_ids] = True
+        # Old corners inside a new polygon die; old edges and radial legs through one too.
+        live = np.nonzero(alive)[0][1:]
+        if len(live):
+            alive[live[blockers.inside(xy[live], new_mask)]] = False
+        keep = alive[ei] & alive[ej]
+        ei, ej = ei[keep], ej[keep]
+        if len(ei):
+            gone = _blocked_by(polys, new_ids, xy[ei], xy[ej])
+            ei, ej = ei[~gone], ej[~gone]
+        ridx = np.nonzero(radial_ok & alive)[0]
+        radial_ok[:] = False
+        if len(ridx):
+            radial_ok[ridx[~_blocked_by(polys, new_ids, xy[ridx], radial(xy[ridx]))]] = True
+        # New corners, inside the ellipse.
+        v_xy, v_prv, v_nxt = _corners(polys.subset(new_ids))
+        ok = _in_area(area, v_xy)
+        if np.any(ok):
+            ok[ok] &= ~blockers.inside(v_xy[ok], active)
+        ok[ok] &= np.hypot(*(v_xy[ok] - start).T) + h_of(v_xy[ok]) <= upper
+        first_new = len(xy)
+        xy, prv, nxt = np.vstack([xy, v_xy[ok]]), np.vstack([prv, v_prv[ok]]), np.vstack([nxt, v_nxt[ok]])
+        alive = np.concatenate([alive, np.ones(int(ok.sum()), bool)])
+        radial_ok = np.concatenate([radial_ok, np.zeros(int(ok.sum()), bool)])
+        g = np.concatenate([g, np.hypot(*(v_xy[ok] - start).T)])
+        h = h_of(xy)
+        new_nodes = np.arange(first_new, len(xy))
+        if rounds == 1:
+            new_nodes = np.concatenate([[0], new_nodes])
+        # New pairs: each new node with every live node before it, tangent at both ends.
+        live = np.nonzero(alive)[0]
+        pair_i, pair_j = [], []
+        step = max(1, pair_chunk // max(len(live), 1))
+        for s in range(0, len(new_nodes), step):
+            uu = np.repeat(new_nodes[s : s + step], len(live))
+            vv = np.tile(live, len(new_nodes[s : s + step]))
+            sel = vv < uu
+            uu, vv = uu[sel], vv[sel]
+            sel = np.minimum(g[uu] + h[vv], g[vv] + h[uu]) + np.hypot(*(xy[uu] - xy[vv]).T) <= upper
+            uu, vv = uu[sel], vv[sel]
+            sel = _tangent_pairs(xy, prv, nxt, uu, vv)
+            pair_i.append(uu[sel])
+            pair_j.append(vv[sel])
+        pi_, pj_ = np.concatenate(pair_i), np.concatenate(pair_j)
+        if len(pi_):
+            vis = ~_blocked_by(polys, act_ids, xy[pi_], xy[pj_])
+            ei, ej = np.concatenate([ei, pi_[vis]]), np.concatenate([ej, pj_[vis]])
+        # Radial legs of the new nodes (tangent at the corner).
+        cand = new_nodes[h[new_nodes] > 0]
+        if len(cand):
+            proj = radial(xy[cand])
+            sel = _tangent_pairs(np.vstack([xy, proj]), np.vstack([prv, proj]), np.vstack([nxt, proj]),
+                                 cand, len(xy) + np.arange(len(cand)))
+            sel &= _in_area(area, proj)
+            sel[sel] &= ~blockers.inside(proj[sel], active)
+            cand, proj = cand[sel], proj[sel]
+            radial_ok[cand[~_blocked_by(polys, act_ids, xy[cand], proj)]] = True
+        # Crossings of the circle with the active polygons and the area edge: shared targets.
+        cross = _disc_crossings(polys.subset(act_ids), centre, radius, area)
+        cross = cross[_in_area(area, cross)]
+        if len(cross):
+            cross = cross[~blockers.inside(cross, active)]
+        live = np.nonzero(alive)[0]
+        cs = np.repeat(live, len(cross))
+        cd = np.tile(np.arange(len(cross)), len(live))
+        if len(cs):
+            sel = g[cs] + np.hypot(*(xy[cs] - cross[cd]).T) <= upper
+            cs, cd = cs[sel], cd[sel]
+            sel = _tangent_pairs(np.vstack([xy, cross]), np.vstack([prv, cross]), np.vstack([nxt, cross]), cs, len(xy) + cd)
+            cs, cd = cs[sel], cd[sel]
+            vis = ~_blocked_by(polys, act_ids, xy[cs], cross[cd])
+            cs, cd = cs[vis], cd[vis]
+        # The graph: nodes, then one radial target per node, then the crossings.
+        n = len(xy)
+        keep = alive[ei] & alive[ej]
+        ei, ej = ei[keep], ej[keep]
+        rad = np.nonzero(radial_ok & alive)[0]
+        edge_len = np.hypot(*(xy[ej] - xy[ei]).T)
+        rows = np.concatenate([ei, ej, rad, cs])
+        cols = np.concatenate([ej, ei, n + rad, 2 * n + cd])
+        w = np.concatenate([edge_len, edge_len, h[rad], np.hypot(*(xy[cs] - cross[cd]).T)])
+        points = np.vstack([xy, radial(xy), cross])
+        length_m, path, dist_s = _solve(points, rows, cols, w, lambda d: np.concatenate(
+            [np.where(alive & (h <= 0), d[:n], np.inf), d[n:]]))
+        # Start distances only grow as polygons are added: the next round's pruning bound.
+        g = np.maximum(g, np.where(np.isfinite(dist_s[:n]), dist_s[:n], upper))
+        alive &= g + h <= upper
+        if path is None:
+            # No path among these polygons (shorter than the incumbent, when there is one).
+            return Route(float(upper_m), None, int(active.sum()), rounds, active, complete=not math.isfinite(upper))
+        best = Route(min(length_m, float(upper_m)), path, int(active.sum()), rounds, active.copy(), complete=False)
+        _, hit = blockers.hits(path[:-1], path[1:], allowed & ~active) if len(path) > 1 else (None, np.zeros(0, int))
+        if len(hit) == 0:
+            return Route(length_m, path, int(active.sum()), rounds, active.copy(), complete=True)
+        add = np.zeros(n_all, dtype=bool)
+        add[hit] = True
+    return best
