@@ -50,3 +50,19 @@ def test_dense_district_valid_disjoint_clear_and_as_tall_as_asked():
         assert not any(p.distance(shapely.Point(x, y)) < r for p in polys)
     heights = np.array([o.height_m for o in world.obstacles])
     assert np.all((heights >= 15.0) & (heights <= 140.0))
+
+
+def test_random_city_footprints_valid_and_apart_by_shapely():
+    """The hashed overlap test keeps every footprint at least 2 m from every other (checked
+    by shapely), and the prisms it builds without re-validation are valid polygons."""
+    import shapely
+    from shapely.geometry import Point, Polygon
+
+    world = random_city(np.random.default_rng(5), 1500, 3000.0, coverage=0.3)
+    shapes = [Point(o.center_m).buffer(o.radius_m, 64) if isinstance(o, Cylinder) else Polygon(o.vertices_m)
+              for o in world.obstacles]
+    assert len(shapes) > 1000
+    assert all(s.is_valid and s.area > 0 for s in shapes)
+    tree = shapely.STRtree(shapes)
+    left, right = tree.query(shapes, predicate="dwithin", distance=1.99)
+    assert np.all(left == right)

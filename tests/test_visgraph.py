@@ -54,3 +54,28 @@ def test_random_maps_feasible_and_within_the_reference_bracket(seed, n, clearanc
     assert hi.length_m <= ref_hi * 1.003 + 1e-6
     # Lazy: never more obstacles in the graph than the map has.
     assert hi.n_active <= len(world.obstacles) * 8
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 25))
+def test_bounded_lower_bound_brackets_the_reference_and_grows_with_rounds(seed, n):
+    """Inscribed polygons pruned by a feasible incumbent: the bound never exceeds the
+    shapely reference's shortest feasible path, and a bound cut short after one round
+    never exceeds the finished one."""
+    rng = np.random.default_rng(seed)
+    start, user = (60.0, 60.0), tuple(rng.uniform(1200, 1900, 2))
+    world = random_city(rng, n, keep_clear_m=[(*start, 40.0), (*user, 40.0)], height_range_m=(50.0, 400.0),
+                        clearance=Clearance(5.0, 5.0))
+    radius, alt = float(rng.uniform(20, 120)), 200.0
+    ref_hi, ref_path = shortest_path_2d(world, start, user, radius, alt, outer=True)
+    ref_lo, _ = shortest_path_2d(world, start, user, radius, alt, outer=False)
+    if not math.isfinite(ref_hi):
+        return
+    inner = visgraph.obstacle_polygons(world, outer=False, n_circle=32)
+    args = (visgraph.Blockers(inner), np.array(start), np.array(user), radius, (0.0, 2000.0, 0.0, 2000.0))
+    full = visgraph.bounded_route(*args, allowed=inner.top_m > alt, upper_m=ref_hi)
+    once = visgraph.bounded_route(*args, allowed=inner.top_m > alt, upper_m=ref_hi, max_rounds=1)
+    assert full.complete
+    assert once.length_m <= full.length_m + 1e-6 <= ref_hi + 2e-6
+    # Exact among the inscribed polygons: the reference's inscribed shortest path (same polygons up to n-gon phase).
+    assert abs(full.length_m - ref_lo) <= 3e-3 * ref_lo

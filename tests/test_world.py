@@ -18,6 +18,10 @@ STAR = Prism(((0, -30), (8, -8), (30, 0), (8, 8), (0, 30), (-8, 8), (-30, 0), (-
 def worlds():
     for c in (0.0, 3.0):
         yield World.of([square((100, 100), 20, 60), Cylinder((-50, 40), 12, 30), L_SHAPE, STAR], Clearance(c, c / 2))
+    # A clearance copy of a compiled world: it shares the compiled pieces, not the clearance.
+    bare = World.of([square((100, 100), 20, 60), Cylinder((-50, 40), 12, 30), L_SHAPE, STAR])
+    bare.points_blocked(np.zeros((1, 3)))
+    yield bare.with_clearance(Clearance(3.0, 1.5))
 
 
 def shapely_point_blocked(world, points):
@@ -28,7 +32,7 @@ def shapely_point_blocked(world, points):
     return out
 
 
-@pytest.mark.parametrize("world", list(worlds()), ids=["c0", "c3"])
+@pytest.mark.parametrize("world", list(worlds()), ids=["c0", "c3", "c3-copy"])
 def test_points_agree_with_shapely(world):
     rng = np.random.default_rng(7)
     pts = np.column_stack([rng.uniform(-90, 140, 20000), rng.uniform(-60, 140, 20000), rng.uniform(0, 80, 20000)])
@@ -43,7 +47,7 @@ def test_points_agree_with_shapely(world):
     assert ours.sum() > 1000
 
 
-@pytest.mark.parametrize("world", list(worlds()), ids=["c0", "c3"])
+@pytest.mark.parametrize("world", list(worlds()), ids=["c0", "c3", "c3-copy"])
 def test_segments_agree_with_shapely_2d(world):
     rng = np.random.default_rng(11)
     n = 3000

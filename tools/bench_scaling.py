@@ -7,8 +7,7 @@ Maps (flat problems, so every method plans in the same plane at the flight altit
   a 5 m clearance, so about two thirds of the buildings block;
 - ``sparse``: the same street grid with smaller blocks (sides 20-40 % of the pitch,
   heights 20-250 m) and flight at 150 m: about 40 % of the buildings block, with wide
-  gaps between them. (``random_city`` places obstacles one by one, quadratic in their
-  number: too slow beyond 10,000.)
+  gaps between them.
 
 Start near one corner, user near the opposite one; the serving disc of the default
 channel at min P_LoS 0.75 and a 3 m serving margin.
@@ -21,7 +20,14 @@ built world):
 - ``grid8``: an 8-connected grid search with ``--grid-m`` cells over the buildings grown by
   the clearance plus half a cell diagonal (so the route is exactly feasible), the
   "plain grid search" the issue compares with (up to 10,000 buildings: memory);
-- ``bitstar@T`` (and ``aitstar``/``eitstar`` when the installed OMPL has them):
+- ``lower``: a certified lower bound (``visgraph.bounded_route``): the exact shortest
+  path at the flight altitude among the inscribed polygons of every blocking obstacle
+  (grown by the clearance; 12-gons for rectangles), searched only inside the ellipse
+  that our path's length bounds (foci start and serving disc): every path at that
+  altitude is at least this long. Past ``--lower-s`` it is the bound among the
+  obstacles reached by then (still a bound, weaker);
+- ``bitstar@T`` (and ``aitstar``/``eitstar`` when the installed OMPL has them; OMPL
+  2.0.1's Python bindings have neither, and the output says so):
   OMPL's BIT* in the plane with the world's exact validity and motion checks (the same
   vectorised ``World`` calls ours uses), the same goal disc, path-length objective,
   wall-time budget ``T``.
@@ -95,13 +101,19 @@ if method == "ours":
     path = r.path_enu
     out.update(success=r.success, gap_to_lower=r.info.get("gap"), exact=r.info.get("graph_exact", True))
 elif method == "lower":
-    # A proven lower bound: the exact lazy visibility graph among inscribed polygons.
+    # A certified lower bound (visgraph.bounded_route): the exact shortest path at the
+    # flight altitude among the blocking obstacles' inscribed polygons (12-gons for grown
+    # rectangles), searched only inside the ellipse our path's length bounds; timed alone.
     from pso_mission.planners import visgraph
+    ours = plan(problem, rng=0)
+    upper = length(ours.path_enu)
+    t0 = time.perf_counter()
     inner = visgraph.obstacle_polygons(world, outer=False, n_circle=8)
     radius = problem.region.radius_at(alt)
-    r = visgraph.shortest_route(visgraph.Blockers(inner), np.array(start[:2]), np.array(user[:2]), radius,
-                                (0.0, side, 0.0, side), allowed=inner.top_m > alt)
-    out.update(lower_m=r.length_m, graph_obstacles=r.n_active)
+    r = visgraph.bounded_route(visgraph.Blockers(inner), np.array(start[:2]), np.array(user[:2]), radius,
+                               (0.0, side, 0.0, side), allowed=inner.top_m > alt, upper_m=upper,
+                               deadline=time.perf_counter() + {lower_s})
+    out.update(lower_m=r.length_m, graph_obstacles=r.n_active, certified_exact=r.complete, upper_m=upper)
     path = None
 elif method == "long":
     # A long run: the local graph in a corridor four times as wide, legs twice as long.
@@ -209,8 +221,9 @@ import os; os._exit(0)
 '''
 
 
-def run_case(kind: str, n: int, method: str, budget: float | None, grid_m: float, timeout_s: float) -> dict:
-    code = CASE.format(root=str(ROOT), kind=kind, n=n, method=method, budget=budget, grid_m=grid_m)
+def run_case(kind: str, n: int, method: str, budget: float | None, grid_m: float, timeout_s: float,
+             lower_s: float = 600.0) -> dict:
+    code = CASE.format(root=str(ROOT), kind=kind, n=n, method=method, budget=budget, grid_m=grid_m, lower_s=lower_s)
     try:
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout_s)
     except subprocess.TimeoutExpired:
@@ -219,7 +232,7 @@ def run_case(kind: str, n: int, method: str, budget: float | None, grid_m: float
     if not lines:
         tail = proc.stderr.strip().splitlines()[-1:] if proc.stderr else ["failed"]
         return {"kind": kind, "method": method, "budget_s": budget, "error": tail[0][:120]}
-    return json.loads(lines[-1])
+    return {**json.loads(lines[-1]), "load": os.getloadavg()[0]}
 
 
 def ompl_methods() -> tuple[list[str], str]:
@@ -244,8 +257,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid-m", type=float, default=4.0)
     parser.add_argument("--grid-max", type=int, default=10_000, help="largest count for the grid search")
     parser.add_argument("--skip-ompl", action="store_true")
-    parser.add_argument("--methods", default="ours,limits,grid8,ompl",
-                        help="comma list among ours,limits,grid8,ompl,long,lower (lower: exact lazy graph, slow)")
+    parser.add_argument("--methods", default="ours,limits,grid8,ompl,lower",
+                        help="comma list among ours,limits,grid8,ompl,long,lower (lower: the certified bound, slow)")
+    parser.add_argument("--lower-s", type=float, default=600.0,
+                        help="wall-time budget of the lower bound, s (past it: the bound of the last finished round)")
     args = parser.parse_args(argv)
     counts = [int(c) for c in (args.counts or ("100,1000,10000" if args.quick else "100,300,1000,3000,10000,30000,100000")).split(",")]
     budgets = [float(b) for b in (args.budgets or ("1,4" if args.quick else "1,4,16")).split(",")]
@@ -253,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     peers, note = ([], "OMPL skipped") if args.skip_ompl else ompl_methods()
     print(note, flush=True)
     rows = []
+    lower_bounds: dict = {}
+    print(f"load average at the start: {' '.join(f'{x:.1f}' for x in os.getloadavg())} (2 cores)", flush=True)
     for kind in args.kinds.split(","):
         for n in counts:
             methods = args.methods.split(",")
@@ -267,10 +284,13 @@ def main(argv: list[str] | None = None) -> int:
                 for peer in peers:
                     for b in budgets:
                         case.append(run_case(kind, n, peer, b, args.grid_m, b * 10 + 120))
-            lower = run_case(kind, n, "lower", None, args.grid_m, 3600) if "lower" in methods else {}
+            lower = run_case(kind, n, "lower", None, args.grid_m, 3 * args.lower_s + 600, args.lower_s) if "lower" in methods else {}
             if "lower_m" in lower:
+                what = ("exact among all blocking obstacles" if lower["certified_exact"]
+                        else "among the obstacles reached by the budget")
                 print(f"{kind:6} {lower['n']:>7} lower bound    {lower['time_s']:8.2f} s  {lower['lower_m']:10.1f} m "
-                      f"(exact lazy graph, {lower['graph_obstacles']} obstacles)", flush=True)
+                      f"({what}: {lower['graph_obstacles']} obstacles; load {os.getloadavg()[0]:.1f})", flush=True)
+                lower_bounds[(kind, n)] = lower
             lengths = [r["length_m"] for r in case if r.get("feasible")]
             best = min(lengths) if lengths else math.nan
             for r in case:
@@ -285,12 +305,13 @@ def main(argv: list[str] | None = None) -> int:
                 if "lower_m" in lower and r.get("feasible"):
                     gap_lb = (r["length_m"] - lower["lower_m"]) / lower["lower_m"]
                 lower_note = "" if gap_lb is None else f"  (lower bound gap {100 * gap_lb:.3f} %)"
+                r["gap_lower_pct"] = 100 * gap_lb if gap_lb is not None else math.nan
                 print(f"{kind:6} {r['n']:>7} {label:14} {r['time_s']:8.2f} s  "
                       f"{(r['length_m'] or math.nan):10.1f} m  gap {r['gap_pct']:7.3f} %  peak +{r['peak_mib']:.0f} MiB"
-                      f"{lower_note}", flush=True)
+                      f"{lower_note}  load {r.get('load', math.nan):.1f}", flush=True)
             rows += case
-    print("\n| map | buildings | method | time s | length m | gap to best % | time to 1 % s | peak MiB |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n| map | buildings | method | time s | length m | gap to best % | gap to lower bound % | time to 1 % s | peak MiB | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for kind in args.kinds.split(","):
         for n in counts:
             case = [r for r in rows if r["kind"] == kind and "error" not in r and r.get("requested") == n]
@@ -300,7 +321,13 @@ def main(argv: list[str] | None = None) -> int:
                 to1 = f"{(within[0]['budget_s'] if method not in ('ours', 'grid8', 'long') else within[0]['time_s']):.2f}" if within else "never"
                 for r in runs:
                     print(f"| {kind} | {r['n']} | {r['label']} | {r['time_s']:.2f} | "
-                          f"{(r['length_m'] or math.nan):.1f} | {r['gap_pct']:.3f} | {to1} | {r['peak_mib']:.0f} |")
+                          f"{(r['length_m'] or math.nan):.1f} | {r['gap_pct']:.3f} | {r.get('gap_lower_pct', math.nan):.3f} | "
+                          f"{to1} | {r['peak_mib']:.0f} | {r.get('load', math.nan):.1f} |")
+            low = lower_bounds.get((kind, n))
+            if low:
+                what = "certified: exact among all" if low["certified_exact"] else "partial: a subset"
+                print(f"| {kind} | {low['n']} | lower bound ({what}) | {low['time_s']:.2f} | {low['lower_m']:.1f} | | | | "
+                      f"{low['peak_mib']:.0f} | {low.get('load', math.nan):.1f} |")
     import numpy as np
 
     for kind in args.kinds.split(","):
@@ -308,7 +335,10 @@ def main(argv: list[str] | None = None) -> int:
         if len(ours) >= 2:
             slope = np.polyfit(np.log([r["n"] for r in ours]), np.log([r["time_s"] for r in ours]), 1)[0]
             print(f"\n{kind}: log-log slope of our planning time vs buildings: {slope:.2f} (1.0 = linear)")
-    print(f"\ncommit measured: {subprocess.run(['git', 'rev-parse', '--short', 'HEAD'], cwd=ROOT, capture_output=True, text=True).stdout.strip()}")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    print(f"\ncommit measured: {commit}{' + uncommitted changes' if dirty else ''}; "
+          f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0
 
 

@@ -6,7 +6,8 @@ about two thirds taller than a 60 m flight minus a 5 m clearance).
 
 ``random_city(rng, n_obstacles)`` places towers (cylinders), blocks (rotated
 rectangles) and irregular convex buildings (prisms) without overlap in a square area,
-leaving discs around ``keep_clear_m`` points free (start, user). Footprint sizes scale
+leaving discs around ``keep_clear_m`` points free (start, user); near-linear in the
+count (a cell hash for the overlap test: 10,000 obstacles in about 0.3 s). Footprint sizes scale
 so that about ``coverage`` of the area is built up whatever the count; heights are
 drawn between ``height_range_m``, so some buildings can be overflown and some not.
 The same generator state gives the same map.
@@ -55,16 +56,22 @@ def random_city(
     base_radius_m = math.sqrt(coverage * area_m**2 / (math.pi * max(n_obstacles, 1)))
     keep = np.asarray(keep_clear_m, dtype=float).reshape(-1, 3)
     obstacles: list[Cylinder | Prism] = []
-    # Bounding discs of the obstacles placed so far, for the overlap test.
-    centres = np.zeros((0, 2))
-    radii = np.zeros(0)
+    # Bounding discs of the obstacles placed so far, hashed in square cells wider than two
+    # discs and the 2 m gap: a new disc can only overlap discs in its cell's 3 x 3 block,
+    # so the overlap test costs the same whatever the count (near-linear in it).
+    cell_m = 2 * 1.4 * base_radius_m + 2.0
+    placed: dict[tuple[int, int], list[tuple[float, float, float]]] = {}
     for index in range(n_obstacles):
         for _ in range(50):
             radius = base_radius_m * rng.uniform(0.5, 1.4)
             centre = rng.uniform(radius, area_m - radius, 2)
             if len(keep) and np.any(np.hypot(*(keep[:, :2] - centre).T) < keep[:, 2] + radius):
                 continue
-            if len(radii) and np.any(np.hypot(*(centres - centre).T) < radii + radius + 2.0):
+            ci, cj = int(centre[0] // cell_m), int(centre[1] // cell_m)
+            if any(
+                math.hypot(x - centre[0], y - centre[1]) < r + radius + 2.0
+                for di in (-1, 0, 1) for dj in (-1, 0, 1) for x, y, r in placed.get((ci + di, cj + dj), ())
+            ):
                 continue
             break
         else:
@@ -75,11 +82,11 @@ def random_city(
         if kind < cylinder_fraction:
             obstacles.append(Cylinder((float(centre[0]), float(centre[1])), float(radius * rng.uniform(0.6, 1.0)), height, name))
         elif kind < cylinder_fraction + (1 - cylinder_fraction) / 2:
-            obstacles.append(Prism(_rotated_rectangle(rng, centre, radius), height, name))
+            # Convex and non-degenerate by construction: no per-prism re-validation.
+            obstacles.append(Prism.prechecked(_rotated_rectangle(rng, centre, radius), height, name))
         else:
-            obstacles.append(Prism(_convex_blob(rng, centre, radius), height, name))
-        centres = np.vstack([centres, centre])
-        radii = np.append(radii, radius)
+            obstacles.append(Prism.prechecked(_convex_blob(rng, centre, radius), height, name))
+        placed.setdefault((ci, cj), []).append((float(centre[0]), float(centre[1]), float(radius)))
     return World(tuple(obstacles), clearance or Clearance(), ((0.0, float(area_m)), (0.0, float(area_m))))
 
 
@@ -162,20 +169,9 @@ def dense_district(
     local = corner[None] * np.stack([width, depth], axis=1)[:, None, :]
     xs = cx[:, None] + local[..., 0] * cos[:, None] - local[..., 1] * sin[:, None]
     ys = cy[:, None] + local[..., 0] * sin[:, None] + local[..., 1] * cos[:, None]
+    # Rectangles with positive sides: valid by construction, no per-prism re-validation.
     obstacles = tuple(
-        _trusted_prism(tuple(zip(x.tolist(), y.tolist())), float(h), f"d{i}")
+        Prism.prechecked(tuple(zip(x.tolist(), y.tolist())), float(h), f"d{i}")
         for i, (x, y, h) in enumerate(zip(xs, ys, heights))
     )
     return World(obstacles, clearance or Clearance(), ((0.0, float(area_m)), (0.0, float(area_m))))
-
-
-def _trusted_prism(vertices: tuple[tuple[float, float], ...], height_m: float, name: str) -> Prism:
-    """A Prism known valid by construction (a rectangle with positive sides), built without re-validation.
-
-    Validation costs ~50 us a prism; a 100,000-building district would spend seconds in it.
-    """
-    prism = object.__new__(Prism)
-    object.__setattr__(prism, "vertices_m", vertices)
-    object.__setattr__(prism, "height_m", height_m)
-    object.__setattr__(prism, "name", name)
-    return prism

@@ -581,11 +581,12 @@ def bounded_route(
     between rounds (old edges are re-tested against the new polygons only, new corners
     are paired with every live corner). ``upper_m`` is the length of a path known to
     avoid these polygons (an incumbent): a corner ``u`` with ``g(u) + h(u) > upper_m``
-    (``g`` the shortest distance from the start in the previous round's graph, which
-    only grows as polygons are added; ``h`` the straight distance into the disc) and an
-    edge ``u-v`` with ``g(u) + |uv| + h(v) > upper_m`` lie on no path shorter than the
-    incumbent and are dropped: only the ellipse with foci start and disc and major axis
-    ``upper_m`` is searched, and within it only what can still beat the incumbent.
+    (``g`` the straight distance from the start, ``h`` the straight distance into the
+    disc) and an edge ``u-v`` with ``g(u) + |uv| + h(v) > upper_m`` lie on no path
+    shorter than the incumbent and are dropped: only the ellipse with foci start and
+    disc and major axis ``upper_m`` is searched. (The graph's start distances are no
+    bound for later rounds: the graph keeps only edges tangent at both ends, so a
+    corner may be reached more cheaply once a new corner gives a tangent way in.)
 
     ``length_m`` of the result is the shortest path among the polygons in the graph
     after the last completed round (``upper_m`` when none is shorter): for inscribed
@@ -616,7 +617,7 @@ def bounded_route(
     # Nodes: 0 is the start; the others corners (xy, previous and next corner of their polygon).
     xy, prv, nxt = start[None].copy(), start[None].copy(), start[None].copy()
     alive = np.ones(1, dtype=bool)
-    g = np.zeros(1)  # a lower bound on each node's start distance
+    g = np.zeros(1)  # a lower bound on each node's start distance: the straight line
     ei, ej = np.zeros(0, np.int64), np.zeros(0, np.int64)  # visible edges
     radial_ok = np.zeros(1, dtype=bool)  # free leg to the node's radial projection
     add = np.zeros(n_all, dtype=bool)
@@ -721,9 +722,6 @@ def bounded_route(
         points = np.vstack([xy, radial(xy), cross])
         length_m, path, dist_s = _solve(points, rows, cols, w, lambda d: np.concatenate(
             [np.where(alive & (h <= 0), d[:n], np.inf), d[n:]]))
-        # Start distances only grow as polygons are added: the next round's pruning bound.
-        g = np.maximum(g, np.where(np.isfinite(dist_s[:n]), dist_s[:n], upper))
-        alive &= g + h <= upper
         if path is None:
             # No path among these polygons (shorter than the incumbent, when there is one).
             return Route(float(upper_m), None, int(active.sum()), rounds, active, complete=not math.isfinite(upper))
