@@ -131,3 +131,21 @@ def test_bad_obstacles():
 def test_rectangle_matches_shapely_box():
     rect = rectangle((5, 5), (10, 4), 10)
     assert Polygon(rect.vertices_m).equals(shapely.box(0, 3, 10, 7))
+
+
+@pytest.mark.parametrize("shape", [L_SHAPE, STAR], ids=["L", "star"])
+def test_chords_inside_a_concave_footprint_block_whatever_the_padding(shape):
+    """Every chord between two corners that shapely finds inside the footprint (along a
+    diagonal of our convex split or not) is blocked, also when a 12-sided building
+    elsewhere pads the pieces to twelve vertices."""
+    twelve = Prism(tuple((500 + 20 * np.cos(a), 500 + 20 * np.sin(a)) for a in np.linspace(0, 2 * np.pi, 12, endpoint=False)), 80.0)
+    polygon = Polygon(shape.vertices_m)
+    for world in (World.of([shape]), World.of([twelve, shape])):
+        corners = np.asarray(shape.vertices_m, dtype=float)
+        pairs = [(i, j) for i in range(len(corners)) for j in range(i + 1, len(corners))]
+        inside = [i_j for i_j in pairs if polygon.covers(LineString(corners[list(i_j)]))
+                  and not polygon.boundary.covers(LineString(corners[list(i_j)]))]
+        assert inside
+        a = np.array([[*corners[i], 1.0] for i, _ in inside])
+        b = np.array([[*corners[j], 1.0] for _, j in inside])
+        assert np.all(world.segments_blocked(a, b))

@@ -249,6 +249,7 @@ class _Pieces:
     top_m: (P,) blocking top (height + vertical clearance)
     owner: (P,) index of the obstacle the piece belongs to
     bbox: (P, 4) xmin, ymin, xmax, ymax grown by the horizontal clearance
+    count: (P,) real vertex count
     """
 
     vertices: np.ndarray
@@ -256,6 +257,7 @@ class _Pieces:
     top_m: np.ndarray
     owner: np.ndarray
     bbox: np.ndarray
+    count: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -309,7 +311,8 @@ class World:
 
     @property
     def _raw_pieces(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Clearance-independent convex pieces: (vertices (P, V, 2), internal (P, V), top (P,), owner (P,)).
+        """Clearance-independent convex pieces: vertices (P, V, 2), internal (P, V), top (P,),
+        owner (P,), real vertex count (P,).
 
         Convex footprints (most buildings) are their own piece, handled in bulk per
         vertex count; only the others are split one by one. Shared by
@@ -317,6 +320,12 @@ class World:
         """
         shared = self._cache.setdefault("shared", {})
         if "raw_pieces" not in shared:
+            # Another World over the very same obstacle tuple (the pipeline rebuilds the world
+            # with the terrain and the area) compiled them already.
+            for obstacles, raw in _RAW_PIECES_SEEN:
+                if obstacles is self.obstacles:
+                    shared["raw_pieces"] = raw
+                    return raw
             groups: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
             by_count: dict[int, list[int]] = {}
             for i, o in enumerate(self.obstacles):
@@ -344,25 +353,30 @@ class World:
             width = max((g[0].shape[1] for g in groups if len(g[0])), default=3)
             padded = [np.concatenate([g[0], np.repeat(g[0][:, -1:], width - g[0].shape[1], axis=1)], axis=1)
                       for g in groups if len(g[0])]
-            internal = [np.concatenate([g[1], np.zeros((len(g[1]), width - g[1].shape[1]), bool)], axis=1)
+            # The padding's zero-length edges repeat the closing edge's flag: whatever width a
+            # test cuts the padding to (not below the real count), its last edge closes the piece.
+            internal = [np.concatenate([g[1], np.repeat(g[1][:, -1:], width - g[1].shape[1], axis=1)], axis=1)
                         for g in groups if len(g[0])]
             if padded:
                 owner = np.concatenate([g[3] for g in groups if len(g[0])])
+                count = np.concatenate([np.full(len(g[0]), g[0].shape[1]) for g in groups if len(g[0])])
                 order = np.argsort(owner, kind="stable")  # pieces in obstacle order
                 raw = (np.concatenate(padded)[order], np.concatenate(internal)[order],
-                       np.concatenate([g[2] for g in groups if len(g[0])])[order], owner[order])
+                       np.concatenate([g[2] for g in groups if len(g[0])])[order], owner[order], count[order])
             else:
-                raw = (np.zeros((0, width, 2)), np.zeros((0, width), bool), np.zeros(0), np.zeros(0, int))
+                raw = (np.zeros((0, width, 2)), np.zeros((0, width), bool), np.zeros(0), np.zeros(0, int), np.zeros(0, int))
             shared["raw_pieces"] = raw
+            _RAW_PIECES_SEEN.append((self.obstacles, raw))
+            del _RAW_PIECES_SEEN[:-2]
         return shared["raw_pieces"]
 
     @property
     def _pieces(self) -> _Pieces:
         if "pieces" not in self._cache:
-            vertices, internal, tops, owners = self._raw_pieces
+            vertices, internal, tops, owners, count = self._raw_pieces
             c = self.clearance.horizontal_m
             bbox = np.concatenate([vertices.min(axis=1) - c, vertices.max(axis=1) + c], axis=1) if len(vertices) else np.zeros((0, 4))
-            self._cache["pieces"] = _Pieces(vertices, internal, tops + self.clearance.vertical_m, owners, bbox)
+            self._cache["pieces"] = _Pieces(vertices, internal, tops + self.clearance.vertical_m, owners, bbox, count)
         return self._cache["pieces"]
 
     @property
@@ -453,13 +467,17 @@ class World:
                 seg_box, seg_zmin, pieces.bbox, pieces.top_m, self._index("piece_index", pieces.bbox), a, b
             )
             if len(si):
-                t0, t1 = _piece_interval(
-                    a[si, :2],
-                    b[si, :2] - a[si, :2],
-                    pieces.vertices[pi],
-                    pieces.internal[pi],
-                    self.clearance.horizontal_m,
-                )
+                # By vertex count (the padding cut off): 4-sided blocks are not tested as 32-gons.
+                t0, t1 = np.empty(len(si)), np.empty(len(si))
+                width = pieces.vertices.shape[1]
+                bounds = [w for w in (4, 8, 16) if w < width] + [width]
+                group = np.searchsorted(np.array(bounds), pieces.count[pi])
+                for g, w in enumerate(bounds):
+                    k = np.nonzero(group == g)[0] if len(bounds) > 1 else np.arange(len(si))
+                    if len(k):
+                        p = pi[k]
+                        t0[k], t1[k] = _piece_interval(a[si[k], :2], b[si[k], :2] - a[si[k], :2], pieces.vertices[p, :w],
+                                                       pieces.internal[p, :w], self.clearance.horizontal_m)
                 yield pieces.owner[pi], si, t0, t1, pieces.top_m[pi]
 
         if self.terrain is not None:
@@ -560,6 +578,9 @@ def _candidate_pairs(seg_box, seg_zmin, obj_box, obj_top, index=None, a=None, b=
     )
     return np.nonzero(overlap)
 
+
+# The last two obstacle tuples compiled into pieces, with their pieces (identity, not equality).
+_RAW_PIECES_SEEN: list[tuple[tuple, tuple]] = []
 
 # Below these sizes the all-pairs bounding-box test is cheaper than the grid index.
 INDEX_MIN_OBJECTS = 150

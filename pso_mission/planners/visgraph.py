@@ -169,14 +169,24 @@ def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarra
 
 
 def _pairs_hit(a, b, verts, count, tol: float = 1e-9, shrink_m: float = 0.0) -> np.ndarray:
-    """Whether segment a->b (m, 2) enters the interior of polygon (m, V, 2), ``(m,)``."""
+    """Whether segment a->b (m, 2) enters the interior of polygon (m, V, 2), ``(m,)``.
+
+    Pairs are tested in groups of polygons with about the same real vertex count (the
+    padding beyond a group's largest count is cut off): a map of 32-sided towers and
+    4-sided blocks does not test every block as a 32-gon.
+    """
     out = np.zeros(len(a), dtype=bool)
-    for s in range(0, len(a), _CHUNK):
-        sl = slice(s, s + _CHUNK)
-        t0, t1 = _intervals(a[sl], b[sl], verts[sl], count[sl], shrink_m)
-        lo, hi = np.maximum(t0, 0.0), np.minimum(t1, 1.0)
-        length = np.linalg.norm(b[sl] - a[sl], axis=1)
-        out[sl] = (hi - lo) * np.maximum(length, 1e-12) > tol
+    width = verts.shape[1]
+    bounds = [w for w in (4, 8, 16) if w < width] + [width]
+    group = np.searchsorted(np.array(bounds), count)
+    for g, w in enumerate(bounds):
+        idx = np.nonzero(group == g)[0] if len(bounds) > 1 else np.arange(len(a))
+        for s in range(0, len(idx), _CHUNK):
+            sl = idx[s : s + _CHUNK]
+            t0, t1 = _intervals(a[sl], b[sl], verts[sl, :w], count[sl], shrink_m)
+            lo, hi = np.maximum(t0, 0.0), np.minimum(t1, 1.0)
+            length = np.linalg.norm(b[sl] - a[sl], axis=1)
+            out[sl] = (hi - lo) * np.maximum(length, 1e-12) > tol
     return out
 
 
