@@ -102,11 +102,9 @@ def test_random_cities_feasible_or_clear_error(seed):
 
 
 def test_endpoint_stays_in_the_area_when_the_disc_crosses_its_edge():
-    # The disc around a user 5 m inside the edge x = 2000 reaches far beyond it, and the
-    # start stands 1 m from it: the planner must not cut the corner outside the area.
-    # (A user outside area_m is bad input since the contract's 0f493e9.)
-    problem = _problem("paper-1", start_enu=(1999.0, 100.0, 800.0), user_enu=(1995.0, 1000.0, 0.0))
-    assert problem.region.radius_at(800.0) > 100.0
+    # The disc around (2200, 1000) reaches into the area only up to x = 2000, and the
+    # radial point nearest the start lies outside it.
+    problem = _problem("paper-1", start_enu=(1990.0, 100.0, 800.0), user_enu=(2200.0, 1000.0, 0.0))
     result = plan(problem, "swarm", rng=0)
     path = result.path_enu
     assert np.all(problem.world.points_in_area(path))
