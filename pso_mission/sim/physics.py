@@ -277,7 +277,11 @@ def _fly_item(s: SimState, cfg: SimConfig, limits: FlightLimits, item: StoredIte
     if cmd == MavCmd.NAV_TAKEOFF:
         target = np.array([pos[0], pos[1], item.z])
         pos = _fly(s, limits, pos, target, None, h, s.speed_m_s, takeoff=True)
-        return abs(pos[2] - item.z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3), pos, True
+        there = abs(pos[2] - item.z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3)
+        if limits.corner_rule == "overlap":
+            # ArduCopter's take-off completes at the altitude, at rest: the first leg's S-curve starts from there
+            there = there and math.hypot(*s.vel_enu) < 0.1
+        return there, pos, True
     if cmd in (MavCmd.NAV_RETURN_TO_LAUNCH, MavCmd.NAV_LAND):
         s.mode = MODE_RTL if cmd == MavCmd.NAV_RETURN_TO_LAUNCH else MODE_LAND
         s.landing_from = None
@@ -327,6 +331,7 @@ def _fly(s: SimState, limits: FlightLimits, pos: np.ndarray, target: np.ndarray,
     vel = np.array(s.vel_enu)
     d_vec = target - pos
     dist = float(np.linalg.norm(d_vec))
+    jerk = limits.jerk_m_s3
     if dist < 1e-9:
         want = np.zeros(3)
         accel = limits.accel_m_s2
@@ -355,9 +360,10 @@ def _fly(s: SimState, limits: FlightLimits, pos: np.ndarray, target: np.ndarray,
         a_cap = accel
         speed_now, speed_want = float(np.linalg.norm(vel)), float(np.linalg.norm(want))
         along = speed_now < 1e-6 or float(vel @ want) > 0.95 * speed_now * speed_want
-        if math.isfinite(limits.jerk_m_s3) and speed_want > speed_now + 1e-9 and along:
-            # speeding up along the track: the acceleration ramps up at the jerk limit
-            a_cap = min(a_cap, s.accel_m_s2 + limits.jerk_m_s3 * h)
+        if math.isfinite(jerk) and along and speed_want > speed_now + 1e-9:
+            # speeding up along the track, an S-curve: the acceleration ramps up at the jerk
+            # limit, and down again so that it is 0 when the speed wanted is reached
+            a_cap = min(a_cap, s.accel_m_s2 + jerk * h, math.sqrt(2.0 * jerk * (speed_want - speed_now)) + jerk * h)
         a = min(a_needed, a_cap)
         vel = vel + dv * (a / a_needed)
         s.accel_m_s2 = a
