@@ -491,8 +491,9 @@ def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_
         return
     flown = (outcome.served_time_s - outcome.mission_start_s) * scale
     error = 100.0 * (predicted - flown) / flown if flown > 0 else float("nan")
+    drag = "" if limits.tracking is None else f", airframe drag {limits.tracking.drag_per_s:g} 1/s"
     say(f"to serving point:  predicted {predicted:.1f} s, flown {flown:.1f} s from the mission start "
-        f"(error {error:+.1f} %; {limits.autopilot.value} model, {limits.source} parameters)")
+        f"(error {error:+.1f} %; {limits.autopilot.value} model, {limits.source} parameters{drag})")
 
 
 def _flight_problem(args: argparse.Namespace, mission: Mission):
