@@ -252,13 +252,21 @@ def test_plan_terrain_cli_prints_the_ground_and_the_frame(tmp_path, capsys):
     assert code == 2 and "missing.tif does not exist" in err and not (tmp_path / "x.plan").exists()
 
 
-def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, capsys):
-    """``plan --terrain`` to a mission, flown on the built-in vehicle; the log carries the ground."""
+@pytest.mark.parametrize("frame, autopilot", [("amsl", "px4"), ("terrain", "ardupilot")])
+def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, capsys, frame, autopilot):
+    """``plan --terrain`` to a mission in frame 0 (AMSL) or 10 (above terrain), flown on the
+    built-in vehicle (frame 10 with the DEM given to the vehicle, as ``sim --terrain`` does);
+    the log carries the ground and the heights follow the DEM."""
     from vehicle_support import HOME as SIM_HOME, fly_on_sim
 
     path = tmp_path / "hill.tif"
-    write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0),
-              half_size_m=(600.0, 500.0), pixel_m=10.0)
+    hill_one = hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0)
+    rise = hill(base_m=0.0, height_m=25.0, at=(320.0, 90.0), sigma_m=70.0)  # the user stands 25 m up
+
+    def ground_fn(e, n):
+        return hill_one(e, n) + rise(e, n)
+
+    write_dem(path, SIM_HOME, ground_fn, half_size_m=(600.0, 500.0), pixel_m=10.0)
     ground = independent(path, SIM_HOME)
     assert ground.origin.alt_m == pytest.approx(SIM_HOME.alt_m, abs=0.05)
     import pymap3d
@@ -267,27 +275,34 @@ def test_plan_terrain_then_fly_it_on_the_built_in_vehicle_over_a_hill(tmp_path, 
     mission_file, log, report = tmp_path / "m.plan", tmp_path / "f.csv", tmp_path / "r.json"
     home = f"{SIM_HOME.lat_deg},{SIM_HOME.lon_deg},{SIM_HOME.alt_m:g}"
     code = main(["plan", "--home", home, "--user", f"{lat:.7f},{lon:.7f}", "--terrain", str(path),
-                 "--altitude", "40", "--out", str(mission_file), "--report", str(report)])
+                 "--altitude", "40", "--out", str(mission_file), "--report", str(report),
+                 "--altitude-frame", frame, "--autopilot", autopilot])
     assert code == 0, capsys.readouterr().err
+    assert f"frame {'0' if frame == 'amsl' else '10'}" in capsys.readouterr().out
     planned = read_report(report).plan
     assert clearance_violation_m(planned.path_enu, ground, 5.0, 5.0) <= 1e-6
-    flown, out = fly_on_sim(capsys, mission_file, log, flight_timeout_s=90)
+    config = {"autopilot": Autopilot(autopilot)}
+    if frame == "terrain":
+        config["terrain"] = load_dem(path)
+    flown, out = fly_on_sim(capsys, mission_file, log, flight_timeout_s=90, **config)
     east, north, _ = pymap3d.geodetic2enu(flown["lat_deg"], flown["lon_deg"], 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
     under = ground(np.column_stack([east, north]))
     # The log's ground is the DEM's (through the plan's grid), its height above ground follows.
     assert np.max(np.abs(flown["ground_amsl_m"] - under)) < 1.0
     height = SIM_HOME.alt_m + flown["alt_rel_m"] - under
     assert np.allclose(flown["height_above_ground_m"], height, atol=1.0)
-    # Airborne (beyond the take-off column) the vehicle stayed above the ground; it holds 40 m above the user's.
+    # Airborne (beyond the take-off column) the vehicle stayed above the ground; it holds 40 m
+    # above the user's ground (25 m above home's): the frame's altitudes were flown as meant.
     away = np.hypot(east, north) > 8.0
     assert away.any() and np.min(height[away]) > 2.0
+    user_ground = float(ground(np.array([[300.0, 80.0]]))[0])
+    assert user_ground - SIM_HOME.alt_m > 20.0
+    assert SIM_HOME.alt_m + flown["alt_rel_m"][-1] - user_ground == pytest.approx(40.0, abs=2.0)
+    assert flown["requirement_met"][-1] == 1.0
     # The live watch judged the terrain too (there are no buildings): its smallest clearance
     # is a height above the ground, no more than the log's lowest one away from take-off.
     watched = float(out.split("minimum clearance: ")[1].split(" m")[0])
     assert 2.5 < watched <= np.min(flown["height_above_ground_m"][away]) + 0.1
-    user_ground = float(ground(np.array([[300.0, 80.0]]))[0])
-    assert SIM_HOME.alt_m + flown["alt_rel_m"][-1] - user_ground == pytest.approx(40.0, abs=2.0)
-    assert flown["requirement_met"][-1] == 1.0
 
 
 def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
@@ -532,3 +547,59 @@ def test_the_clearance_watch_judges_the_height_above_the_plans_ground(tmp_path):
     reading = watch.judge_enu(np.array([250.0, 60.0, base + 21.0]))
     assert reading.obstacle == 0 and reading.too_close and reading.clearance_m == pytest.approx(1.0, abs=1e-6)
     assert not watch.judge_enu(np.array([250.0, 0.0, summit + 10.0])).too_close
+
+
+def test_the_built_in_vehicle_reads_each_items_altitude_in_its_frame(tmp_path):
+    """Frame 0 against home's AMSL altitude, frame 10 over the DEM given to the vehicle (its
+    ground independently sampled), frame 3 relative; frame 10 without terrain data: ArduPilot's
+    terrain failsafe returns the vehicle home instead of flying it at a made-up height."""
+    from dataclasses import replace as _replace
+
+    from pso_mission.mavlink.mission import MavCmd as Cmd, deg_to_e7
+    from pso_mission.sim import physics
+    from pso_mission.sim.config import SimConfig
+    from vehicle_support import HOME as SIM_HOME
+
+    path = tmp_path / "hill.tif"
+    write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m, height_m=45.0, at=(170.0, 40.0), sigma_m=45.0),
+              half_size_m=(600.0, 500.0), pixel_m=10.0)
+    ground = independent(path, SIM_HOME)
+    import pymap3d
+
+    lat, lon, _ = pymap3d.enu2geodetic(170.0, 40.0, 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
+    cfg = SimConfig(home=SIM_HOME, autopilot=Autopilot.ARDUPILOT, terrain=load_dem(path))
+
+    def item(frame, z):
+        return physics.StoredItem(1, frame, int(Cmd.NAV_WAYPOINT), 0, 1, 0, 0, 0, 0,
+                                  deg_to_e7(float(lat)), deg_to_e7(float(lon)), z, 0)
+
+    crest = float(ground(np.array([[170.0, 40.0]]))[0])
+    e7 = (deg_to_e7(float(lat)) / 1e7, deg_to_e7(float(lon)) / 1e7)
+    assert physics.item_alt_rel_m(cfg, item(3, 30.0), *e7) == 30.0
+    assert physics.item_alt_rel_m(cfg, item(0, SIM_HOME.alt_m + 70.0), *e7) == pytest.approx(70.0)
+    assert physics.item_alt_rel_m(cfg, item(10, 20.0), *e7) == pytest.approx(crest + 20.0 - SIM_HOME.alt_m, abs=0.01)
+    # No terrain data: the mission's terrain item is not flown; the vehicle returns home.
+    bare = _replace(cfg, terrain=None)
+    away_lat, away_lon, _ = pymap3d.enu2geodetic(60.0, 0.0, 0.0, SIM_HOME.lat_deg, SIM_HOME.lon_deg, 0.0)
+    s = physics.SimState(float(away_lat), float(away_lon), 20.0, armed=True, in_air=True, mode=physics.MODE_MISSION)
+    s.mission = [physics.StoredItem(0, 0, int(Cmd.NAV_WAYPOINT), 1, 1, 0, 0, 0, 0, 0, 0, SIM_HOME.alt_m, 0), item(10, 20.0)]
+    s.current_seq = 1
+    physics.step(s, bare, 0.1)
+    assert s.mode == physics.MODE_RTL
+
+
+def test_sim_terrain_takes_homes_altitude_from_the_dem_or_refuses_a_home_off_its_ground(tmp_path, capsys):
+    from vehicle_support import HOME as SIM_HOME
+
+    path = tmp_path / "hill.tif"
+    write_dem(path, SIM_HOME, hill(base_m=SIM_HOME.alt_m + 30.0), pixel_m=10.0)
+    code = main(["sim", "--home", f"{SIM_HOME.lat_deg},{SIM_HOME.lon_deg},{SIM_HOME.alt_m:g}", "--terrain", str(path),
+                 "--duration", "0.1"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and "the DEM's ground at home is" in err and f"not home's {SIM_HOME.alt_m:g} m" in err
+    assert "\n" not in err
+    code = main(["sim", "--home", f"{SIM_HOME.lat_deg},{SIM_HOME.lon_deg}", "--terrain", str(path), "--duration", "0.5",
+                 "--connect", "udpout://127.0.0.1:9"])
+    out = capsys.readouterr().out
+    at_home = float(IndependentGround(path, SIM_HOME)(np.zeros((1, 2)))[0])
+    assert code == 0 and f"({round(at_home, 2):g} m AMSL, terrain hill.tif)" in out

@@ -56,10 +56,12 @@ def test_ardupilot_adaptation_puts_home_first_then_takeoff():
     assert commands == [MavCmd.NAV_WAYPOINT, MavCmd.NAV_TAKEOFF, MavCmd.NAV_WAYPOINT]
 
 
-def test_terrain_frame_is_refused_with_the_fix():
+def test_terrain_frame_goes_to_ardupilot_only_and_is_refused_for_px4_with_the_fix():
     m = mission(wp(-35.362, 149.166, 30.0, frame=MavFrame.GLOBAL_TERRAIN_ALT))
-    with pytest.raises(InputError, match="terrain frame.*frame 3"):
+    with pytest.raises(InputError, match="terrain frame.*only ArduPilot.*--altitude-frame relative or amsl"):
         adapt_items(m, Autopilot.PX4)
+    items = adapt_items(m, Autopilot.ARDUPILOT)
+    assert [int(i.frame) for i in items if i.command == MavCmd.NAV_WAYPOINT and i.seq > 0][-1] == 10
 
 
 def test_empty_mission_adapts_to_nothing():

@@ -205,6 +205,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
     p.add_argument("--count", type=positive_int, default=1, metavar="N",
                    help="N vehicles (a fleet) on consecutive ports from --connect's, system ids from --system-id on (default 1)")
+    p.add_argument("--terrain", metavar="FILE", nargs="+",
+                   help="the ground under the vehicle: a GeoTIFF DEM or SRTM .hgt tile(s), heights AMSL; items in frame 10 "
+                        "(above terrain, ArduPilot) are flown above it; home's altitude is the DEM's ground when --home "
+                        "gives none (default: no terrain data: ArduPilot's terrain failsafe returns such a mission home)")
     p.set_defaults(func=run_sim)
 
 
@@ -634,13 +638,28 @@ def run_sim(args: argparse.Namespace) -> int:
 
     quiet_mavsdk("ERROR")
     home = parse_lat_lon(args.home, "--home", with_alt=True) if args.home else DEFAULT_HOME
+    terrain = None
+    if args.terrain:
+        import numpy as np
+
+        from pso_mission.model.terrain import load_dem
+
+        terrain = load_dem(args.terrain if len(args.terrain) > 1 else args.terrain[0])
+        ground = float(terrain.ground_amsl_m(np.zeros((1, 2)), home, "home")[0])
+        if args.home and args.home.count(",") < 2:
+            home = GeoPoint(home.lat_deg, home.lon_deg, round(ground, 2))
+        elif abs(ground - home.alt_m) > 1.0:
+            raise InputError(
+                f"the DEM's ground at home is {ground:.1f} m AMSL, not home's {home.alt_m:g} m: give --home "
+                f"LAT,LON (its altitude is then the DEM's) or LAT,LON,{ground:.1f}"
+            )
     connection = connection_from_args(args)
     if connection.kind not in ("udpin", "udpout"):
         raise InputError(f"the simulator speaks UDP only: give --connect udpout://HOST:PORT or udpin://HOST:PORT, not {args.connect}")
     config = SimConfig(
         connect_url=connection.url, home=home, autopilot=Autopilot(args.autopilot), speedup=args.speedup,
         cruise_speed_m_s=args.speed, climb_speed_m_s=args.climb, reject_seq=args.reject_seq,
-        system_id=args.system_id,
+        system_id=args.system_id, terrain=terrain,
     )
 
     # A fleet (--count N): vehicle k talks on port + k with system id --system-id + k.
@@ -658,7 +677,8 @@ def run_sim(args: argparse.Namespace) -> int:
         cfg = sim.config
         print(
             f"simulated {cfg.autopilot.value} multicopter at {home.lat_deg:.7f},{home.lon_deg:.7f} "
-            f"({home.alt_m:g} m AMSL), system id {cfg.system_id}, MAVLink via {cfg.connect_url}, "
+            f"({home.alt_m:g} m AMSL{'' if terrain is None else ', terrain ' + terrain.source}), "
+            f"system id {cfg.system_id}, MAVLink via {cfg.connect_url}, "
             f"speedup {cfg.speedup:g}; Ctrl-C stops it",
             flush=True,
         )

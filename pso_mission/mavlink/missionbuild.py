@@ -44,7 +44,7 @@ from .mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionIte
 from ..planning.trajectory import CORNER_STOP_S
 from ..model.world import Cylinder, World
 
-__all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
+__all__ = ["MissionOptions", "ThenAction", "AltitudeFrame", "build_mission", "item_alt_amsl_m", "fence_zones", "mission_metadata", "FENCE_GROWTH_FRACTION", "FENCE_MAX_ITEMS", "fence_item_count"]
 
 #: Fence zones grow the obstacles by this fraction of the horizontal clearance, so they
 #: sit strictly inside the band the path keeps clear (PX4 marks a mission with a
@@ -165,6 +165,23 @@ class MissionOptions:
                 "or drop mission.spline",
                 field="mission.spline",
             )
+
+
+def item_alt_amsl_m(item: MissionItem, home_alt_m: float, ground_amsl_m=None) -> float:
+    """A stored or uploaded item's altitude AMSL, read in its own frame: AMSL itself
+    (frames 0/5), the ground under it plus its height (frames 10/11: ``ground_amsl_m(lat,
+    lon) -> metres AMSL``, e.g. from the plan's terrain), else relative to home
+    (``home_alt_m`` AMSL). Raises InputError for a terrain frame without a ground."""
+    frame = int(item.frame)
+    if frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
+        return float(item.z)
+    if frame in (MavFrame.GLOBAL_TERRAIN_ALT, MavFrame.GLOBAL_TERRAIN_ALT_INT):
+        if ground_amsl_m is None:
+            raise InputError(
+                f"mission item {item.seq} is in frame {frame} (above terrain): fly it with the plan that carries "
+                "its terrain (plan --terrain FILE --altitude-frame terrain)", field="mission.altitude_frame")
+        return float(ground_amsl_m(item.lat_deg, item.lon_deg)) + float(item.z)
+    return home_alt_m + float(item.z)
 
 
 def _geo(points_enu: np.ndarray, origin: GeoPoint, home: GeoPoint, frame: AltitudeFrame = AltitudeFrame.RELATIVE,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from typing import Any
 
 from pso_mission.mavlink.flighttime import FlightLimits, autopilot_defaults, limits_from_params
 from pso_mission.mavlink.mission import Autopilot
@@ -64,6 +65,9 @@ class SimConfig:
     #: Vehicle seconds after start before the vehicle has a GPS fix, a position and a home
     #: (0: from the start). ArduCopter SITL reports NO_GPS and no home for its first seconds.
     fix_after_s: float = 0.0
+    #: The ground under the vehicle (a :class:`pso_mission.model.terrain.Dem`; ``sim
+    #: --terrain FILE``): frame-10 items are flown above it. None: no terrain data.
+    terrain: Any = None
 
     def flight_limits(self) -> FlightLimits:
         """The navigation limits the simulated vehicle flies with (see the class docstring).

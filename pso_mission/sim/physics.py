@@ -7,7 +7,9 @@ rules :mod:`pso_mission.mavlink.flighttime` predicts with): horizontal speed fro
 up), braking so as to arrive at the next waypoint no faster than the speed at which the
 autopilot turns there (:func:`~pso_mission.mavlink.flighttime.corner_speed_m_s`), and the switch
 to the next item within the acceptance radius, turning within the acceleration limit. It
-holds at ``NAV_LOITER_UNLIM``, returns and lands.
+holds at ``NAV_LOITER_UNLIM``, returns and lands. Item altitudes are read in their frame:
+relative to home (3), AMSL (0, against home's AMSL altitude) or above the terrain (10,
+ArduPilot: with ``SimConfig.terrain``, a DEM, else a terrain failsafe returns it home).
 
 The dynamics are integrated in small time steps in a local frame (x east, y north, z up,
 metres from home on the ground); they are not the predictor's closed forms, so a flight
@@ -225,13 +227,61 @@ def _substep(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.ndarray,
     return pos, 0
 
 
+#: MAV_FRAME values whose altitude is AMSL (GLOBAL, GLOBAL_INT) or above the terrain
+#: (GLOBAL_TERRAIN_ALT, GLOBAL_TERRAIN_ALT_INT); every other frame is relative to home.
+_AMSL_FRAMES = (0, 5)
+_TERRAIN_FRAMES = (10, 11)
+
+
+def ground_rel_m(cfg: SimConfig, lat_deg: float, lon_deg: float) -> float | None:
+    """The DEM's ground at a position, relative to home's altitude (None: no DEM, or the
+    position is off it or on no data)."""
+    from pso_mission.errors import InputError
+
+    if cfg.terrain is None:
+        return None
+    home = cfg.home
+    key = (id(cfg.terrain), home, float(lat_deg), float(lon_deg))
+    if key not in _GROUND_CACHE:  # items' positions: the same few, every step
+        if len(_GROUND_CACHE) > 4096:
+            _GROUND_CACHE.clear()
+        e, n, _ = pymap3d.geodetic2enu(lat_deg, lon_deg, 0.0, home.lat_deg, home.lon_deg, 0.0)
+        try:
+            ground = float(cfg.terrain.ground_amsl_m(np.array([[float(e), float(n)]]), home, "the vehicle")[0])
+            _GROUND_CACHE[key] = ground - home.alt_m
+        except InputError:
+            _GROUND_CACHE[key] = None
+    return _GROUND_CACHE[key]
+
+
+_GROUND_CACHE: dict = {}
+
+
+def _item_lat_lon(s: SimState, item: StoredItem) -> tuple[float, float]:
+    return (s.lat_deg, s.lon_deg) if item.x == 0 and item.y == 0 else (item.x / 1e7, item.y / 1e7)
+
+
+def item_alt_rel_m(cfg: SimConfig, item: StoredItem, lat_deg: float, lon_deg: float) -> float:
+    """An item's altitude as the height above home it stands for, in the item's frame:
+    AMSL minus home's AMSL altitude (frames 0/5), the DEM's ground under the position
+    plus the item's height (frames 10/11; without a DEM the vehicle never flies to such an
+    item, see :func:`_fly_item`), else the altitude itself (relative to home)."""
+    frame = int(item.frame)
+    if frame in _AMSL_FRAMES:
+        return float(item.z) - cfg.home.alt_m
+    if frame in _TERRAIN_FRAMES:
+        return float(item.z) + (ground_rel_m(cfg, lat_deg, lon_deg) or 0.0)
+    return float(item.z)
+
+
 def _item_enu(cfg: SimConfig, s: SimState, item: StoredItem, pos: np.ndarray, targets: dict) -> np.ndarray:
     cached = targets.get(item.seq)
     if cached is None:
+        lat, lon = _item_lat_lon(s, item)
         if item.x == 0 and item.y == 0:
-            cached = np.array([pos[0], pos[1], item.z])
+            cached = np.array([pos[0], pos[1], item_alt_rel_m(cfg, item, lat, lon)])
         else:
-            cached = _to_enu(cfg, item.x / 1e7, item.y / 1e7, item.z)
+            cached = _to_enu(cfg, lat, lon, item_alt_rel_m(cfg, item, lat, lon))
         targets[item.seq] = cached
     return cached
 
@@ -274,10 +324,17 @@ def _fly_item(s: SimState, cfg: SimConfig, limits: FlightLimits, item: StoredIte
         return True, pos, False
     if cfg.autopilot is Autopilot.ARDUPILOT and item.seq == 0:
         return True, pos, False  # home
+    if (cmd in (MavCmd.NAV_TAKEOFF, *_POSITIONAL) and int(item.frame) in _TERRAIN_FRAMES
+            and ground_rel_m(cfg, *_item_lat_lon(s, item)) is None):
+        # ArduCopter without terrain data there cannot set a terrain-relative destination:
+        # its terrain failsafe returns to launch ("Failsafe: Terrain data missing").
+        s.mode = MODE_RTL
+        return False, pos, False
     if cmd == MavCmd.NAV_TAKEOFF:
-        target = np.array([pos[0], pos[1], item.z])
+        z = item_alt_rel_m(cfg, item, s.lat_deg, s.lon_deg)
+        target = np.array([pos[0], pos[1], z])
         pos = _fly(s, limits, pos, target, None, h, s.speed_m_s, takeoff=True)
-        there = abs(pos[2] - item.z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3)
+        there = abs(pos[2] - z) < max(0.3, limits.vertical_acceptance_m if limits.vertical_acceptance_m else 0.3)
         if limits.corner_rule == "overlap":
             # ArduCopter's take-off completes at the altitude, at rest: the first leg's S-curve starts from there
             there = there and math.hypot(*s.vel_enu) < 0.1

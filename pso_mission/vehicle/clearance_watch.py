@@ -115,6 +115,13 @@ class ClearanceWatch:
         e, n, _ = geodetic_to_enu(np.array([[lat_deg, lon_deg, alt_amsl_m]]), self.origin)[0]
         return np.array([float(e), float(n), float(alt_amsl_m - self.origin.alt_m)])
 
+    def ground_amsl_m(self, lat_deg: float, lon_deg: float) -> float:
+        """The plan's ground at a position, metres AMSL (the origin's altitude without terrain)."""
+        if self.world.terrain is None:
+            return self.origin.alt_m
+        e, n, _ = geodetic_to_enu(np.array([[lat_deg, lon_deg, self.origin.alt_m]]), self.origin)[0]
+        return self.origin.alt_m + float(self.world.terrain.ground_at(np.array([[e, n]]))[0])
+
     def judge(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> ClearanceReading:
         """:meth:`judge_enu` of a geodetic position."""
         return self.judge_enu(self.to_enu(lat_deg, lon_deg, alt_amsl_m))

@@ -35,7 +35,7 @@ from typing import Callable, Sequence
 
 
 from pso_mission.errors import InputError, VehicleError
-from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem
+from pso_mission.mavlink.mission import MavCmd, Mission, MissionItem
 from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
 from pso_mission.vehicle.preflight import DEFAULT_FIX_TIMEOUT_S, awaited
@@ -152,20 +152,25 @@ class FlightOutcome:
         return self.reached and served and not self.breach and self.interrupted is None and not self.link_lost
 
 
-def _item_enu(item: MissionItem, origin: GeoPoint) -> tuple[float, float, float]:
+def _item_enu(item: MissionItem, origin: GeoPoint, ground=None) -> tuple[float, float, float]:
+    """An item in the local frame of ``origin`` (home); ``ground(lat, lon) -> m AMSL`` reads
+    a terrain frame (:func:`~pso_mission.mavlink.missionbuild.item_alt_amsl_m`)."""
     import pymap3d
 
-    alt_amsl_m = item.z if item.frame in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) else origin.alt_m + item.z
+    from pso_mission.mavlink.missionbuild import item_alt_amsl_m
+
+    alt_amsl_m = item_alt_amsl_m(item, origin.alt_m, ground)
     e, n, u = pymap3d.geodetic2enu(item.lat_deg, item.lon_deg, alt_amsl_m, origin.lat_deg, origin.lon_deg, origin.alt_m)
     return float(e), float(n), float(u)
 
 
 def distance_to_go_m(
-    sample: TelemetrySample, items: Sequence[MissionItem], target_index: int, home: GeoPoint
+    sample: TelemetrySample, items: Sequence[MissionItem], target_index: int, home: GeoPoint, ground=None
 ) -> float:
     """Path length left: from the vehicle to its current item, then item to item to ``target_index``.
 
-    Items are in relative-altitude frames (z above ``home``); non-positional items are skipped.
+    Items' altitudes are read in their frames (relative ones above ``home``; terrain ones
+    with ``ground``, see :func:`_item_enu`); non-positional items are skipped.
     """
     import pymap3d
 
@@ -178,7 +183,7 @@ def distance_to_go_m(
     for item in items[start : target_index + 1]:
         if not _positional(item) or item.command == MavCmd.NAV_TAKEOFF:
             continue
-        there = _item_enu(item, home)
+        there = _item_enu(item, home, ground)
         total += math.dist(here, there)
         here = there
     return total
@@ -322,6 +327,8 @@ async def fly(
     state: dict[str, object] = {"report": None, "target_index": -1, "started": False}
     first: dict = {"sample": None, "before": None}  # the samples around the mission start
     min_clearance: list[float] = [math.inf] if watch is not None else []
+    # Items above the terrain (frame 10) are read over the plan's ground (#13).
+    ground = watch.ground_amsl_m if watch is not None and watch.world.terrain is not None else None
     breach: list[str] = []
 
     async def body() -> FlightOutcome:
@@ -336,7 +343,7 @@ async def fly(
         if flying and watch is not None:
             rel_m = status.alt_rel_m if status.alt_rel_m is not None else status.position.alt_m - home.alt_m
             here = watch.to_enu(status.position.lat_deg, status.position.lon_deg, mission.home.alt_m + rel_m)
-            route = route_from_here(here, items, mission.home, watch.origin)
+            route = route_from_here(here, items, mission.home, watch.origin, ground)
             if watch.world.path_blocked(route):
                 hits = watch.world.blocking_obstacles(route)
                 raise VehicleError(
@@ -344,7 +351,7 @@ async def fly(
                     f"obstacle(s) {hits} within the planned clearance: land it (pso-mission land) and fly from the ground, "
                     "or re-plan from here with plan --connect URL"
                 )
-        target_enu = _item_enu(items[target_index], home)
+        target_enu = _item_enu(items[target_index], home, ground)
         serve_vehicle_s = options.serve_s if options.serve_s is not None else (_mission_hold_s(items, target_index) or DEFAULT_SERVE_S)
         serve_wall_s = serve_vehicle_s / options.time_scale
         times: list[float] = []
@@ -406,7 +413,7 @@ async def fly(
                         f"{_last_seen(before, gap['togo'])}",
                         link_lost=True, cut_s=before.time_s,
                     )
-                togo = distance_to_go_m(sample, items, target_index, home)
+                togo = distance_to_go_m(sample, items, target_index, home, ground)
                 seen["last"], seen["togo"] = sample, togo
                 ok = on_sample(sample, togo) if on_sample is not None else None
                 times.append(sample.time_s)

@@ -39,7 +39,9 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
     it (one is inserted at the first waypoint's altitude if the mission has none).
     PX4 and generic: ``DO_CHANGE_SPEED`` and RTL go to frame 2, splines become plain
     waypoints, an unlimited loiter in frame 2 gets frame 3 and the previous position.
-    Terrain frames are refused (``InputError``): neither autopilot is given terrain data.
+    Terrain frames go to ArduPilot only (it flies them over its own terrain data, which
+    it must have: TERRAIN_ENABLE and the tiles on its card or from the ground station;
+    without, its terrain failsafe returns it home); for PX4 they are refused (``InputError``).
 
     >>> from pso_mission.mavlink.mission import Mission
     >>> from pso_mission.model.geodesy import GeoPoint
@@ -48,10 +50,10 @@ def adapt_items(mission: Mission, autopilot: Autopilot) -> tuple[MissionItem, ..
     """
     items = [replace(i, mission_type=MissionType.MISSION) for i in mission.items]
     for item in items:
-        if item.frame in (MavFrame.GLOBAL_TERRAIN_ALT, MavFrame.GLOBAL_TERRAIN_ALT_INT):
+        if item.frame in (MavFrame.GLOBAL_TERRAIN_ALT, MavFrame.GLOBAL_TERRAIN_ALT_INT) and autopilot is not Autopilot.ARDUPILOT:
             raise InputError(
-                f"mission item {item.seq} uses a terrain frame ({int(item.frame)}), which pso-mission "
-                "does not upload: use frame 3 (relative to home)"
+                f"mission item {item.seq} uses a terrain frame ({int(item.frame)}), which only ArduPilot flies: "
+                "plan with --altitude-frame relative or amsl"
             )
     model = model_for(autopilot)
     if model.takeoff_first and items and items[0].command != MavCmd.NAV_TAKEOFF:

@@ -120,13 +120,17 @@ def preflight_problems(status: VehicleStatus, mission: Mission, options: Preflig
     return problems
 
 
-def route_from_here(position_enu: np.ndarray, items: Sequence[MissionItem], home: GeoPoint, origin: GeoPoint) -> np.ndarray:
+def route_from_here(position_enu: np.ndarray, items: Sequence[MissionItem], home: GeoPoint, origin: GeoPoint,
+                    ground=None) -> np.ndarray:
     """The way (k, 3) a vehicle in the air flies when the mission starts: from where it is
     through every positional item in order (a take-off item in the air is flown as a
     waypoint at its position and altitude), in the plan's local frame around ``origin``.
 
-    ``items`` are the uploaded items (relative-altitude frames are above ``home``).
+    ``items`` are the uploaded items (relative-altitude frames are above ``home``; terrain
+    frames above ``ground(lat, lon) -> m AMSL``).
     """
+    from pso_mission.mavlink.missionbuild import item_alt_amsl_m
+
     from pso_mission.model.geodesy import geodetic_to_enu
 
     points = [np.asarray(position_enu, dtype=float).reshape(3)]
@@ -136,12 +140,10 @@ def route_from_here(position_enu: np.ndarray, items: Sequence[MissionItem], home
             continue
         if item.x == 0 and item.y == 0:
             continue
-        if int(item.frame) in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
-            if int(item.seq) == 0 and item.command == MavCmd.NAV_WAYPOINT:
-                continue  # ArduPilot's seq 0 is home, not flown
-            alt_amsl = item.z
-        else:
-            alt_amsl = home.alt_m + item.z
+        if int(item.frame) in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT) and int(item.seq) == 0 and (
+                item.command == MavCmd.NAV_WAYPOINT):
+            continue  # ArduPilot's seq 0 is home, not flown
+        alt_amsl = item_alt_amsl_m(item, home.alt_m, ground)
         e, n, _ = geodetic_to_enu(np.array([[item.lat_deg, item.lon_deg, alt_amsl]]), origin)[0]
         points.append(np.array([float(e), float(n), float(alt_amsl - origin.alt_m)]))
     return np.array(points)
