@@ -38,14 +38,16 @@ __all__ = ["PlannedMission", "plan_mission", "problem_over_terrain", "terrain_ar
 
 
 def terrain_area_m(problem: PlanProblem) -> tuple[tuple[float, float], tuple[float, float]]:
-    """The planning area over a DEM: home and user plus a margin, within the problem's own area.
+    """The planning area over a DEM: home and the user(s) plus a margin, within the problem's own area.
 
-    The margin is half their distance, at least 150 m: room to go round a hill, and a
+    The margin is half the farthest user's distance, at least 150 m: room to go round a hill, and a
     DEM that must cover it (the obstacle area of ``plan`` reaches 1 km around).
     """
-    start, user = problem.start[:2], problem.user[:2]
-    margin = max(150.0, 0.5 * float(np.hypot(*(user - start))))
-    lo, hi = np.minimum(start, user) - margin, np.maximum(start, user) + margin
+    start = problem.start[:2]
+    users = np.array([u.position_enu[:2] for u in problem.users] or [problem.user[:2]], dtype=float)
+    margin = max(150.0, 0.5 * float(np.max(np.hypot(*(users - start).T))))
+    lo = np.minimum(start, users.min(axis=0)) - margin
+    hi = np.maximum(start, users.max(axis=0)) + margin
     if problem.world.area_m is not None:
         (x0, x1), (y0, y1) = problem.world.area_m
         lo, hi = np.maximum(lo, [x0, y0]), np.minimum(hi, [x1, y1])
@@ -58,7 +60,8 @@ def problem_over_terrain(problem: PlanProblem, dem: Dem, *, cell_m: float | None
     In: ``origin`` = home (its altitude is replaced by the DEM's ground there), the start
     ``start_enu[2]`` above home's ground, the user on the ground (``user_enu[2]`` = 0),
     ``altitude_m`` above the user, obstacle heights above their ground. Out: the user on
-    its own ground, the serving altitude above it, each obstacle standing on the highest
+    its own ground, the serving altitude above it (several ``users``: each on its own
+    ground, the serving altitude and its limits above the highest user's ground), each obstacle standing on the highest
     ground under its footprint (``base_m``), and the terrain grid in the world (the
     floor at the lowest altitude a planner flies). Raises InputError when the DEM does
     not cover the area, has no data there, or the start's take-off is within the
@@ -72,6 +75,14 @@ def problem_over_terrain(problem: PlanProblem, dem: Dem, *, cell_m: float | None
     user_ground = float(dem.ground_amsl_m(problem.user[None, :2], origin, "the user")[0]) - home_ground
     user = (problem.user_enu[0], problem.user_enu[1], problem.user_enu[2] + user_ground)
     lift = user_ground
+    users = problem.users
+    if users:
+        # Several users, each on its own ground; one serving altitude for all of them:
+        # ``altitude_m`` above the highest user's ground.
+        grounds = dem.ground_amsl_m(np.array([u.position_enu[:2] for u in users]), origin, "a user") - home_ground
+        users = tuple(replace(u, position_enu=(u.position_enu[0], u.position_enu[1], u.position_enu[2] + float(g)))
+                      for u, g in zip(users, grounds))
+        user, lift = users[0].position_enu, float(np.max(grounds))
     altitude_m = problem.altitude_m + lift
     limits = None if problem.altitude_limits_m is None else tuple(v + lift for v in problem.altitude_limits_m)
     low = (limits or (altitude_m, altitude_m))[0]
@@ -79,7 +90,8 @@ def problem_over_terrain(problem: PlanProblem, dem: Dem, *, cell_m: float | None
     grid = terrain_grid(dem, origin, area, cell_m=cell_m, floor_m=floor, takeoff_xy_m=tuple(problem.start_enu[:2]))
     obstacles = _on_ground(problem.world, grid)
     world = World(obstacles, problem.world.clearance, area, grid)
-    return replace(problem, world=world, user_enu=user, altitude_m=altitude_m, altitude_limits_m=limits, origin=origin)
+    return replace(problem, world=world, user_enu=user, altitude_m=altitude_m, altitude_limits_m=limits, origin=origin,
+                   users=users)
 
 
 def _on_ground(world: World, grid) -> tuple:

@@ -334,13 +334,50 @@ def test_the_plot_altitude_profile_shows_the_terrain(tmp_path):
     plt.close(fig)
 
 
-def test_terrain_with_several_users_is_refused_not_ignored(tmp_path, capsys):
+@pytest.mark.parametrize("serve", ["together", "sequential"])
+def test_several_users_on_their_own_ground_one_hover_point_or_in_turn(tmp_path, serve):
+    """#13 item 4: with a DEM, several users each stand on their own ground; the one serving
+    altitude is --altitude above the highest user's ground; the path keeps clear of the
+    terrain and every user gets the requirement from its own ground (all independently sampled)."""
+    import pymap3d
+
+    path = tmp_path / "hills.tif"
+    first, rise = hill(height_m=70.0, at=(220.0, 0.0)), hill(base_m=0.0, height_m=30.0, at=(470.0, 90.0), sigma_m=60.0)
+    write_dem(path, HOME, lambda e, n: first(e, n) + rise(e, n), pixel_m=10.0)
+    ground = independent(path, HOME)
+    positions = np.array([[460.0, 80.0], [480.0, -60.0]])
+    argv = ["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--terrain", str(path), "--report", str(tmp_path / "r.json")]
+    for e, n in positions:
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, HOME.lat_deg, HOME.lon_deg, 0.0)
+        argv += ["--user", f"{lat:.7f},{lon:.7f}"]
+    if serve == "sequential":
+        argv += ["--serve", "sequential", "--hold-s", "5"]
+    assert main(argv) == 0
+    report = json.loads((tmp_path / "r.json").read_text())
+    users_ground = ground(positions) - ground.origin.alt_m
+    assert users_ground[0] > 25.0 > abs(users_ground[1])
+    assert [u["position_enu"][2] for u in report["users"]] == pytest.approx(users_ground, abs=0.05)
+    assert report["origin"]["alt_m"] == pytest.approx(ground.origin.alt_m, abs=0.01)
+    uav = report["uavs"][0]
+    flown = np.array(uav["path_enu"])
+    assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+    if serve == "sequential":
+        assert uav["altitude_m"] == pytest.approx(60.0 + users_ground.max(), abs=0.05)
+    c = ch.preset("default")
+    for service, (e, n), z_user in zip(sorted(uav["services"], key=lambda s: s["name"]), positions, users_ground):
+        point = np.array(service["point_enu"])
+        elevation = math.degrees(math.atan2(point[2] - z_user, math.hypot(point[0] - e, point[1] - n)))
+        plos = min(c.b1 * max(elevation - c.zeta_deg, 0.0) ** c.b2, 1.0)  # docs/model.md §2
+        assert plos >= 0.75 - 1e-6 and service["plos"] == pytest.approx(plos, abs=0.01)
+
+
+def test_terrain_with_a_fleet_is_refused_not_ignored(tmp_path, capsys):
     path = tmp_path / "hill.tif"
     write_dem(path, HOME, hill(), pixel_m=20.0)
     code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", "47.3980,8.5480",
-                 "--user", "47.3985,8.5470", "--terrain", str(path)])
+                 "--user", "47.3985,8.5470", "--terrain", str(path), "--uavs", "2"])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "--terrain plans one user" in err and "\n" not in err
+    assert code == 2 and "--terrain plans one UAV for now" in err and "\n" not in err
 
 
 def ridge(base_m=500.0, height_m=100.0, x_m=250.0, sigma_m=40.0, half_length_m=None, end_sigma_m=20.0):

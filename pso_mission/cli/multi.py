@@ -92,7 +92,9 @@ def _serve_problem(args: argparse.Namespace):
     area_points = [(r.lat_deg, r.lon_deg) for r in records]
     homes = [parse_lat_lon(h, "--uav-home", with_alt=True) for h in (args.uav_home or ())]
     area_points += [(h.lat_deg, h.lon_deg) for h in homes]
-    single = _real_problem(argparse.Namespace(**{**vars(args), "user": first, "area_points": area_points}))
+    # With a DEM, the terrain is put under every user at once, below (#13).
+    single = _real_problem(argparse.Namespace(**{**vars(args), "user": first, "area_points": area_points,
+                                                 "terrain": None}))
     home = single.origin
     users = users_from_records(records, home)
     far = [u.name for u in users if math.hypot(*u.position_enu[:2]) > 100_000]
@@ -108,8 +110,14 @@ def _serve_problem(args: argparse.Namespace):
     takeoff = DEFAULT_TAKEOFF_ALT_M if args.takeoff_alt is None else args.takeoff_alt
     # The contract carries every user: mission metadata and reports say whom the plan serves.
     contract = replace(single, users=users)
-    problem = ServeProblem(replace(contract, altitude_limits_m=_altitude_range(args, takeoff)), hold_s=args.hold_s,
-                           then=args.then, takeoff_alt_m=takeoff)
+    contract = replace(contract, altitude_limits_m=_altitude_range(args, takeoff))
+    if args.terrain:
+        from ..model.terrain import load_dem
+        from ..pipeline import problem_over_terrain
+
+        contract = problem_over_terrain(contract, load_dem(args.terrain))
+        home = contract.origin
+    problem = ServeProblem(contract, hold_s=args.hold_s, then=args.then, takeoff_alt_m=takeoff)
     return problem, contract, home
 
 

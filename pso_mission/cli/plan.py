@@ -414,9 +414,9 @@ def _geo(origin: GeoPoint) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     if multi_cli.wanted(args):  # several users, a tour or a fleet: pso_mission.cli.multi
-        if args.terrain:
-            raise InputError("--terrain plans one user from one home for now: plan each user on its own with "
-                             "--terrain, or drop --terrain for several users (flat ground at home's altitude)")
+        if args.terrain and (args.uavs is not None or args.uav_home):
+            raise InputError("--terrain plans one UAV for now (one hover point or --serve sequential): "
+                             "drop --uavs, or drop --terrain for a fleet (flat ground at home's altitude)")
         return multi_cli.run(args)
     args.user = args.user[0] if args.user else None
     flags = dict(RUN_FLAGS) if args.scenario else {**REAL_FLAGS, **RUN_FLAGS}
