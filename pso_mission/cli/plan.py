@@ -560,7 +560,7 @@ def _run(args: argparse.Namespace) -> int:
             output.say(
                 f"predicted time to the serving point: {report['predicted_ardupilot_time_to_serving_s']:.0f} s on ArduCopter "
                 f"({which('ardupilot')}), {report['predicted_px4_time_to_serving_s']:.0f} s on PX4 ({which('px4')}); "
-                f"climb, acceleration, turns and the airframe's drag included; energy along the "
+                f"climb, acceleration and turns included, on PX4 the airframe's drag too; energy along the "
                 f"{'ArduCopter' if energy_on == 'ardupilot' else 'PX4'} profile "
                 f"{report[f'predicted_{energy_on}_energy_profile_j'] / 1000:.1f} kJ"
             )

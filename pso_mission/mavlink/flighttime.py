@@ -886,6 +886,7 @@ def track_response(
     vx_r, vy_r, vz_r = (ref_v[:, k].tolist() for k in range(3))
     ax_r, ay_r, az_r = (ref_a[:, k].tolist() for k in range(3))
     end_tau = float(t_ref[-1])
+    tr = t_ref.tolist()
     kp, kpz = tracking.position_p_per_s, tracking.z_position_p_per_s
     kv, kvz = tracking.velocity_p_per_s, tracking.z_velocity_p_per_s
     ki, kiz = tracking.velocity_i_per_s2, tracking.z_velocity_i_per_s2
@@ -905,9 +906,8 @@ def track_response(
     steps = 0
     limit = 4 * n + settle_steps
     while steps < limit:
-        u = tau / dt
-        i = min(int(u), n - 2)
-        f = min(u - i, 1.0)
+        i = min(int(tau / dt), n - 2)
+        f = min(max((tau - tr[i]) / (tr[i + 1] - tr[i]), 0.0), 1.0)  # (only the last gap may be shorter)
         g = 1.0 - f
         ex = g * px_r[i] + f * px_r[i + 1] - x
         ey = g * py_r[i] + f * py_r[i + 1] - y
