@@ -71,6 +71,7 @@ SHARED_MEANINGS = {
     "--retries": "attempts",
     "--mavsdk-log": "MAVSDK",
     "--timeout": "upload",
+    "--terrain": "from a DEM",
 }
 
 

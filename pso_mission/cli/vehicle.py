@@ -205,8 +205,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=positive_float, metavar="S", help="stop after S wall seconds (default: run until interrupted)")
     p.add_argument("--count", type=positive_int, default=1, metavar="N",
                    help="N vehicles (a fleet) on consecutive ports from --connect's, system ids from --system-id on (default 1)")
-    p.add_argument("--terrain", metavar="FILE", nargs="+",
-                   help="the ground under the vehicle: a GeoTIFF DEM or SRTM .hgt tile(s), heights AMSL; items in frame 10 "
+    p.add_argument("--terrain", metavar="FILE", action="append",
+                   help="ground elevation (AMSL) under the vehicle from a DEM: a GeoTIFF, or SRTM .hgt tiles (repeat "
+                        "for several); items in frame 10 "
                         "(above terrain, ArduPilot) are flown above it; home's altitude is the DEM's ground when --home "
                         "gives none (default: no terrain data: ArduPilot's terrain failsafe returns such a mission home)")
     p.set_defaults(func=run_sim)
