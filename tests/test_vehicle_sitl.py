@@ -349,9 +349,11 @@ def test_sitl_flies_again_after_returning_home(kind, tmp_path, capsys):
         for k in range(2):
             (tmp_path / str(k)).mkdir()
             fly_and_check(tmp_path / str(k), url, home, capsys)
-            assert main(["rtl", "--connect", url, "--connect-timeout", "60"]) == 0, capsys.readouterr().err
+            code = main(["rtl", "--connect", url, "--connect-timeout", "60"])
+            assert code == 0, capsys.readouterr().err
             deadline = time.monotonic() + 300
             while time.monotonic() < deadline:
+                capsys.readouterr()  # what rtl (or the last status) printed
                 assert main(["status", "--json", "--connect", url, "--connect-timeout", "60"]) == 0
                 state = json.loads(capsys.readouterr().out)
                 if state["armed"] is False and state["on_ground"]:
