@@ -66,6 +66,21 @@ def test_descent_limit_applies_on_a_descending_leg():
     assert t == pytest.approx(15.0 / 1.5, abs=0.1)
 
 
+@pytest.mark.parametrize("command", [MavCmd.NAV_RETURN_TO_LAUNCH, MavCmd.NAV_LAND])
+def test_a_last_return_or_land_item_flies_home_and_lands(command):
+    """A mission ending with NAV_RETURN_TO_LAUNCH returns to home and lands (NAV_LAND lands where
+    it is), as PX4 and ArduCopter do; it used to end in a hold at the last waypoint."""
+    east = HOME.lon_deg + 1e-3
+    mission = [item(0, MavCmd.NAV_WAYPOINT, x=deg_to_e7(HOME.lat_deg), y=deg_to_e7(east), z=20.0), item(1, command)]
+    sim = flying_sim(mission)
+    sim._state.alt_rel_m = 20.0
+    run_until(sim, lambda s: not s.in_air, limit_s=300.0)
+    s = sim._state
+    assert not s.in_air and not s.armed and s.alt_rel_m == pytest.approx(0.0, abs=0.05)
+    landed_east = (s.lon_deg - HOME.lon_deg) * 111_320 * math.cos(math.radians(HOME.lat_deg))
+    assert abs(landed_east - (0.0 if command == MavCmd.NAV_RETURN_TO_LAUNCH else 74.0)) < 3.0, landed_east
+
+
 def test_speedup_must_be_positive_and_autopilot_supported():
     with pytest.raises(InputError, match="speedup"):
         SimVehicle(SimConfig(speedup=0))

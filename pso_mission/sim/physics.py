@@ -310,6 +310,8 @@ def _step_mission(s: SimState, cfg: SimConfig, limits: FlightLimits, pos: np.nda
             completed += 1
             s.current_seq += 1
             s.leg_start_enu = tuple(pos) if item.command != MavCmd.NAV_WAYPOINT else tuple(_item_enu(cfg, s, item, pos, targets))
+        if s.mode != MODE_MISSION:  # a return or landing item handed over to RTL / LAND: that mode flies on
+            return pos, completed
         if moved or not done:
             return pos, completed
     return pos, completed
