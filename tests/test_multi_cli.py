@@ -170,3 +170,48 @@ def test_plot_of_a_fleet_report(capsys, tmp_path):
     code, out, err = run(capsys, "plot", str(report), "--out", str(figure))
     assert code == 0, err
     assert figure.stat().st_size > 10_000 and "figure written" in out
+
+
+def test_tour_figure_has_a_colour_and_a_legend_entry_per_user_and_flight_legend_fits(tmp_path, capsys):
+    """The rate panel of a tour: one colour per user and every user in its legend; the flight
+    figure's legend lies inside the saved figure (it used to be cut off)."""
+    pytest.importorskip("matplotlib")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from pso_mission.multi.figures import flight_users_figure, tour_figure
+
+    report = tmp_path / "r.json"
+    lat, lon, _ = (float(v) for v in HOME.split(","))
+    users = [a for k in range(4) for a in ("--user", f"{lat + 1.5e-3 * np.cos(k * 1.6)},{lon + 2.2e-3 * np.sin(k * 1.6)}")]
+    assert main(["plan", "--home", HOME, *users, "--serve", "sequential", "--hold-s", "5",
+                 "--report", str(report)]) == 0
+    capsys.readouterr()
+    data = json.loads(report.read_text())
+    fig = tour_figure(data)
+    rate_ax = fig.axes[1]
+    from matplotlib.colors import to_rgba
+
+    colours = {tuple(np.round(to_rgba(line.get_color()), 3)) for line in rate_ax.get_lines()
+               if line.get_label() in {u["name"] for u in data["users"]}}
+    assert len(colours) == 4
+    legend = rate_ax.get_legend()
+    assert legend is not None and sorted(t.get_text() for t in legend.get_texts()) == ["u1", "u2", "u3", "u4"]
+    # A flight along the planned path (sampled), as a log would have it: the legend must fit in the figure.
+    path = np.asarray(data["uavs"][0]["path_enu"])
+    from pso_mission.model.geodesy import enu_to_geodetic
+    from pso_mission.mavlink.mission import GeoPoint
+
+    dense = np.vstack([np.linspace(a, b, 20) for a, b in zip(path[:-1], path[1:])])
+    geo = enu_to_geodetic(dense, GeoPoint(**data["origin"]))
+    columns = {"time_s": np.arange(len(dense), dtype=float), "lat_deg": geo[:, 0], "lon_deg": geo[:, 1],
+               "alt_rel_m": dense[:, 2]}
+    flight = flight_users_figure(columns, data)
+    canvas = FigureCanvasAgg(flight)
+    canvas.draw()
+    box = flight.bbox
+    legends = flight.legends + [ax.get_legend() for ax in flight.axes if ax.get_legend() is not None]
+    assert legends
+    for leg in legends:
+        extent = leg.get_window_extent(canvas.get_renderer())
+        assert extent.x0 >= box.x0 - 1 and extent.x1 <= box.x1 + 1 and extent.y0 >= box.y0 - 1 and extent.y1 <= box.y1 + 1
+

@@ -3,7 +3,9 @@
 Left: the top view, obstacles grey by height, each user's serving disc at the altitude
 of the UAV that serves it, each UAV's path and stops in its own colour (numbered in
 visiting order), the home(s). Right: the planned link rate of each user against time
-(from the UAV that serves it; the holds shaded), with the requirement where it is a rate.
+(from the UAV that serves it; the holds shaded), one colour per user (:func:`user_colour`,
+the same in the flight figure), one line style per UAV, with a legend, and the
+requirement where it is a rate.
 """
 
 from __future__ import annotations
@@ -16,9 +18,21 @@ from ..model import channel as ch
 from ..model.endpoint import Requirement, ServingRegion
 from ..model.world import Cylinder
 
-__all__ = ["tour_figure", "UAV_COLOURS"]
+__all__ = ["tour_figure", "flight_users_figure", "UAV_COLOURS", "user_colour"]
 
 UAV_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#17becf", "#8c564b", "#e377c2")
+#: Line style of each UAV's curves in the rate panel (the colour is the user's).
+UAV_LINESTYLES = ("-", "--", ":", "-.")
+
+
+def user_colour(index: int) -> tuple[float, float, float, float]:
+    """A colour per user: matplotlib's tab20, its ten dark hues first, then the light ones, then
+    spread hues (distinct for the first 20 users)."""
+    from matplotlib import colormaps
+
+    if index < 20:
+        return colormaps["tab20"](2 * index if index < 10 else 2 * (index - 10) + 1)
+    return colormaps["hsv"]((index * 0.618034) % 1.0)
 
 
 def _obstacles(report: Mapping[str, Any]):
@@ -88,14 +102,15 @@ def tour_figure(report: Mapping[str, Any]):
             top.scatter([x], [y], s=40, color=colour, edgecolor="black", zorder=5)
             top.annotate(str(stop), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=8, color=colour)
         t, p = _timeline(uav, speed)
+        style = UAV_LINESTYLES[index % len(UAV_LINESTYLES)]
         for service in uav["services"]:
             user = users[service["name"]]
+            tint = user_colour(list(users).index(service["name"]))
             rate = ch.rate_mbps(p, np.asarray(user["position_enu"], dtype=float), ch.ChannelParams(**report["channel"]))
-            line, = rate_ax.plot(t, rate, linewidth=1.2, color=colour, alpha=0.9)
+            who = f"{service['name']} (UAV {index + 1})" if fleet else service["name"]
+            rate_ax.plot(t, rate, linewidth=1.3, color=tint, linestyle=style, alpha=0.95, label=who)
             start = service["arrival_s"] + float(uav.get("launch_delay_s", 0.0))
-            rate_ax.axvspan(start, start + service["hold_s"], color=colour, alpha=0.12)
-            rate_ax.annotate(service["name"], (start, service["rate_mbps"]), fontsize=7, color=colour,
-                             xytext=(2, 3), textcoords="offset points")
+            rate_ax.axvspan(start, start + service["hold_s"], color=tint, alpha=0.15)
     xy = np.array([u["position_enu"][:2] for u in report["users"]])
     top.scatter(xy[:, 0], xy[:, 1], marker="v", s=45, color="#ffdd57", edgecolor="black", zorder=6, label="users")
     for name, u in users.items():
@@ -120,8 +135,10 @@ def tour_figure(report: Mapping[str, Any]):
         rate_ax.axhline(req.value, color="black", linestyle="--", linewidth=1.0, label="requirement")
     rate_ax.set_xlabel("time since the first launch (s)")
     rate_ax.set_ylabel("planned rate of each user from its UAV (Mbit/s)")
-    rate_ax.set_title("planned rate per user (holds shaded)")
+    rate_ax.set_title("planned rate per user (holds shaded)" + (", line style per UAV" if fleet else ""))
     rate_ax.grid(True, linewidth=0.3, alpha=0.6)
+    rate_ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0,
+                   ncols=1 if len(users) <= 18 else 2, title="user", title_fontsize=8)
     return fig
 
 
@@ -151,7 +168,7 @@ def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[s
     stops = report["uavs"][uav]["services"]
     for index, service in enumerate(stops):
         user = users[service["name"]]
-        colour = UAV_COLOURS[index % len(UAV_COLOURS)]
+        colour = user_colour(list(users).index(service["name"]))
         link = ch.link_quality(enu, np.asarray(user["position_enu"], dtype=float), channel, float(report["altitude_m"]))
         flown = served[service["name"]]
         label = f"{service['name']} ({flown.requirement}; held {flown.held_s:.0f} s of {flown.planned_hold_s:.0f} s" \
@@ -171,7 +188,9 @@ def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[s
     plos_ax.set_ylabel("P_LoS")
     plos_ax.set_xlabel("flight time (s)")
     rate_ax.set_title(f"UAV {uav + 1}: each user's link over the flight (holds as flown shaded, requirements dashed)")
-    rate_ax.legend(fontsize=8, loc="best")
+    # Below the axes, in the figure's own (constrained) layout: long labels are never cut off.
+    fig.legend(*rate_ax.get_legend_handles_labels(), loc="outside lower center", fontsize=8,
+               ncols=max(1, min(len(stops), 2)))
     for ax in (rate_ax, plos_ax):
         ax.grid(True, linewidth=0.3, alpha=0.6)
     return fig
