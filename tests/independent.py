@@ -51,3 +51,27 @@ def collisions(world, path_enu, spacing_m=0.5, tolerance_m=1e-6):
         if np.any(inside):
             hits.append(index)
     return hits
+
+
+def corner_hits(world, path, radii):
+    """Corners (index) whose cut triangle enters a footprint below its top; shapely only.
+
+    The autopilot cuts the corner at point i within radius ``radii[i]``: inside the
+    triangle of the points ``r`` before and after it on its legs and the point itself.
+    """
+    from shapely.geometry import Polygon
+
+    hits = []
+    for i in range(2, len(path) - 1):
+        r = radii[i]
+        if not (np.isfinite(r) and r > 0):
+            continue
+        a, w, b = path[i - 1], path[i], path[i + 1]
+        p_in = w + (a - w) * min(1.0, r / np.linalg.norm(a - w))
+        p_out = w + (b - w) * min(1.0, r / np.linalg.norm(b - w))
+        tri = Polygon([p_in[:2], w[:2], p_out[:2]])
+        low = min(p_in[2], w[2], p_out[2])
+        for geom, top in footprints(world):
+            if low < top and tri.intersection(geom.buffer(-1e-6)).area > 1e-9:
+                hits.append(i)
+    return hits

@@ -199,7 +199,6 @@ def test_tour_figure_has_a_colour_and_a_legend_entry_per_user_and_flight_legend_
     # A flight along the planned path (sampled), as a log would have it: the legend must fit in the figure.
     path = np.asarray(data["uavs"][0]["path_enu"])
     from pso_mission.model.geodesy import enu_to_geodetic
-    from pso_mission.mavlink.mission import GeoPoint
 
     dense = np.vstack([np.linspace(a, b, 20) for a, b in zip(path[:-1], path[1:])])
     geo = enu_to_geodetic(dense, GeoPoint(**data["origin"]))

@@ -11,11 +11,11 @@ from pso_mission.model import channel as ch
 from pso_mission.model.citygen import random_city
 from pso_mission.model.endpoint import Requirement
 from pso_mission.multi.fleet import plan_fleet, timeline
-from pso_mission.multi.serve import ServeProblem, plan_tour
+from pso_mission.multi.serve import ServeProblem, plan_tour, tour_corner_radii
 from pso_mission.multi.users import GroundUser
 from pso_mission.model.world import Clearance
 
-from independent import collisions
+from independent import collisions, corner_hits
 
 CLIMB_DEG = 30.0
 
@@ -117,3 +117,35 @@ def test_fleet_beats_one_uav_on_makespan():
     three = plan_fleet(problem, 3, rng=np.random.default_rng(0))
     assert three.makespan_s < one.makespan_s
     assert one.lower_bound_s <= one.makespan_s + 1e-9
+
+
+@pytest.mark.parametrize("seed", [1, 5])
+def test_tour_corners_cut_into_the_clearance_become_stops(seed):
+    """The single-user trajectory's corner rule on a tour: a corner the autopilot would cut
+    within its acceptance radius into the clearance is a stop (a waypoint with a hold);
+    every corner left to cut is clear by the independent checker."""
+    from pso_mission.mavlink.mission import MavCmd
+    from pso_mission.model.geodesy import GeoPoint
+    from pso_mission.mavlink.missionbuild import MissionOptions, build_mission
+    from pso_mission.planning.trajectory import CORNER_STOP_S
+
+    problem = _city_problem(seed, 4)
+    plan = plan_tour(problem, rng=np.random.default_rng(0))
+    path = plan.path_enu
+    radii = tour_corner_radii(problem.world, path, plan.hold_index, 2.0)
+    assert np.isnan(radii[list(plan.hold_index)]).all()
+    cut_everywhere = np.where(np.isnan(radii), np.nan, 2.0)
+    risky = corner_hits(problem.world, path, cut_everywhere)
+    assert risky, "this city was chosen for corners that cannot be cut"
+    assert corner_hits(problem.world, path, radii) == []
+    assert set(np.flatnonzero(radii == 0)) >= set(risky)
+    mission = build_mission(path, GeoPoint(47.0, 8.0, 400.0), MissionOptions(hold_s=10.0), world=problem.world,
+                            holds_s=plan.holds_by_path_index, corner_radius_m=radii)
+    waypoints = [i for i in mission.items if i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME)]
+    # one item per path point after the take-off's top: stops where the corner is risky, holds at the users
+    assert len(waypoints) == len(path) - 2
+    for index, item in zip(range(2, len(path)), waypoints):
+        if index in plan.holds_by_path_index:
+            assert item.command is MavCmd.NAV_LOITER_TIME
+        elif index in risky:
+            assert item.param1 == CORNER_STOP_S

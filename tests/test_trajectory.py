@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from independent import collisions
+from independent import collisions, corner_hits
 from pso_mission.planning.trajectory import TrajectoryOptions, altitude_ramp, build_trajectory, simplify
 from pso_mission.model.world import Clearance, Cylinder, World, rectangle
 
@@ -175,28 +175,6 @@ def test_the_city_mission_has_no_centimetre_steps(tmp_path):
     assert alts.count(serving) >= 2
 
 
-def _independent_corner_hits(world, path, radii):
-    """Corners (index) whose cut triangle enters a footprint below its top; shapely only."""
-    from shapely.geometry import Polygon
-
-    from independent import footprints
-
-    hits = []
-    for i in range(2, len(path) - 1):
-        r = radii[i]
-        if not (np.isfinite(r) and r > 0):
-            continue
-        a, w, b = path[i - 1], path[i], path[i + 1]
-        p_in = w + (a - w) * min(1.0, r / np.linalg.norm(a - w))
-        p_out = w + (b - w) * min(1.0, r / np.linalg.norm(b - w))
-        tri = Polygon([p_in[:2], w[:2], p_out[:2]])
-        low = min(p_in[2], w[2], p_out[2])
-        for geom, top in footprints(world):
-            if low < top and tri.intersection(geom.buffer(-1e-6)).area > 1e-9:
-                hits.append(i)
-    return hits
-
-
 def test_corners_that_would_be_cut_into_the_clearance_are_stops():
     from pso_mission.planning.trajectory import corner_radii
 
@@ -208,9 +186,9 @@ def test_corners_that_would_be_cut_into_the_clearance_are_stops():
     radii = corner_radii(world, path, 2.0)
     assert np.isnan(radii[[0, 1, -1]]).all()
     everywhere = np.where(np.isnan(radii), np.nan, 2.0)
-    assert _independent_corner_hits(world, path, everywhere) == [2]
+    assert corner_hits(world, path, everywhere) == [2]
     assert radii[2] == 0 and radii[3] == 2.0 and radii[4] == 2.0
-    assert _independent_corner_hits(world, path, radii) == []
+    assert corner_hits(world, path, radii) == []
 
 
 @settings(max_examples=20, deadline=None)
@@ -222,7 +200,7 @@ def test_every_rounded_corner_of_a_trajectory_is_clear_independently(offsets, ra
     if world.path_blocked(planned):
         return
     traj = build_trajectory(planned, world, TrajectoryOptions(corner_radius_m=radius))
-    assert _independent_corner_hits(world, traj.path_enu, traj.corner_radius_m) == []
+    assert corner_hits(world, traj.path_enu, traj.corner_radius_m) == []
     assert set(np.unique(traj.corner_radius_m[2:-1])) <= {0.0, radius}
 
 

@@ -31,13 +31,14 @@ def _read_mission(path: str) -> Mission:
 
 def _vehicle_parser(sub: argparse._SubParsersAction, name: str, help: str, description: str, func, *,
                     file_help: str | None = None, fence: str | None = None, transfers: bool = False,
-                    json_what: str | None = None) -> argparse.ArgumentParser:
+                    json_what: str | None = None, files: str | None = None) -> argparse.ArgumentParser:
     """One vehicle sub-command with the options they share, in one order: FILE (``file_help``),
     the connection, ``--fence`` (its help), the transfer time-out and retries, MAVSDK's log,
     and ``--json`` (for ``json_what``: a failure then prints one error object too)."""
     p = sub.add_parser(name, help=help, description=description)
     if file_help is not None:
-        p.add_argument("file", metavar="FILE", help=file_help)
+        # files="+" (fly): several mission files (a fleet flown at once, pso_mission.cli.multi.run_fly_fleet)
+        p.add_argument("file", metavar="FILE", help=file_help, **({"nargs": files} if files else {}))
     add_connection_arguments(p)
     if fence is not None:
         p.add_argument("--fence", action="store_true", help=fence)
@@ -99,8 +100,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "and rate, and print a summary (time, distance, energy, rates, time served).\n\n"
         "example:\n  pso-mission sim --speedup 10 &\n"
         "  pso-mission fly mission.plan --log flight.csv --time-scale 10",
-        run_fly, file_help=MISSION_FILE, fence="upload and verify the mission's geofence too", transfers=True,
-        json_what="the flight's summary",
+        run_fly, file_help=MISSION_FILE + "; several, or the --report JSON of plan --uavs N: a fleet flown at once, "
+        "vehicle k on --connect's port + k (or one URL each, comma-separated)",
+        fence="upload and verify the mission's geofence too", transfers=True, json_what="the flight's summary", files="+",
     )
     p.add_argument("--log", metavar="FILE.csv", help="write every telemetry sample with its link quality here ('-': stdout)")
     p.add_argument("--user", metavar="LAT,LON", help="ground user position (default: the mission file's metadata)")
@@ -121,8 +123,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="hold at the serving point this long (vehicle seconds) and measure the service "
                         "(default: the mission's hold, else 30)")
     p.add_argument("--min-share", type=non_negative_float, metavar="F",
-                   help="succeed only if the requirement held at least this share of the hold (0..1, default 0.9; "
-                        "0 for a tour of several users, whose service is judged per user from the log)")
+                   help="succeed only if the requirement held at least this share of the hold (0..1, default 0.9); "
+                        "a tour of several users: this share of each user's hold (default: every user for its whole hold)")
     p.add_argument("--clearance-margin", type=non_negative_float, metavar="M",
                    help="hold and fail when the vehicle comes closer than this to an obstacle "
                         "(default: half the planned clearance)")
@@ -302,6 +304,12 @@ def run_fly(args: argparse.Namespace) -> int:
 
     from pso_mission.atomic import check_writable
 
+    from .multi import fleet_files, print_tour_service, run_fly_fleet, unserved_user, user_log_columns
+
+    fleet = fleet_files(args)
+    if fleet is not None:
+        return run_fly_fleet(args, fleet)
+    args.file = args.file[0]
     output = Output(json_mode=args.json, stdout_files=[("--log", args.log)])
     if args.log:
         check_writable(args.log)
@@ -311,10 +319,13 @@ def run_fly(args: argparse.Namespace) -> int:
     # A tour of several users (pso_mission.multi) has no one serving point to hold at: its
     # service is judged per user from the log; fly then ends at the tour's last point.
     planned = _flight_problem(args, mission)
-    tour = len((mission.metadata or {}).get("users") or getattr(planned, "users", None) or ()) > 1
-    min_share = args.min_share if args.min_share is not None else (0.0 if tour else DEFAULT_MIN_SHARE)
+    several = len((mission.metadata or {}).get("users") or getattr(planned, "users", None) or ()) > 1
+    # One hover point for every user ("together") holds there like a one-user mission.
+    tour = several and (mission.metadata or {}).get("serve") != "together"
+    # A tour's --min-share is per user (judged from the log after the flight, cli/multi.unserved_user).
+    min_share = 0.0 if tour else (args.min_share if args.min_share is not None else DEFAULT_MIN_SHARE)
     serve_s = args.serve_s if args.serve_s is not None else (0.0 if tour else None)
-    if min_share > 1:
+    if (args.min_share or 0.0) > 1:
         raise InputError(f"--min-share {args.min_share:g} is a share between 0 and 1 (e.g. 0.9 for 90 %)")
     flight_options = FlightOptions(
         fence=args.fence, timeout_s=args.flight_timeout, tolerance_m=args.arrival_radius, stall_s=args.stall_timeout,
@@ -393,13 +404,17 @@ def run_fly(args: argparse.Namespace) -> int:
             cut_s = outcome.last_sample_s * scale
             logger.rows = [row for row in logger.rows if row.time_s <= cut_s]
         if args.log and logger is not None:
-            logger.write_csv(args.log, hold_s=_hold_window(outcome, scale))
+            logger.write_csv(args.log, hold_s=_hold_window(outcome, scale),
+                             extra_columns=user_log_columns(mission, logger))
     logger = state["logger"]  # set once the preflight passed: fly raises before that
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)
-    _print_summary(summary, outcome, scale, output.say)
+    _print_summary(summary, outcome, scale, output.say, per_user=several)
+    services = print_tour_service(mission, logger, output.say)  # several users: each one's service (issue #15)
     _print_predicted(mission, outcome, state.get("limits"), scale, args.arrival_radius, output.say)
     error = _flight_error(outcome)
+    if error is None and services:
+        error = unserved_user(services, args.min_share)
     if error is not None and outcome.link_lost and args.log and args.log != "-":
         error += f" (the log so far is in {args.log})"
     code = 130 if outcome.interrupted is not None else (0 if error is None else int(VehicleError.exit_code))
@@ -416,7 +431,7 @@ def run_fly(args: argparse.Namespace) -> int:
         "min_clearance_m": outcome.min_clearance_m, "time_to_serve_s": summary.time_to_serve_s,
         "samples": summary.samples, "samples_skipped": outcome.samples_skipped,
         "link_lost": outcome.link_lost, "breach": outcome.breach, "interrupted": outcome.interrupted,
-        "log": args.log,
+        "log": args.log, "users": None if not services else [vars(s) for s in services],
     })
     args.json_emitted = True
     if outcome.interrupted is not None:
@@ -513,14 +528,23 @@ def _flight_problem(args: argparse.Namespace, mission: Mission):
     return None if plan is None else plan.problem
 
 
-def _print_summary(summary, outcome, scale: float = 1.0, say=print) -> None:
+def _print_summary(summary, outcome, scale: float = 1.0, say=print, *, per_user: bool = False) -> None:
+    """The flight's figures; ``per_user``: several users, whose link figures are printed per
+    user instead (cli/multi.print_tour_service), not the first user's here."""
     def fmt(value: float | None, unit: str, digits: int = 1) -> str:
         return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f} {unit}"
 
+    skipped = getattr(outcome, "samples_skipped", 0)
+    samples = f"samples:           {summary.samples}" + (
+        f" ({skipped} more passed over: the supervisor fell behind)" if skipped else "")
     say(f"result:            {outcome.reason}")
     say(f"time flown:        {fmt(summary.time_flown_s, 's')}")
     say(f"distance:          {fmt(summary.distance_m, 'm')}")
     say(f"energy (0.7 J/m):  {fmt(summary.energy_j, 'J')}")
+    if per_user:
+        _print_clearance(outcome, say)
+        say(samples)
+        return
     say(f"mean rate:         {fmt(summary.mean_rate_mbps, 'Mbit/s', 2)}")
     say(f"minimum rate:      {fmt(summary.min_rate_mbps, 'Mbit/s', 2)}")
     say(f"requirement held:  {100.0 * summary.fraction_requirement_met:.1f} % of the flight")
@@ -532,15 +556,18 @@ def _print_summary(summary, outcome, scale: float = 1.0, say=print) -> None:
         say(f"service at hold:   {share} of {hold_s:.1f} s (needed {100.0 * outcome.min_share:.0f} %)")
     else:
         say("service at hold:   not measured (the serving point was not reached)")
+    _print_clearance(outcome, say)
+    say(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
+    say(samples)
+
+
+def _print_clearance(outcome, say=print) -> None:
     if outcome.min_clearance_m is None:
         say("minimum clearance: n/a (no obstacles known)")
     elif math.isinf(outcome.min_clearance_m):
         say("minimum clearance: no obstacle within 100 m")
     else:
         say(f"minimum clearance: {outcome.min_clearance_m:.1f} m")
-    say(f"time to serve:     {fmt(summary.time_to_serve_s, 's')}")
-    skipped = getattr(outcome, "samples_skipped", 0)
-    say(f"samples:           {summary.samples}" + (f" ({skipped} more passed over: the supervisor fell behind)" if skipped else ""))
 
 
 def _run_link(args: argparse.Namespace, action):

@@ -46,6 +46,8 @@ __all__ = ["FleetPlan", "plan_fleet", "timeline", "min_separation_m", "makespan_
 OBJECTIVES = ("makespan", "energy")
 SEPARATIONS = ("layers", "time")
 LAUNCH_STEP_S = 1.0
+#: How early or late a launch may come (arming and take-off latency) with the separation kept, s.
+LAUNCH_JITTER_S = 2.0
 MAX_LAUNCH_DELAY_S = 3600.0
 
 
@@ -72,30 +74,52 @@ class FleetPlan:
     separation: str
 
 
-def timeline(plan: TourPlan, speed_m_s: float, launch_delay_s: float, then: str | None) -> tuple[np.ndarray, np.ndarray]:
+def timeline(plan: TourPlan, speed_m_s: float, launch_delay_s: float, then: str | None,
+             limits=None) -> tuple[np.ndarray, np.ndarray]:
     """Breakpoints of a vehicle's motion: times (m,) s and positions (m, 3).
 
-    Constant speed along the path, a stop of ``hold_s`` at each serving point, and a
-    vertical descent to the ground at the end with ``then`` (rtl: above home; land:
-    at the last point). Starts on the ground at ``launch_delay_s``.
+    A stop of ``hold_s`` at each serving point, and a vertical descent to the ground at
+    the end with ``then`` (rtl: above home; land: at the last point); it starts on the
+    ground at ``launch_delay_s``. Between stops: with ``limits`` (a
+    :class:`~pso_mission.mavlink.flighttime.FlightLimits`), the autopilot's predicted
+    track (take-off at its take-off speed, climbs and descents within its limits,
+    accelerations and corners; :func:`~pso_mission.mavlink.flighttime.predict_flight`, rest
+    to rest between stops); without, constant ``speed_m_s`` along the path.
     """
     path = plan.path_enu
     holds = plan.holds_by_path_index
+    sections, begin = [], 0
+    for i in sorted(holds):
+        sections.append((begin, i, holds[i]))
+        begin = i
+    if begin < len(path) - 1:
+        sections.append((begin, len(path) - 1, 0.0))
     times, points = [launch_delay_s], [path[0]]
     t = launch_delay_s
-    for i in range(1, len(path)):
-        t += float(np.linalg.norm(path[i] - path[i - 1])) / speed_m_s
-        times.append(t)
-        points.append(path[i])
-        if i in holds:
-            t += holds[i]
-            times.append(t)
-            points.append(path[i])
+    tracks = [(path[a: b + 1], a == 0, hold) for a, b, hold in sections]
     if then in ("rtl", "land"):
         end = path[-1]
-        t += float(end[2]) / speed_m_s
-        times.append(t)
-        points.append(np.array([end[0], end[1], 0.0]))
+        tracks.append((np.array([end, [end[0], end[1], 0.0]]), False, 0.0))
+    for piece, first, hold in tracks:
+        if limits is None:
+            step = np.linalg.norm(np.diff(piece, axis=0), axis=1) / speed_m_s
+            t_rel, pts = np.cumsum(step)[:], piece[1:]
+        else:
+            from ..mavlink.flighttime import predict_flight
+
+            predicted = predict_flight(piece, limits, speed_m_s=speed_m_s, tolerance_m=0.1, vertical_takeoff=first,
+                                       airborne=not first)
+            t_rel, pts = predicted.t_s[1:], predicted.position_enu[1:]
+            if len(t_rel) == 0 or np.linalg.norm(pts[-1] - piece[-1]) > 1e-6:  # ends on the point itself
+                t_rel = np.append(t_rel, (t_rel[-1] if len(t_rel) else 0.0) + 1e-3)
+                pts = np.vstack([pts.reshape(-1, 3), piece[-1]])
+        times.extend((t + t_rel).tolist())
+        points.extend(np.asarray(pts).reshape(-1, 3))
+        t = times[-1]
+        if hold > 0:
+            t += hold
+            times.append(t)
+            points.append(points[-1])
     return np.array(times), np.array(points)
 
 
@@ -216,9 +240,14 @@ def plan_fleet(
     homes_enu: np.ndarray | None = None,
     options: Mapping[str, Any] | None = None,
     max_moves: int = 30,
+    limits=None,
+    launch_jitter_s: float = LAUNCH_JITTER_S,
 ) -> FleetPlan:
     """Plan the fleet; see the module docstring. ``homes_enu`` (N, 3): a take-off top per UAV
-    (default: every UAV from ``problem.start_enu``)."""
+    (default: every UAV from ``problem.start_enu``). ``limits``: the autopilot's
+    :class:`~pso_mission.mavlink.flighttime.FlightLimits` the separation is checked with
+    (:func:`timeline`; None: constant speed). ``launch_jitter_s``: how early or late a
+    launch may come without breaking the separation."""
     if not (isinstance(n_uavs, (int, np.integer)) and n_uavs >= 1):
         raise InputError(f"--uavs {n_uavs!r} must be a positive whole number")
     if objective not in OBJECTIVES:
@@ -311,16 +340,20 @@ def plan_fleet(
     lines = [None] * n_uavs
     flying = [u for u in range(n_uavs) if plans[u] is not None]
     for index, u in enumerate(flying):
-        while True:
-            lines[u] = timeline(plans[u], problem.speed_m_s, float(delays[u]), problem.then)
-            placed = [lines[w] for w in flying[: index + 1]]
-            distance, _ = min_separation_m(placed)
-            if distance >= separation_m - 1e-6:
-                break
+        base_t, base_p = timeline(plans[u], problem.speed_m_s, 0.0, problem.then, limits)
+        placed = [lines[w] for w in flying[:index]]
+
+        def apart(delay: float) -> bool:
+            return not placed or min_separation_m(placed + [(base_t + delay, base_p)])[0] >= separation_m - 1e-6
+
+        # The smallest delay on the step grid that keeps the separation even when this launch
+        # is ``launch_jitter_s`` early or late (a vehicle's arming and take-off latency vary).
+        while not all(apart(float(delays[u]) + dt) for dt in (0.0, -launch_jitter_s, launch_jitter_s)):
             delays[u] += LAUNCH_STEP_S
             if delays[u] > MAX_LAUNCH_DELAY_S:
                 raise InfeasibleError(f"UAV {u + 1} cannot be kept {separation_m:g} m from the others by delaying its launch: "
                                       "give each UAV its own home or use altitude layers")
+        lines[u] = (base_t + delays[u], base_p)
     distance, _ = min_separation_m([lines[u] for u in flying]) if len(flying) > 1 else (math.inf, None)
     served = [(_served_time(problem, plans[u]) + delays[u]) if plans[u] is not None else 0.0 for u in range(n_uavs)]
     energy = sum(p.metrics.energy_j for p in plans if p is not None)

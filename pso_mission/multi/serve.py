@@ -26,14 +26,15 @@ from ..model.endpoint import Requirement, ServingRegion
 from ..model.energy import PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
 from ..planning.contract import PlanProblem
-from ..planning.trajectory import TrajectoryOptions, build_trajectory
+from ..planning.trajectory import TrajectoryOptions, build_trajectory, corner_radii
 from ..model.world import World
 from .discs import nearest_point_of_discs
 from .legs import plan_leg, straight_leg_ok
 from .tour import TourProblem, TourResult, optimise_points, polish, solve_tour
 from .users import GroundUser, hold_times_s
 
-__all__ = ["ServeProblem", "HoverChoice", "common_hover_point", "TourPlan", "UserService", "plan_tour", "route_path"]
+__all__ = ["ServeProblem", "HoverChoice", "common_hover_point", "TourPlan", "UserService", "plan_tour", "route_path",
+           "tour_corner_radii"]
 
 ALTITUDE_STEP_M = 0.5
 _FREE_SAMPLES = 4096
@@ -329,6 +330,17 @@ def route_path(problem: ServeProblem, stops_enu: np.ndarray, *, rng: np.random.G
         here = target
     full = np.vstack(path)
     return full, index[: len(stops)]
+
+
+def tour_corner_radii(world: World, path_enu: np.ndarray, stop_index, radius_m: float) -> np.ndarray:
+    """(k,) corner radius per point of a tour's path (k, 3), the single-user trajectory's rule
+    (:func:`pso_mission.planning.trajectory.corner_radii`): ``radius_m`` where the corner the
+    autopilot cuts within its acceptance radius stays clear, 0 where it would enter the
+    clearance (the mission stops on that waypoint), NaN at the stops (a hold: the vehicle
+    stops there anyway), the ground start, the take-off top and the end."""
+    radii = corner_radii(world, path_enu, radius_m)
+    radii[np.asarray(list(stop_index), dtype=int)] = np.nan
+    return radii
 
 
 def plan_tour(problem: ServeProblem, *, rng: np.random.Generator, options: Mapping[str, Any] | None = None,

@@ -204,14 +204,15 @@ class FlightLogger:
         self.rows.append(row)
         return row
 
-    def write_csv(self, path, *, hold_s: tuple[float, float] | None = None) -> None:
+    def write_csv(self, path, *, hold_s: tuple[float, float] | None = None,
+                  extra_columns: Mapping[str, Sequence[float]] | None = None) -> None:
         """Write the rows with the headers of this logger's plan and the measured hold ``hold_s``
         (start, end on the rows' clock; see :func:`write_csv`)."""
         terrain = None if self.problem is None else self.problem.world.terrain
         write_csv(path, self.rows, requirement=self.requirement, rate_b_mbps=self.rate_b_mbps,
                   serving_margin_m=None if self.problem is None else self.problem.serving_margin_m,
                   ground_model="flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})",
-                  hold_s=hold_s)
+                  hold_s=hold_s, extra_columns=extra_columns)
 
 
 def world_ray_check(world: World) -> RayCheck:
@@ -289,8 +290,10 @@ def summarize(
 
 def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None = None,
               rate_b_mbps: float | None = None, serving_margin_m: float | None = None,
-              ground_model: str | None = None, hold_s: tuple[float, float] | None = None) -> None:
-    """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns.
+              ground_model: str | None = None, hold_s: tuple[float, float] | None = None,
+              extra_columns: Mapping[str, Sequence[float]] | None = None) -> None:
+    """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns
+    (then ``extra_columns``, one value per row each: e.g. every user's rate on a tour, :mod:`pso_mission.multi`).
 
     The headers are what :func:`read_csv` needs to judge and draw the rows again:
     ``requirement`` (``min_plos=0.75``), ``rate_b_mbps`` (for a rate-fraction
@@ -305,12 +308,17 @@ def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None =
         if value is not None:
             buffer.write(f"# {key}: {value!r}\n" if isinstance(value, float) else f"# {key}: {value}\n")
     names = [f.name for f in fields(LogRow)]
-    writer = csv.DictWriter(buffer, fieldnames=names, lineterminator="\n")
+    extra = dict(extra_columns or {})
+    clash = sorted(set(extra) & set(names))
+    if clash:
+        raise InputError(f"extra log column {clash[0]!r} is a standard column: rename it")
+    writer = csv.DictWriter(buffer, fieldnames=names + list(extra), lineterminator="\n")
     writer.writeheader()
-    for row in rows:
+    for index, row in enumerate(rows):
         values = asdict(row)
         values["ray_blocked"] = "" if values["ray_blocked"] is None else int(values["ray_blocked"])
         values["requirement_met"] = int(values["requirement_met"])
+        values.update({name: float(column[index]) for name, column in extra.items()})
         writer.writerow(values)
     atomic_write_text(path, buffer.getvalue())
 
