@@ -12,6 +12,8 @@ import enum
 
 from pso_mission.errors import InputError, VehicleError
 
+from .status import first_value
+
 __all__ = ["VehicleCommand", "send_command", "hold", "return_to_launch", "land"]
 
 
@@ -46,23 +48,16 @@ async def _mode_reached(link, modes: tuple[str, ...], timeout_s: float, *, lande
     ``"LANDED"``): a fast vehicle (or a sped-up simulator) can return and land between
     two reports of its mode, which come with the heartbeat, once a second.
     """
-    agen = link.telemetry.subscribe_flight_mode()
+    def name(mode) -> str:
+        return getattr(mode, "name", str(mode))
 
-    async def watch():
-        async for mode in agen:
-            name = getattr(mode, "name", str(mode))
-            if name in modes:
-                return name
-            if landed_counts and link.armed is False:
-                return "LANDED"
-        return None
+    def done(mode) -> bool:
+        return name(mode) in modes or (landed_counts and link.armed is False)
 
-    try:
-        return await asyncio.wait_for(watch(), timeout_s)
-    except asyncio.TimeoutError:
+    mode = await first_value(link.telemetry.subscribe_flight_mode(), timeout_s, done)
+    if mode is None:
         return None
-    finally:
-        await agen.aclose()
+    return name(mode) if name(mode) in modes else "LANDED"
 
 
 async def send_command(link, command: VehicleCommand | str, *, timeout_s: float | None = None) -> str:

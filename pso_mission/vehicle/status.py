@@ -14,7 +14,7 @@ from dataclasses import asdict, dataclass
 
 from pso_mission.model.geodesy import GeoPoint
 
-__all__ = ["VehicleStatus", "read_status"]
+__all__ = ["VehicleStatus", "read_status", "first_value"]
 
 
 @dataclass(frozen=True)
@@ -76,7 +76,7 @@ def _set(lat: float, lon: float) -> bool:
     return math.isfinite(lat) and math.isfinite(lon) and not (lat == 0.0 and lon == 0.0)
 
 
-async def _first(agen, timeout_s: float, accept=lambda value: True):
+async def first_value(agen, timeout_s: float, accept=lambda value: True):
     """The first value of ``agen`` that ``accept`` takes within ``timeout_s``, else None; closes ``agen``."""
 
     async def take():
@@ -104,15 +104,15 @@ async def read_status(link, timeout_s: float = 3.0, optional_timeout_s: float = 
     position_ok = lambda p: _set(p.latitude_deg, p.longitude_deg)  # noqa: E731
     optional_s = min(timeout_s, optional_timeout_s)
     (armed, in_air, landed, mode, position, home, gps, battery, health) = await asyncio.gather(
-        _first(telemetry.subscribe_armed(), timeout_s),
-        _first(telemetry.subscribe_in_air(), timeout_s),
-        _first(telemetry.subscribe_landed_state(), optional_s),
-        _first(telemetry.subscribe_flight_mode(), timeout_s),
-        _first(telemetry.subscribe_position(), timeout_s, position_ok),
-        _first(telemetry.subscribe_home(), timeout_s, position_ok),
-        _first(telemetry.subscribe_gps_info(), optional_s),
-        _first(telemetry.subscribe_battery(), optional_s),
-        _first(telemetry.subscribe_health(), optional_s),
+        first_value(telemetry.subscribe_armed(), timeout_s),
+        first_value(telemetry.subscribe_in_air(), timeout_s),
+        first_value(telemetry.subscribe_landed_state(), optional_s),
+        first_value(telemetry.subscribe_flight_mode(), timeout_s),
+        first_value(telemetry.subscribe_position(), timeout_s, position_ok),
+        first_value(telemetry.subscribe_home(), timeout_s, position_ok),
+        first_value(telemetry.subscribe_gps_info(), optional_s),
+        first_value(telemetry.subscribe_battery(), optional_s),
+        first_value(telemetry.subscribe_health(), optional_s),
     )
     progress = link.mission_progress
     await link.ensure_single_vehicle()  # a status read from two vehicles with one id would mix them
