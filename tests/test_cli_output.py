@@ -152,7 +152,7 @@ def test_a_closed_tcp_port_prints_only_our_own_lines(capfd, tmp_path, command):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]  # closed again: nothing listens there
     extra = ["--out", str(tmp_path / "m.plan")] if command[0] == "plan" else []
-    code = main([*command, "--connect", f"tcp:127.0.0.1:{port}", "--connect-timeout", "2", *extra])
+    code = main([*command, "--connect", f"tcp:127.0.0.1:{port}", "--connect-timeout", "1", *extra])
     out, err = capfd.readouterr()
     assert code == 4 and out == ""
     assert "\x1b[" not in err and "Connect error" not in err, err
