@@ -183,20 +183,62 @@ def _is_convex_ccw(vertices: np.ndarray) -> bool:
     return bool(np.all(_cross(edges[:, 0], edges[:, 1], nxt[:, 0], nxt[:, 1]) >= -1e-12))
 
 
+def _clean_ring(vertices: np.ndarray) -> np.ndarray:
+    """A footprint's ring without its closing copy and repeated vertices, CCW, ``(n, 2)``."""
+    verts = np.asarray(vertices, dtype=float).copy()
+    if np.allclose(verts[0], verts[-1]):
+        verts = verts[:-1]
+    keep = np.any(np.abs(verts - np.roll(verts, 1, axis=0)) > 0, axis=1)
+    verts = verts[keep]
+    return verts[::-1] if _signed_area(verts) < 0 else verts
+
+
+def _triangulated(rings: list[np.ndarray]) -> list[tuple[np.ndarray, np.ndarray] | None]:
+    """Each simple ring (from :func:`_clean_ring`) cut into CCW triangles at once by GEOS's
+    constrained Delaunay triangulation: per ring (triangles (t, 3, 2), internal (t, 3), edge
+    k of a triangle running from its corner k to k + 1), or None where the triangles do
+    not use exactly the ring's corners and cover its area (the caller ear-clips those).
+    """
+    try:
+        import shapely
+        triangulate = shapely.constrained_delaunay_triangles  # shapely >= 2.1
+    except (ImportError, AttributeError):
+        return [None] * len(rings)
+    if not rings:
+        return []
+    parts, owner = shapely.get_parts(triangulate(shapely.polygons([np.vstack([r, r[:1]]) for r in rings])),
+                                     return_index=True)
+    rings_of = shapely.get_exterior_ring(parts)
+    if len(parts) == 0 or np.any(shapely.get_num_coordinates(rings_of) != 4):
+        return [None] * len(rings)
+    tri = shapely.get_coordinates(rings_of).reshape(-1, 4, 2)[:, :3]
+    area2 = _cross(*(tri[:, 1] - tri[:, 0]).T, *(tri[:, 2] - tri[:, 0]).T)
+    tri = np.where((area2 < 0)[:, None, None], tri[:, ::-1], tri)
+    out: list[tuple[np.ndarray, np.ndarray] | None] = []
+    order = np.argsort(owner, kind="stable")
+    bounds = np.searchsorted(owner[order], np.arange(len(rings) + 1))
+    for k, ring in enumerate(rings):
+        sel = order[bounds[k] : bounds[k + 1]]
+        sel = sel[np.abs(area2[sel]) > 1e-12]
+        index = {(float(x), float(y)): i for i, (x, y) in enumerate(ring)}
+        corner = [index.get((float(x), float(y)), -1) for x, y in tri[sel].reshape(-1, 2)]
+        if not len(sel) or min(corner) < 0 or abs(0.5 * float(np.abs(area2[sel]).sum()) - _signed_area(ring)) > 1e-9 * max(
+                1.0, _signed_area(ring)):
+            out.append(None)
+            continue
+        idx = np.array(corner).reshape(-1, 3)
+        step = (np.roll(idx, -1, axis=1) - idx) % len(ring)
+        out.append((tri[sel], (step != 1) & (step != len(ring) - 1)))
+    return out
+
+
 def _convex_pieces(vertices: np.ndarray) -> list[np.ndarray]:
     """Split a simple polygon (any orientation) into convex CCW pieces (ear clipping).
 
     Edges of a piece that are not edges of the polygon are internal diagonals; see
     :func:`_internal_edges`.
     """
-    verts = vertices.copy()
-    if np.allclose(verts[0], verts[-1]):
-        verts = verts[:-1]
-    # Drop repeated consecutive vertices.
-    keep = np.any(np.abs(verts - np.roll(verts, 1, axis=0)) > 0, axis=1)
-    verts = verts[keep]
-    if _signed_area(verts) < 0:
-        verts = verts[::-1]
+    verts = _clean_ring(vertices)
     if _is_convex_ccw(verts):
         return [verts]
     pieces: list[np.ndarray] = []
@@ -344,8 +386,13 @@ class World:
                 convex = np.all(turn >= -1e-12, axis=1) & distinct & (n_v >= 3)
                 ids_arr = np.array(ids, dtype=int)
                 groups.append((verts[convex], np.zeros((int(convex.sum()), n_v), bool), tops[convex], ids_arr[convex]))
-                for k in np.nonzero(~convex)[0]:
+                concave = np.nonzero(~convex)[0]
+                rings = [_clean_ring(np.asarray(self.obstacles[ids[k]].vertices_m, dtype=float)) for k in concave]
+                for k, ring, cut in zip(concave, rings, _triangulated(rings)):
                     i = ids[k]
+                    if cut is not None:  # triangles, all at once
+                        groups.append((cut[0], cut[1], np.full(len(cut[0]), tops[k]), np.full(len(cut[0]), i)))
+                        continue
                     polygon = np.asarray(self.obstacles[i].vertices_m, dtype=float)
                     for piece in _convex_pieces(polygon):
                         groups.append((piece[None], _internal_edges(piece, polygon)[None], tops[k : k + 1],
