@@ -39,7 +39,8 @@ __all__ = ["Polygons", "Blockers", "obstacle_polygons", "Route", "shortest_route
 
 _OUTSET_M = 1e-6  # circumscribed shapes grow by this: tangent legs stay clear of rounding
 _CHUNK = 50_000  # segment x polygon pairs tested at once (bounds the memory)
-_SHRINK_M = 1e-7  # pieces of a split segment: rounding puts them a hair off a side they run along
+_SHRINK_M = 1e-7
+_PAIR_CHUNK = 200_000  # candidate edges of the local graph tested at once  # pieces of a split segment: rounding puts them a hair off a side they run along
 
 
 @dataclass(frozen=True)
@@ -168,22 +169,24 @@ def _intervals(a: np.ndarray, b: np.ndarray, verts: np.ndarray, count: np.ndarra
     return lo.max(axis=1), hi.min(axis=1)
 
 
-def _pairs_hit(a, b, verts, count, tol: float = 1e-9, shrink_m: float = 0.0) -> np.ndarray:
-    """Whether segment a->b (m, 2) enters the interior of polygon (m, V, 2), ``(m,)``.
+def _pairs_hit(a, b, polys: Polygons, pi: np.ndarray, tol: float = 1e-9, shrink_m: float = 0.0) -> np.ndarray:
+    """Whether segment a->b (m, 2) enters the interior of polygon ``pi`` (m,) of ``polys``, ``(m,)``.
 
-    Pairs are tested in groups of polygons with about the same real vertex count (the
-    padding beyond a group's largest count is cut off): a map of 32-sided towers and
-    4-sided blocks does not test every block as a 32-gon.
+    Pairs are tested in chunks and in groups of polygons with about the same real
+    vertex count (the padding beyond a group's largest count cut off): a map of
+    32-sided towers and 4-sided blocks does not test every block as a 32-gon, and the
+    polygons' vertices are gathered a chunk at a time.
     """
     out = np.zeros(len(a), dtype=bool)
-    width = verts.shape[1]
+    width = polys.vertices.shape[1]
     bounds = [w for w in (4, 8, 16) if w < width] + [width]
+    count = polys.count[pi]
     group = np.searchsorted(np.array(bounds), count)
     for g, w in enumerate(bounds):
         idx = np.nonzero(group == g)[0] if len(bounds) > 1 else np.arange(len(a))
         for s in range(0, len(idx), _CHUNK):
             sl = idx[s : s + _CHUNK]
-            t0, t1 = _intervals(a[sl], b[sl], verts[sl, :w], count[sl], shrink_m)
+            t0, t1 = _intervals(a[sl], b[sl], polys.vertices[pi[sl], :w], count[sl], shrink_m)
             lo, hi = np.maximum(t0, 0.0), np.minimum(t1, 1.0)
             length = np.linalg.norm(b[sl] - a[sl], axis=1)
             out[sl] = (hi - lo) * np.maximum(length, 1e-12) > tol
@@ -227,7 +230,7 @@ class Blockers:
             hi = np.maximum(a[si], b[si])
             keep = (lo[:, 0] <= box[:, 2]) & (hi[:, 0] >= box[:, 0]) & (lo[:, 1] <= box[:, 3]) & (hi[:, 1] >= box[:, 1])
             si, pi = si[keep], pi[keep]
-            hit = _pairs_hit(a[si], b[si], self.polys.vertices[pi], self.polys.count[pi], shrink_m=shrink_m)
+            hit = _pairs_hit(a[si], b[si], self.polys, pi, shrink_m=shrink_m)
             seg_out.append(si[hit])
             poly_out.append(pi[hit])
         return np.concatenate(seg_out), np.concatenate(poly_out)
@@ -248,17 +251,23 @@ class Blockers:
         if active is not None:
             keep = active[pi]
             si, pi = si[keep], pi[keep]
-        if len(si) == 0:
-            return out
-        verts, count = self.polys.vertices[pi], self.polys.count[pi]
-        e = np.roll(verts, -1, axis=1) - verts
-        last = count - 1
-        e[np.arange(len(e)), last] = verts[:, 0] - verts[np.arange(len(e)), last]
-        rel = points[si][:, None, :] - verts
-        depth = _cross(e[..., 0], e[..., 1], rel[..., 0], rel[..., 1]) / np.maximum(np.hypot(e[..., 0], e[..., 1]), 1e-300)
-        real = np.arange(verts.shape[1])[None, :] < count[:, None]
-        depth = np.where(real, depth, np.inf).min(axis=1)
-        out[si[depth > tol_m]] = True
+        width = self.polys.vertices.shape[1]
+        bounds = [w for w in (4, 8, 16) if w < width] + [width]
+        group = np.searchsorted(np.array(bounds), self.polys.count[pi])
+        for g, w in enumerate(bounds):  # by vertex count and in chunks, as in _pairs_hit
+            idx = np.nonzero(group == g)[0]
+            for s in range(0, len(idx), _CHUNK):
+                sl = idx[s : s + _CHUNK]
+                verts, count = self.polys.vertices[pi[sl], :w], self.polys.count[pi[sl]]
+                e = np.roll(verts, -1, axis=1) - verts
+                last = count - 1
+                e[np.arange(len(e)), last] = verts[:, 0] - verts[np.arange(len(e)), last]
+                rel = points[si[sl]][:, None, :] - verts
+                depth = _cross(e[..., 0], e[..., 1], rel[..., 0], rel[..., 1]) / np.maximum(
+                    np.hypot(e[..., 0], e[..., 1]), 1e-300)
+                real = np.arange(w)[None, :] < count[:, None]
+                depth = np.where(real, depth, np.inf).min(axis=1)
+                out[si[sl][depth > tol_m]] = True
         return out
 
 
@@ -489,11 +498,15 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         prev, nxt = np.vstack([start[None], prev[ok]]), np.vstack([start[None], nxt[ok]])
         n = len(nodes)
         pairs = cKDTree(nodes).query_pairs(edge_m, output_type="ndarray")
-        ii, jj = pairs[:, 0], pairs[:, 1]
-        good = _tangent_pairs(nodes, prev, nxt, ii, jj)
-        ii, jj = ii[good], jj[good]
-        vis = ~blockers.blocked(nodes[ii], nodes[jj], allowed)
-        ii, jj = ii[vis], jj[vis]
+        edges = []
+        for s in range(0, len(pairs), _PAIR_CHUNK):  # bounds the temporaries' memory
+            ii, jj = pairs[s : s + _PAIR_CHUNK, 0], pairs[s : s + _PAIR_CHUNK, 1]
+            good = _tangent_pairs(nodes, prev, nxt, ii, jj)
+            ii, jj = ii[good], jj[good]
+            vis = ~blockers.blocked(nodes[ii], nodes[jj], allowed)
+            edges.append((ii[vis], jj[vis]))
+        ii = np.concatenate([e[0] for e in edges]) if edges else np.zeros(0, np.int64)
+        jj = np.concatenate([e[1] for e in edges]) if edges else np.zeros(0, np.int64)
         length = np.hypot(*(nodes[jj] - nodes[ii]).T)
         # Targets: radial projections of the nodes within edge_m of the disc, circle crossings.
         offset = nodes - centre
@@ -504,11 +517,13 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         dst = [(centre + offset * (radius / np.maximum(dist, 1e-12))[:, None])[close]]
         cross = _disc_crossings(sub, centre, radius, area)
         if len(cross):
-            near_nodes = np.nonzero(dist <= radius + edge_m)[0]
-            src.append(np.repeat(near_nodes, len(cross)))
-            dst.append(np.tile(cross, (len(near_nodes), 1)))
+            # Crossings within edge_m of a node (a wide disc among many buildings has
+            # thousands of each: not every pair).
+            near = cKDTree(nodes).query_ball_tree(cKDTree(cross), edge_m)
+            src.append(np.repeat(np.arange(n), [len(c) for c in near]))
+            dst.append(cross[np.concatenate([np.asarray(c, dtype=np.int64) for c in near])])
         src, dst = np.concatenate(src), np.concatenate(dst)
-        keep = (np.hypot(*(dst - nodes[src]).T) <= 2 * edge_m + 2 * radius) & _in_area(area, dst)
+        keep = _in_area(area, dst)
         src, dst = src[keep], dst[keep]
         if len(dst):
             keep = ~blockers.inside(dst, allowed) & _tangent_pairs(
@@ -547,7 +562,7 @@ def _blocked_by(polys: Polygons, ids: np.ndarray, a: np.ndarray, b: np.ndarray, 
         lo, hi = np.minimum(a, b), np.maximum(a, b)
         si, pi = np.nonzero((lo[:, None, 0] <= box[None, :, 2]) & (hi[:, None, 0] >= box[None, :, 0])
                             & (lo[:, None, 1] <= box[None, :, 3]) & (hi[:, None, 1] >= box[None, :, 1]))
-        hit = _pairs_hit(a[si], b[si], polys.vertices[ids[pi]], polys.count[ids[pi]], shrink_m=_SHRINK_M)
+        hit = _pairs_hit(a[si], b[si], polys, ids[pi], shrink_m=_SHRINK_M)
         out[si[hit]] = True
         return out
     sub = Blockers(polys.subset(ids))
@@ -583,7 +598,7 @@ def bounded_route(
     max_rounds: int = 400,
     max_nodes: int | None = None,
     give_up: bool = False,
-    pair_chunk: int = 2_000_000,
+    pair_chunk: int = 500_000,
 ) -> Route:
     """The lazy visibility graph, built incrementally and pruned by an incumbent.
 
