@@ -242,7 +242,13 @@ def ompl_methods() -> tuple[list[str], str]:
         return [], f"OMPL not importable ({exc}): pip install ompl"
     names = [m for m, cls in (("bitstar", "BITstar"), ("aitstar", "AITstar"), ("eitstar", "EITstar")) if hasattr(og, cls)]
     missing = [cls for m, cls in (("aitstar", "AITstar"), ("eitstar", "EITstar")) if m not in names]
-    note = f"OMPL {getattr(__import__('ompl'), '__version__', '?')}: " + (
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ompl_version = version("ompl")
+    except PackageNotFoundError:  # pragma: no cover - a source build
+        ompl_version = getattr(__import__("ompl"), "__version__", "?")
+    note = f"OMPL {ompl_version}: " + (
         f"{', '.join(missing)} not in its Python bindings" if missing else "BIT*, AIT*, EIT*")
     return names, note
 
@@ -266,6 +272,9 @@ def main(argv: list[str] | None = None) -> int:
     budgets = [float(b) for b in (args.budgets or ("1,4" if args.quick else "1,4,16")).split(",")]
     limits = [float(x) for x in args.limits.split(",") if x]
     peers, note = ([], "OMPL skipped") if args.skip_ompl else ompl_methods()
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    print(f"commit measured: {commit}{' + uncommitted changes' if dirty else ''}", flush=True)
     print(note, flush=True)
     rows = []
     lower_bounds: dict = {}
@@ -335,9 +344,9 @@ def main(argv: list[str] | None = None) -> int:
         if len(ours) >= 2:
             slope = np.polyfit(np.log([r["n"] for r in ours]), np.log([r["time_s"] for r in ours]), 1)[0]
             print(f"\n{kind}: log-log slope of our planning time vs buildings: {slope:.2f} (1.0 = linear)")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
-    print(f"\ncommit measured: {commit}{' + uncommitted changes' if dirty else ''}; "
+    now = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
+    print(f"\ncommit measured: {commit}{' + uncommitted changes' if dirty else ''}"
+          f"{'' if now == commit else f' (HEAD moved to {now} during the run)'}; "
           f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
     return 0
 
