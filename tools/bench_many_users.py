@@ -20,6 +20,11 @@ P_LoS >= 0.75 with a 3 m margin, return to above home (``then=rtl``).
 4. **K = 20 and 50**: planning time and energy of the whole flown tour.
 5. **Fleet N = 2..5** (K = 20, makespan objective, layers 10 m apart): makespan against
    the lower bound of :mod:`pso_mission.multi.fleet`.
+6. **Turns**: the flown energy of the whole tour planned with the energy's turn term in
+   the tour's cost, against the same tour planner minimising the length only.
+
+Part 2 also compares with OR-Tools' order over the users' positions given our exact
+points for that order (what OR-Tools' order is worth once the points are chosen too).
 """
 
 from __future__ import annotations
@@ -42,7 +47,7 @@ from pso_mission.multi.fleet import plan_fleet  # noqa: E402
 from pso_mission.multi.legs import plan_leg  # noqa: E402
 from pso_mission.multi.reference import exact_tour, socp_points  # noqa: E402
 from pso_mission.multi.serve import ServeProblem, plan_tour, route_path  # noqa: E402
-from pso_mission.multi.tour import TourProblem, solve_tour, tour_lengths_m  # noqa: E402
+from pso_mission.multi.tour import TourProblem, optimise_points, polish, solve_tour, tour_lengths_m  # noqa: E402
 from pso_mission.multi.users import GroundUser  # noqa: E402
 from pso_mission.planners import PlanProblem, plan  # noqa: E402
 from pso_mission.model.world import Clearance  # noqa: E402
@@ -141,7 +146,7 @@ def part_exact(seeds, ks) -> list[str]:
 def part_peers(seeds, ks, ortools_s: float) -> list[str]:
     rows = []
     for k in ks:
-        vs_ours_pts, vs_users, t_ours = [], [], []
+        vs_ours_pts, vs_users, vs_hybrid, t_ours = [], [], [], []
         for seed in seeds:
             problem = city(seed, k)
             tp = tour_problem(problem)
@@ -154,11 +159,18 @@ def part_peers(seeds, ks, ortools_s: float) -> list[str]:
             above = np.column_stack([tp.centres_xy, np.full(k, ALT_M)])
             o2 = ortools_order(above, start, ret, ortools_s)
             vs_users.append(pct(ours.length_m, chain_length(above[o2], start, ret)))
+            # OR-Tools' order over the users, then our exact points for that order (a joint peer).
+            order2 = np.asarray(o2, dtype=int)
+            pts2, _ = optimise_points(tp, order2[None])
+            pts2 = polish(tp, order2, pts2[0])
+            vs_hybrid.append(pct(ours.length_m, float(tour_lengths_m(tp, pts2[None])[0])))
         rows.append(f"| ours vs OR-Tools on our serving points | K={k} | {len(seeds)} | {np.median(vs_ours_pts):+.3f} | "
                     f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools {ortools_s:g}) |")
         rows.append(f"| ours vs OR-Tools on the users' positions | K={k} | {len(seeds)} | {np.median(vs_users):+.3f} | "
                     f"{np.max(vs_users):+.3f} | |")
-        print(rows[-2], "\n" + rows[-1], flush=True)
+        rows.append(f"| ours vs OR-Tools' order (users' positions) with our points for it | K={k} | {len(seeds)} | "
+                    f"{np.median(vs_hybrid):+.3f} | {np.max(vs_hybrid):+.3f} | |")
+        print(rows[-3], "\n" + rows[-2], "\n" + rows[-1], flush=True)
     return rows
 
 
@@ -228,6 +240,23 @@ def part_scale(seeds, ks) -> list[str]:
     return rows
 
 
+def part_turns(seeds, ks) -> list[str]:
+    """Flown energy of the whole tour with the turn term in the tour's cost against length only."""
+    rows = []
+    for k in ks:
+        gain, share = [], []
+        for seed in seeds:
+            problem = city(seed, k)
+            plain = plan_tour(problem, rng=np.random.default_rng(seed), turns=False)
+            turned = plan_tour(problem, rng=np.random.default_rng(seed), turns=True)
+            gain.append(pct(turned.metrics.energy_j, plain.metrics.energy_j))
+            share.append(100.0 * plain.metrics.energy_curve_j / plain.metrics.energy_j)
+        rows.append(f"| K={k} | {len(seeds)} | {np.median(gain):+.4f} | {np.max(gain):+.4f} | {np.min(gain):+.4f} | "
+                    f"{np.median(share):.3f} |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 def part_fleet(seeds, k, ns) -> list[str]:
     rows = []
     for n in ns:
@@ -250,7 +279,7 @@ def main(argv=None) -> int:
     parser.add_argument("--cities", type=int, default=30, help="seeded cities for part 1 (default 30)")
     parser.add_argument("--peer-cities", type=int, default=10, help="seeded cities for parts 2-5 (default 10)")
     parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
-    parser.add_argument("--parts", default="1,2,3,4,5", help="which parts to run, e.g. 4,5 (default all)")
+    parser.add_argument("--parts", default="1,2,3,4,5,6", help="which parts to run, e.g. 4,5 (default all)")
     parser.add_argument("--peer-ks", default="7,20,50", help="user counts of part 2 (default 7,20,50)")
     parser.add_argument("--fleet-cities", type=int, default=5, help="seeded cities per fleet size in part 5 (default 5)")
     args = parser.parse_args(argv)
@@ -270,6 +299,10 @@ def main(argv=None) -> int:
         print("\n| users | cities | TSPN time s (median) | whole plan s (median) | whole plan s (worst) | energy J (median) |\n"
               "|---|---|---|---|---|---|")
         part_scale(range(n2), (20, 50) if not args.quick else (8,))
+    if 6 in parts:
+        print("\n| users | cities | energy with turns in the cost vs length only, median % | worst % | best % | "
+              "turn share of the energy % (median) |\n|---|---|---|---|---|---|")
+        part_turns(range(n2), (7, 20) if not args.quick else (5,))
     if 5 in parts:
         print("\n| fleet | users | cities | makespan / lower bound (median) | worst | plan time s (median) |\n"
               "|---|---|---|---|---|---|")

@@ -343,10 +343,16 @@ def tour_corner_radii(world: World, path_enu: np.ndarray, stop_index, radius_m: 
     return radii
 
 
+def turn_length_m(energy) -> float:
+    """The energy's turn term as a length: metres per unit of ``1 - cos(turn)`` (``E1 mu0 / E0``)."""
+    return float(energy.e1_j * energy.mu0 / energy.e0_j_per_m) if energy.e0_j_per_m > 0 else 0.0
+
+
 def plan_tour(problem: ServeProblem, *, rng: np.random.Generator, options: Mapping[str, Any] | None = None,
-              user_indices: np.ndarray | None = None, alt_m: float | None = None) -> TourPlan:
+              user_indices: np.ndarray | None = None, alt_m: float | None = None, turns: bool = True) -> TourPlan:
     """Serve every user (or those of ``user_indices``) in turn, at ``alt_m`` (default the
-    problem's altitude); see the module docstring."""
+    problem's altitude); see the module docstring. ``turns``: the energy's turn term at the
+    stops counts in choosing the order and the points (False: the length only)."""
     alt = problem.altitude_m if alt_m is None else float(alt_m)
     centres, radii = problem.discs(alt)
     names = problem.names
@@ -357,7 +363,8 @@ def plan_tour(problem: ServeProblem, *, rng: np.random.Generator, options: Mappi
     start = problem.start
     home_above = np.array([start[0], start[1], alt])
     tour_problem = TourProblem(tuple(start), centres[chosen], radii[chosen], alt,
-                               return_enu=tuple(home_above) if problem.then == "rtl" else None)
+                               return_enu=tuple(home_above) if problem.then == "rtl" else None,
+                               turn_m=turn_length_m(problem.energy) if turns else 0.0)
     tour = solve_tour(tour_problem, rng=rng, options=options)
     tour = _fix_blocked(problem, tour_problem, tour)
     order = chosen[tour.order]

@@ -15,7 +15,7 @@ Method.
   differences): the unconstrained optimum lies on the segment ``ab`` (at
   ``t = h_a / (h_a + h_b)``, or anywhere on it when both are level); if that point is
   in the disc it is the answer, else the optimum is on the circle, found by a
-  24-angle scan and a golden-section search. Sweeps alternate direction until the
+  16-angle scan and a golden-section search. Sweeps alternate direction until the
   length changes by less than ``tol_m``. A final joint polish (SLSQP on the lengths
   smoothed by 0.1 mm, exact gradients) removes what coordinate descent leaves at
   coinciding points. All orders of a batch are solved at once with numpy.
@@ -23,11 +23,20 @@ Method.
   above (every order screened with ``screen_sweeps`` sweeps, the ``screen_keep`` best
   solved to convergence and polished); the best order wins. That is the exact optimum up to the point solver's
   tolerance (checked against an interior-point SOCP solve in the tests and the bench).
-- **Larger K**: starts from nearest-neighbour orders (over the disc centres, and from
-  ``min(n_restarts, max(2, 160 // K))`` random perturbations drawn from ``rng``), then alternates until no
-  move helps: optimise the points; *reinsert* each user at the position where its
-  exactly re-optimised point adds least (Or-opt with neighbourhoods, every position at
-  once); *2-opt* on the current points.
+- **Larger K**: local searches from the nearest-neighbour order (over the disc centres)
+  and ``n_restarts`` random perturbations of it drawn from ``rng``, then ``n_kicks``
+  iterated-local-search kicks (a double bridge of the best tour, searched again, kept
+  if shorter). A local search alternates until no move helps: the best *reinsertion*
+  of one user at another position, its point re-solved exactly there (Or-opt with
+  neighbourhoods, every user and position at once); the best move of a run of 2 or 3
+  visits, kept or reversed (Or-opt of runs); *2-opt* on the current points; after each
+  move the points are re-optimised to ``search_tol_m``, at the end to ``tol_m``.
+- **Turns** (``turn_m > 0``): the energy's turn term at the stops (docs/model.md §4,
+  ``E1 mu0 (1 - cos turn)``, as a length ``E1 mu0 / E0``) joins the length in
+  :func:`tour_costs_m`; it picks the order among the shortest ones (within
+  :data:`TURN_TIE` of the shortest length: screened orders for small K, local optima for
+  larger K), whose points are then moved jointly within their discs for length plus
+  turns (:func:`polish_turns`).
 
 Degenerate input: overlapping discs may share a point (legs of length 0); a user
 whose disc contains the previous point costs nothing.
@@ -46,12 +55,15 @@ from scipy.optimize import minimize
 
 from ..errors import InputError
 
-__all__ = ["TourProblem", "TourResult", "solve_tour", "optimise_points", "tour_lengths_m", "DEFAULTS"]
+__all__ = ["TourProblem", "TourResult", "solve_tour", "optimise_points", "tour_lengths_m", "tour_costs_m", "polish_turns",
+           "DEFAULTS"]
 
 DEFAULTS: dict[str, Any] = {
     "exact_max_users": 7,
     "n_restarts": 8,
+    "n_kicks": 6,
     "tol_m": 1e-6,
+    "search_tol_m": 1e-3,
     "max_sweeps": 200,
     "screen_sweeps": 12,
     "screen_keep": 8,
@@ -61,6 +73,10 @@ DEFAULTS: dict[str, Any] = {
 
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _SCAN = 16
+#: Orders whose length is within this share of the shortest compete on length plus turns;
+#: a longer one is not taken for its turns (the length leaves out the legs' detours
+#: around obstacles, which are larger than the turns' worth).
+TURN_TIE = 1e-4
 
 
 @dataclass(frozen=True)
@@ -69,7 +85,8 @@ class TourProblem:
 
     start_enu: (3,) metres; centres_xy: (K, 2); radii_m: (K,) (each >= 0);
     alt_m: local z of every serving point; return_enu: (3,) or None (the tour ends at
-    its last serving point).
+    its last serving point). turn_m: the turn term of the energy (docs/model.md §4) as a
+    length, metres per unit of ``1 - cos(turn)`` at each stop (``E1 mu0 / E0``; 0: length only).
     """
 
     start_enu: tuple[float, float, float]
@@ -77,8 +94,11 @@ class TourProblem:
     radii_m: np.ndarray
     alt_m: float
     return_enu: tuple[float, float, float] | None = None
+    turn_m: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.turn_m) and self.turn_m >= 0):
+            raise InputError(f"turn_m {self.turn_m!r} must be zero or a positive length (m)", field="turn_m")
         c = np.asarray(self.centres_xy, dtype=float).reshape(-1, 2)
         r = np.asarray(self.radii_m, dtype=float).reshape(-1)
         if len(c) != len(r) or len(c) == 0:
@@ -127,6 +147,57 @@ def tour_lengths_m(problem: TourProblem, points_xy: np.ndarray) -> np.ndarray:
         ret = np.asarray(problem.return_enu, dtype=float)
         total = total + _dist(pts[:, -1], ret[None, :2], problem.alt_m - ret[2])
     return total
+
+
+def _turn_sums(problem: TourProblem, pts: np.ndarray) -> np.ndarray:
+    """Sum of ``1 - cos(turn)`` over the stops of each tour, ``pts`` (B, K, 2) -> (B,)."""
+    pts = np.asarray(pts, dtype=float)
+    bsz, k, _ = pts.shape
+    nodes = [np.broadcast_to(problem.start, (bsz, 1, 3)),
+             np.concatenate([pts, np.full((bsz, k, 1), problem.alt_m)], axis=2)]
+    if problem.return_enu is not None:
+        nodes.append(np.broadcast_to(np.asarray(problem.return_enu, dtype=float), (bsz, 1, 3)))
+    chain = np.concatenate(nodes, axis=1)
+    seg = np.diff(chain, axis=1)
+    norm = np.linalg.norm(seg, axis=2)
+    u, v = seg[:, :-1], seg[:, 1:]
+    denom = norm[:, :-1] * norm[:, 1:]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.where(denom > 1e-9, (u * v).sum(axis=2) / np.where(denom > 1e-9, denom, 1.0), 1.0)
+    return (1.0 - np.clip(cos, -1.0, 1.0)).sum(axis=1)
+
+
+def tour_costs_m(problem: TourProblem, points_xy: np.ndarray) -> np.ndarray:
+    """What the tour minimises, metres: length plus ``turn_m`` times the turns at the stops,
+    ``points_xy`` (B, K, 2) -> (B,)."""
+    lengths = tour_lengths_m(problem, points_xy)
+    if problem.turn_m <= 0:
+        return lengths
+    return lengths + problem.turn_m * _turn_sums(problem, points_xy)
+
+
+def polish_turns(problem: TourProblem, order: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
+    """The points (K, 2) of one tour moved within their discs to lower :func:`tour_costs_m`
+    (length and turns together; SLSQP, numerical gradient); never a costlier tour."""
+    if problem.turn_m <= 0:
+        return points_xy
+    order = np.asarray(order, dtype=int)
+    c, r = problem.centres_xy[order], problem.radii_m[order]
+    k = len(order)
+
+    def cost(x):
+        return float(tour_costs_m(problem, x.reshape(1, k, 2))[0])
+
+    try:
+        res = minimize(cost, points_xy.ravel(), method="SLSQP", options={"maxiter": 100, "ftol": 1e-9},
+                       constraints=[{"type": "ineq", "fun": lambda x: r**2 - ((x.reshape(k, 2) - c) ** 2).sum(axis=1)}])
+        p = res.x.reshape(k, 2)
+    except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - SLSQP numerical failure: keep the input
+        return points_xy
+    offset = p - c
+    dist = np.hypot(*offset.T)
+    p = np.where((dist > r)[:, None], c + offset * (r / np.where(dist > 0, dist, 1.0))[:, None], p)
+    return p if cost(p.ravel()) < cost(points_xy.ravel()) else points_xy
 
 
 def _best_on_disc(a, ha, b, hb, has_b, c, r):
@@ -311,39 +382,102 @@ def _nearest_neighbour(problem: TourProblem, first: np.ndarray, noise: np.ndarra
     return np.array(order, dtype=int)
 
 
+def _nodes3(problem: TourProblem, pts: np.ndarray) -> np.ndarray:
+    """The tour's points (K, 2) as 3-D nodes at the serving altitude, (K, 3)."""
+    return np.column_stack([pts, np.full(len(pts), problem.alt_m)])
+
+
+def _d3(p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    return np.sqrt(((p - q) ** 2).sum(axis=-1))
+
+
+def _removal_saving(problem: TourProblem, nodes: np.ndarray, first: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """Length saved by cutting out the runs ``first[j]..last[j]`` of the chain (j,) and joining their neighbours."""
+    k = len(nodes)
+    start = problem.start
+    ret = None if problem.return_enu is None else np.asarray(problem.return_enu, dtype=float)
+    prev = np.where((first > 0)[:, None], nodes[np.maximum(first - 1, 0)], start)
+    has_next = (last < k - 1) | (ret is not None)
+    nxt = np.where((last < k - 1)[:, None], nodes[np.minimum(last + 1, k - 1)], ret if ret is not None else start)
+    saving = _d3(prev, nodes[first]) + np.where(has_next, _d3(nodes[last], nxt) - _d3(prev, nxt), 0.0)
+    return saving
+
+
 def _reinsert(problem: TourProblem, order: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
-    """Or-opt with neighbourhoods: move one user to the position where it adds least."""
+    """Or-opt with neighbourhoods: the best move of one user to another position, its point
+    re-solved exactly there (every user and every position at once)."""
     k = len(order)
-    length = tour_lengths_m(problem, pts[None])[0]
-    for idx in range(k):
-        rest_order = np.delete(order, idx)
-        rest_pts = np.delete(pts, idx, axis=0)
-        user = order[idx]
-        # Insertion slots 0..k-1 into the rest: between anchor a (start or rest[s-1]) and b.
-        start = problem.start
-        anchors = np.vstack([start[None, :2], rest_pts])  # slot s uses anchors[s] as a
-        ha = np.zeros(k)
-        ha[0] = problem.alt_m - start[2]
-        nxt = np.vstack([rest_pts, np.zeros((1, 2))])
-        has_b = np.ones(k, dtype=bool)
-        hb = np.zeros(k)
-        if problem.return_enu is not None:
-            ret = np.asarray(problem.return_enu, dtype=float)
-            nxt[-1] = ret[:2]
-            hb[-1] = problem.alt_m - ret[2]
-        else:
-            has_b[-1] = False
-        c = np.broadcast_to(problem.centres_xy[user], (k, 2)).copy()
-        r = np.full(k, problem.radii_m[user])
-        best = _best_on_disc(anchors.copy(), ha, nxt.copy(), hb, has_b, c, r)
-        trial = np.empty((k, k, 2))
-        for s in range(k):
-            trial[s] = np.insert(rest_pts, s, best[s], axis=0)
-        lengths = tour_lengths_m(problem, trial)
-        s = int(np.argmin(lengths))
-        if lengths[s] < length - 1e-9:
-            return np.insert(rest_order, s, user), trial[s], True
-    return order, pts, False
+    if k < 2:
+        return order, pts, False
+    nodes = _nodes3(problem, pts)
+    start = problem.start
+    ret = None if problem.return_enu is None else np.asarray(problem.return_enu, dtype=float)
+    users = np.repeat(np.arange(k), k)  # removed position i, slot s in the rest (k - 1 points, k slots)
+    slots = np.tile(np.arange(k), k)
+    keep = slots != users  # slot i is where it was
+    users, slots = users[keep], slots[keep]
+    # rest index j of the original position: j if j < i else j + 1
+    def rest_node(j):
+        return nodes[np.where(j < users, j, j + 1)]
+    a = np.where((slots > 0)[:, None], rest_node(np.maximum(slots - 1, 0)), start)
+    at_end = slots == k - 1
+    b = np.where(at_end[:, None], ret if ret is not None else start, rest_node(np.minimum(slots, k - 2)))
+    has_b = ~at_end | (ret is not None)
+    ha = np.where(slots > 0, 0.0, problem.alt_m - start[2])
+    hb = np.where(at_end & (ret is not None), problem.alt_m - (ret[2] if ret is not None else 0.0), 0.0)
+    c = problem.centres_xy[order[users]]
+    r = problem.radii_m[order[users]]
+    best = _best_on_disc(a[:, :2].copy(), ha, b[:, :2].copy(), hb, has_b, c, r)
+    p3 = np.column_stack([best, np.full(len(best), problem.alt_m)])
+    insert = _d3(a, p3) + np.where(has_b, _d3(p3, b) - _d3(a, b), 0.0)
+    index = np.arange(k)
+    delta = insert - _removal_saving(problem, nodes, index, index)[users]
+    j = int(np.argmin(delta))
+    if delta[j] >= -1e-6:
+        return order, pts, False
+    i, slot = int(users[j]), int(slots[j])
+    rest_order, rest_pts = np.delete(order, i), np.delete(pts, i, axis=0)
+    return np.insert(rest_order, slot, order[i]), np.insert(rest_pts, slot, best[j], axis=0), True
+
+
+def _or_opt(problem: TourProblem, order: np.ndarray, pts: np.ndarray, lengths=(2, 3)) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Or-opt of runs: the best move of 2 or 3 consecutive visits (kept or reversed, their
+    points fixed) to another position."""
+    k = len(order)
+    nodes = _nodes3(problem, pts)
+    start = problem.start
+    ret = None if problem.return_enu is None else np.asarray(problem.return_enu, dtype=float)
+    best = (-1e-6, None)
+    for run in lengths:
+        if k < run + 1:
+            continue
+        for i in range(k - run + 1):
+            first, last = i, i + run - 1
+            saving = _removal_saving(problem, nodes, np.array([first]), np.array([last]))[0]
+            rest = np.delete(nodes, np.arange(first, last + 1), axis=0)
+            m = len(rest)
+            slots = np.arange(m + 1)
+            slots = slots[slots != first]
+            a = np.where((slots > 0)[:, None], rest[np.maximum(slots - 1, 0)], start)
+            at_end = slots == m
+            b = np.where(at_end[:, None], ret if ret is not None else start, rest[np.minimum(slots, m - 1)])
+            has_b = ~at_end | (ret is not None)
+            for flip in (False, True):
+                head, tail = (nodes[last], nodes[first]) if flip else (nodes[first], nodes[last])
+                cost = _d3(a, head) + np.where(has_b, _d3(tail, b) - _d3(a, b), 0.0) - saving
+                j = int(np.argmin(cost))
+                if cost[j] < best[0]:
+                    best = (float(cost[j]), (first, last, int(slots[j]), flip))
+    if best[1] is None:
+        return order, pts, False
+    first, last, slot, flip = best[1]
+    run_order, run_pts = order[first: last + 1], pts[first: last + 1]
+    if flip:
+        run_order, run_pts = run_order[::-1], run_pts[::-1]
+    rest_order = np.delete(order, np.arange(first, last + 1))
+    rest_pts = np.delete(pts, np.arange(first, last + 1), axis=0)
+    return (np.concatenate([rest_order[:slot], run_order, rest_order[slot:]]),
+            np.concatenate([rest_pts[:slot], run_pts, rest_pts[slot:]]), True)
 
 
 def _two_opt(problem: TourProblem, order: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
@@ -370,17 +504,23 @@ def _two_opt(problem: TourProblem, order: np.ndarray, pts: np.ndarray) -> tuple[
 
 
 def _local_search(problem: TourProblem, order: np.ndarray, opts: Mapping[str, Any], deadline: float) -> tuple[np.ndarray, np.ndarray, float]:
-    pts, _ = optimise_points(problem, order[None], tol_m=opts["tol_m"], max_sweeps=opts["max_sweeps"])
+    """Moves until none helps (reinsert one user, then runs of 2-3, then 2-opt), the points
+    re-optimised after each to ``search_tol_m``, at the end to ``tol_m``."""
+    loose = dict(tol_m=max(opts["search_tol_m"], opts["tol_m"]), max_sweeps=opts["max_sweeps"])
+    pts, _ = optimise_points(problem, order[None], **loose)
     pts = pts[0]
     while time.perf_counter() < deadline:
         order, pts, moved = _reinsert(problem, order, pts)
         if not moved:
+            order, pts, moved = _or_opt(problem, order, pts)
+        if not moved:
             order, pts, moved = _two_opt(problem, order, pts)
         if not moved:
             break
-        new, _ = optimise_points(problem, order[None], pts[None], tol_m=opts["tol_m"], max_sweeps=opts["max_sweeps"])
+        new, _ = optimise_points(problem, order[None], pts[None], **loose)
         pts = new[0]
-    return order, pts, float(tour_lengths_m(problem, pts[None])[0])
+    new, _ = optimise_points(problem, order[None], pts[None], tol_m=opts["tol_m"], max_sweeps=opts["max_sweeps"])
+    return order, new[0], float(tour_lengths_m(problem, new[0][None])[0])
 
 
 def solve_tour(problem: TourProblem, *, rng: np.random.Generator, options: Mapping[str, Any] | None = None) -> TourResult:
@@ -406,31 +546,63 @@ def solve_tour(problem: TourProblem, *, rng: np.random.Generator, options: Mappi
         pts, lengths = optimise_points(problem, orders, tol_m=opts["tol_m"], max_sweeps=opts["screen_sweeps"])
         top = np.argsort(lengths)[: min(int(opts["screen_keep"]), len(lengths))]
         pts_top, _ = optimise_points(problem, orders[top], pts[top], tol_m=opts["tol_m"], max_sweeps=opts["max_sweeps"])
-        best_len, best = math.inf, None
+        candidates = []
         for index, p in zip(top, pts_top):
             p = polish(problem, orders[index], p) if opts["polish"] else p
-            value = float(tour_lengths_m(problem, p[None])[0])
-            if value < best_len:
-                best_len, best = value, (orders[index], p)
+            candidates.append((float(tour_lengths_m(problem, p[None])[0]), index, p))
+        shortest = min(value for value, _, _ in candidates)
+        best_len, best = math.inf, None
+        for value, index, p in candidates:
+            if value > shortest * (1.0 + TURN_TIE) + 1e-9:
+                continue
+            p = polish_turns(problem, orders[index], p)
+            cost = float(tour_costs_m(problem, p[None])[0])
+            if cost < best_len:
+                best_len, best = cost, (orders[index], p)
         order, points = best
         method, n_orders = "exact-enumeration", len(orders)
     else:
         starts = [_nearest_neighbour(problem, None)]
         scale = float(np.median(problem.radii_m) + 1.0)
-        # Each restart is a whole local search: fewer of them for many users (8 up to K = 20, 3 at K = 50).
-        restarts = min(int(opts["n_restarts"]), max(2, 160 // k))
+        restarts = int(opts["n_restarts"])
         for _ in range(restarts):
             starts.append(_nearest_neighbour(problem, None, rng.normal(0.0, 2.0 * scale, k)))
         best_len, order, points = math.inf, None, None
+        found = []  # every local optimum: the turns choose among the shortest
         for start_order in starts:
             o, p, value = _local_search(problem, start_order, opts, deadline)
+            found.append((value, o, p))
             if value < best_len:
                 best_len, order, points = value, o, p
             if time.perf_counter() > deadline:
                 break
+        # Iterated local search: a double-bridge kick of the best tour, searched again, kept if shorter.
+        kicks = int(opts["n_kicks"]) if k >= 8 else 0
+        for _ in range(kicks):
+            if time.perf_counter() > deadline:
+                break
+            cut = np.sort(rng.choice(np.arange(1, k), size=3, replace=False))
+            kicked = np.concatenate([order[: cut[0]], order[cut[2]:], order[cut[1]: cut[2]], order[cut[0]: cut[1]]])
+            o, p, value = _local_search(problem, kicked, opts, deadline)
+            found.append((value, o, p))
+            if value < best_len - 1e-9:
+                best_len, order, points = value, o, p
         if opts["polish"]:
             points = polish(problem, order, points)
-        method, n_orders = "nearest-neighbour+reinsert+2opt", len(starts)
+        if problem.turn_m > 0:  # length and turns together, among the few shortest distinct tours
+            seen, best_cost = set(), math.inf
+            for value, o, p in sorted(found, key=lambda item: item[0]):
+                if tuple(o) in seen or value > best_len * (1.0 + TURN_TIE) + 1e-9:
+                    continue
+                seen.add(tuple(o))
+                p = polish_turns(problem, o, p)
+                cost = float(tour_costs_m(problem, p[None])[0])
+                if cost < best_cost:
+                    best_cost, order, points = cost, o, p
+                if len(seen) >= 4:
+                    break
+        method, n_orders = "nearest-neighbour+reinsert+or-opt+2opt+kicks", len(starts) + kicks
     length = float(tour_lengths_m(problem, points[None])[0])
     points_enu = np.column_stack([points, np.full(k, problem.alt_m)])
-    return TourResult(np.asarray(order, dtype=int), points_enu, length, method, n_orders, time.perf_counter() - t0)
+    info = {"cost_m": float(tour_costs_m(problem, points[None])[0]), "turns": float(_turn_sums(problem, points[None])[0])}
+    return TourResult(np.asarray(order, dtype=int), points_enu, length, method, n_orders, time.perf_counter() - t0, info)
