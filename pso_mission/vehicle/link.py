@@ -729,18 +729,26 @@ class VehicleLink:
         The mission starts at its first item. PX4 resumes at its current item, which an
         upload of the same mission does not reset (the autopilot model's
         ``current_after_upload``): after a flight that ended early (a hold, then a return),
-        it would skip the first legs and cut straight to a later waypoint. So on an
-        autopilot that does not reset its mission on disarming, item 0 is made current first.
+        it would skip the first legs and cut straight to a later waypoint. So where the
+        model says the start would not begin at item 0 (``start_seq``), item 0 is made
+        current first, and only then: on PX4 v1.16.2 SITL, with the set before every
+        start, three starts in 44 were acknowledged and then not entered, with no message
+        (the set republishes the mission, which PX4's navigator checks again; the likely
+        cause, not proven).
         """
         from mavsdk.plugins.mission_raw import MissionRawError
         from mavsdk.plugins.telemetry import FlightMode
 
         await self.ensure_single_vehicle()
-        if not model_for(self.autopilot).resets_mission_on_disarm:
-            # MAVSDK sets an item only of a mission whose progress it has seen reported.
+        model = model_for(self.autopilot)
+        if not model.resets_mission_on_disarm:
+            # The vehicle's current item, as it reports it (MAVSDK knows a mission's progress
+            # only once reported, and sets an item only then).
             deadline = time.monotonic() + self.options.mode_timeout_s
             while self.mission_progress is None and time.monotonic() < deadline:
                 await asyncio.sleep(0.1)
+            current, total = self.mission_progress or (1, 0)  # unknown: set it
+        if not model.resets_mission_on_disarm and (total == 0 or model.start_seq(current, total) != 0):
             try:
                 await asyncio.wait_for(self._mission.set_current_mission_item(0), self.options.mode_timeout_s)
             except MissionRawError as exc:
