@@ -140,7 +140,8 @@ def test_sim_process_stops_cleanly_on_sigterm():
         cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )
     try:
-        assert listener.wait_heartbeat(timeout=15) is not None
+        # A fresh interpreter importing numpy, scipy and MAVSDK took over 15 s on a loaded machine.
+        assert listener.wait_heartbeat(timeout=60) is not None
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:

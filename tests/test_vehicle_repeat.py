@@ -17,12 +17,25 @@ import time
 import pytest
 from vehicle_support import HOME, line_mission, mission_file, plan_metadata, sim_running, wait_until
 
+import pso_mission.vehicle.link as vehicle_link
 from pso_mission.cli import main
 from pso_mission.mavlink.files import read_mission
 from pso_mission.mavlink.mission import Autopilot, MavCmd
 
 ROUNDS = 20
 SPEEDUP = 40.0
+HEARTBEAT_HZ = 10.0
+
+
+@pytest.fixture(autouse=True)
+def duplicate_check_sized_to_the_sims_heartbeat(monkeypatch):
+    """Every command still listens for a second vehicle with the same id, for 2.5 of this sim's heartbeat periods.
+
+    The link's 1.2 s window is sized for a real autopilot's 1 Hz heartbeat; this sim beats at
+    10 Hz, so a duplicate would be heard within 0.1 s. At 1.2 s the window was most of each
+    command's time (some 200 commands here).
+    """
+    monkeypatch.setattr(vehicle_link, "DUPLICATE_WINDOW_S", 2.5 / HEARTBEAT_HZ)
 
 
 def run(argv) -> tuple[int, str, str]:
@@ -40,7 +53,7 @@ def test_twenty_rounds_of_every_vehicle_command_on_one_vehicle(tmp_path, autopil
                            metadata=plan_metadata(user))
     path = mission_file(tmp_path, mission)
     log = []
-    with sim_running(autopilot=autopilot, speedup=SPEEDUP, heartbeat_hz=10.0) as (url, sim):
+    with sim_running(autopilot=autopilot, speedup=SPEEDUP, heartbeat_hz=HEARTBEAT_HZ) as (url, sim):
         link = ["--connect", url]
         for k in range(ROUNDS):
             steps = [["upload", path], ["fly", path, "--time-scale", str(SPEEDUP), "--serve-s", "1"]]
@@ -89,7 +102,7 @@ def test_a_second_fly_while_the_vehicle_is_still_in_the_air_is_refused_and_leave
     mission = line_mission(2, spacing_deg=1.5e-4, alt_m=6.0, speed_m_s=10.0,
                            metadata=plan_metadata(user))
     path = mission_file(tmp_path, mission)
-    with sim_running(speedup=SPEEDUP, heartbeat_hz=10.0) as (url, sim):
+    with sim_running(speedup=SPEEDUP, heartbeat_hz=HEARTBEAT_HZ) as (url, sim):
         code, _, err = run(["fly", path, "--connect", url, "--time-scale", str(SPEEDUP), "--serve-s", "1"])
         assert code == 0, err
         before = sim.sim.state_snapshot()
