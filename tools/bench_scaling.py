@@ -94,6 +94,7 @@ def valid(path):
     return bool(problem.region.satisfied(path[-1:])[0])
 
 t0 = time.perf_counter()
+c0 = time.process_time()
 if method == "ours":
     from dataclasses import replace
     p = problem if budget is None else replace(problem, time_limit_s=budget)
@@ -108,6 +109,7 @@ elif method == "lower":
     ours = plan(problem, rng=0)
     upper = length(ours.path_enu)
     t0 = time.perf_counter()
+    c0 = time.process_time()
     inner = visgraph.obstacle_polygons(world, outer=False, n_circle=8)
     radius = problem.region.radius_at(alt)
     r = visgraph.bounded_route(visgraph.Blockers(inner), np.array(start[:2]), np.array(user[:2]), radius,
@@ -213,7 +215,7 @@ else:
 elapsed = time.perf_counter() - t0
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 ok = path is not None and valid(path)
-out.update(time_s=elapsed, length_m=length(path) if ok else None, feasible=ok,
+out.update(time_s=elapsed, cpu_s=time.process_time() - c0, length_m=length(path) if ok else None, feasible=ok,
            peak_mib=(peak - built) / 1024, world_mib=(built - base) / 1024)
 print(json.dumps(out))
 sys.stdout.flush()
@@ -297,7 +299,7 @@ def main(argv: list[str] | None = None) -> int:
             if "lower_m" in lower:
                 what = ("exact among all blocking obstacles" if lower["certified_exact"]
                         else "among the obstacles reached by the budget")
-                print(f"{kind:6} {lower['n']:>7} lower bound    {lower['time_s']:8.2f} s  {lower['lower_m']:10.1f} m "
+                print(f"{kind:6} {lower['n']:>7} lower bound    {lower['time_s']:8.2f} s ({lower['cpu_s']:.1f} s CPU)  {lower['lower_m']:10.1f} m "
                       f"({what}: {lower['graph_obstacles']} obstacles; load {os.getloadavg()[0]:.1f})", flush=True)
                 lower_bounds[(kind, n)] = lower
             lengths = [r["length_m"] for r in case if r.get("feasible")]
@@ -315,12 +317,12 @@ def main(argv: list[str] | None = None) -> int:
                     gap_lb = (r["length_m"] - lower["lower_m"]) / lower["lower_m"]
                 lower_note = "" if gap_lb is None else f"  (lower bound gap {100 * gap_lb:.3f} %)"
                 r["gap_lower_pct"] = 100 * gap_lb if gap_lb is not None else math.nan
-                print(f"{kind:6} {r['n']:>7} {label:14} {r['time_s']:8.2f} s  "
+                print(f"{kind:6} {r['n']:>7} {label:14} {r['time_s']:8.2f} s ({r.get('cpu_s', math.nan):.2f} s CPU)  "
                       f"{(r['length_m'] or math.nan):10.1f} m  gap {r['gap_pct']:7.3f} %  peak +{r['peak_mib']:.0f} MiB"
                       f"{lower_note}  load {r.get('load', math.nan):.1f}", flush=True)
             rows += case
-    print("\n| map | buildings | method | time s | length m | gap to best % | gap to lower bound % | time to 1 % s | peak MiB | load |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("\n| map | buildings | method | time s | CPU s | length m | gap to best % | gap to lower bound % | time to 1 % s | peak MiB | load |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for kind in args.kinds.split(","):
         for n in counts:
             case = [r for r in rows if r["kind"] == kind and "error" not in r and r.get("requested") == n]
@@ -329,13 +331,13 @@ def main(argv: list[str] | None = None) -> int:
                 within = [r for r in runs if r.get("feasible") and r["gap_pct"] <= 1.0]
                 to1 = f"{(within[0]['budget_s'] if method not in ('ours', 'grid8', 'long') else within[0]['time_s']):.2f}" if within else "never"
                 for r in runs:
-                    print(f"| {kind} | {r['n']} | {r['label']} | {r['time_s']:.2f} | "
+                    print(f"| {kind} | {r['n']} | {r['label']} | {r['time_s']:.2f} | {r.get('cpu_s', math.nan):.2f} | "
                           f"{(r['length_m'] or math.nan):.1f} | {r['gap_pct']:.3f} | {r.get('gap_lower_pct', math.nan):.3f} | "
                           f"{to1} | {r['peak_mib']:.0f} | {r.get('load', math.nan):.1f} |")
             low = lower_bounds.get((kind, n))
             if low:
                 what = "certified: exact among all" if low["certified_exact"] else "partial: a subset"
-                print(f"| {kind} | {low['n']} | lower bound ({what}) | {low['time_s']:.2f} | {low['lower_m']:.1f} | | | | "
+                print(f"| {kind} | {low['n']} | lower bound ({what}) | {low['time_s']:.2f} | {low['cpu_s']:.1f} | {low['lower_m']:.1f} | | | | "
                       f"{low['peak_mib']:.0f} | {low.get('load', math.nan):.1f} |")
     import numpy as np
 
