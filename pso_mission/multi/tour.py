@@ -176,6 +176,14 @@ def tour_costs_m(problem: TourProblem, points_xy: np.ndarray) -> np.ndarray:
     return lengths + problem.turn_m * _turn_sums(problem, points_xy)
 
 
+def _into_discs(points_xy: np.ndarray, centres_xy: np.ndarray, radii_m: np.ndarray) -> np.ndarray:
+    """Each point ``(k, 2)`` moved radially onto its disc when it lies outside (SLSQP's constraint tolerance)."""
+    offset = points_xy - centres_xy
+    dist = np.hypot(*offset.T)
+    scale = radii_m / np.where(dist > 0, dist, 1.0)
+    return np.where((dist > radii_m)[:, None], centres_xy + offset * scale[:, None], points_xy)
+
+
 def polish_turns(problem: TourProblem, order: np.ndarray, points_xy: np.ndarray) -> np.ndarray:
     """The points (K, 2) of one tour moved within their discs to lower :func:`tour_costs_m`
     (length and turns together; SLSQP, numerical gradient); never a costlier tour."""
@@ -194,9 +202,7 @@ def polish_turns(problem: TourProblem, order: np.ndarray, points_xy: np.ndarray)
         p = res.x.reshape(k, 2)
     except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - SLSQP numerical failure: keep the input
         return points_xy
-    offset = p - c
-    dist = np.hypot(*offset.T)
-    p = np.where((dist > r)[:, None], c + offset * (r / np.where(dist > 0, dist, 1.0))[:, None], p)
+    p = _into_discs(p, c, r)
     return p if cost(p.ravel()) < cost(points_xy.ravel()) else points_xy
 
 
@@ -358,9 +364,7 @@ def polish(problem: TourProblem, order: np.ndarray, points_xy: np.ndarray, smoot
     except (ValueError, np.linalg.LinAlgError):  # pragma: no cover - SLSQP numerical failure: keep the input
         return points_xy
     # Back inside the discs exactly (SLSQP's constraint tolerance), then keep the better.
-    offset = p - c
-    dist = np.hypot(*offset.T)
-    p = np.where((dist > r)[:, None], c + offset * (r / np.where(dist > 0, dist, 1.0))[:, None], p)
+    p = _into_discs(p, c, r)
     before = tour_lengths_m(problem, points_xy[None])[0]
     after = tour_lengths_m(problem, p[None])[0]
     return p if after < before else points_xy
