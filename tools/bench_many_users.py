@@ -120,16 +120,22 @@ def summary(values) -> str:
     return f"median {np.median(v):+.3f} %  worst {np.max(v):+.3f} %  best {np.min(v):+.3f} %"
 
 
+def our_tour(seed: int, k: int):
+    """City ``seed`` with ``k`` users, its tour problem, our tour of it and the seconds it took."""
+    problem = city(seed, k)
+    tp = tour_problem(problem)
+    t0 = time.perf_counter()
+    ours = solve_tour(tp, rng=np.random.default_rng(seed))
+    return problem, tp, ours, time.perf_counter() - t0
+
+
 def part_exact(seeds, ks) -> list[str]:
     rows = []
     for k in ks:
         gaps, heur, t_ours, t_ref = [], [], [], []
         for seed in seeds:
-            problem = city(seed, k)
-            tp = tour_problem(problem)
-            t0 = time.perf_counter()
-            ours = solve_tour(tp, rng=np.random.default_rng(seed))
-            t_ours.append(time.perf_counter() - t0)
+            problem, tp, ours, seconds = our_tour(seed, k)
+            t_ours.append(seconds)
             h = solve_tour(tp, rng=np.random.default_rng(seed), options={"exact_max_users": 0})
             t0 = time.perf_counter()
             _, _, best = exact_tour(tp)
@@ -148,11 +154,8 @@ def part_peers(seeds, ks, ortools_s: float) -> list[str]:
     for k in ks:
         vs_ours_pts, vs_users, vs_hybrid, t_ours = [], [], [], []
         for seed in seeds:
-            problem = city(seed, k)
-            tp = tour_problem(problem)
-            t0 = time.perf_counter()
-            ours = solve_tour(tp, rng=np.random.default_rng(seed))
-            t_ours.append(time.perf_counter() - t0)
+            problem, tp, ours, seconds = our_tour(seed, k)
+            t_ours.append(seconds)
             start, ret = np.array(START), np.array([START[0], START[1], ALT_M])
             o1 = ortools_order(ours.points_enu, start, ret, ortools_s)
             vs_ours_pts.append(pct(ours.length_m, chain_length(ours.points_enu[o1], start, ret)))
