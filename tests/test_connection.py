@@ -227,7 +227,7 @@ def _vehicle_commands():
         options = {o for a in parser._actions for o in a.option_strings}
         if "--connect-timeout" not in options or name in ("plan", "sim"):
             continue
-        argv = [name] + ["m.plan" for a in parser._actions if not a.option_strings and a.nargs in (None, 1)]
+        argv = [name] + ["m.plan" for a in parser._actions if not a.option_strings and a.nargs in (None, 1, "+")]
         if "--user" in options:
             argv += ["--user", "47.3979,8.5457"]
         found.append(argv)
