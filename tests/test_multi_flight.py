@@ -156,3 +156,63 @@ def test_a_fleet_whose_second_vehicle_is_missing_launches_none(tmp_path, capsys)
     assert code == 4, err
     assert "UAV 2" in err.splitlines()[-1] and "heartbeat" in err.splitlines()[-1]
     assert not armed and alt < 0.1, (alt, mode)
+
+
+def _small_city(seed):
+    """Three users among tall buildings in a 500 m city (hold 4 s each, then back above home);
+    the local frame's origin 30 m south-west of the vehicle's home, where the tour starts."""
+    from pso_mission.model import channel as ch
+    from pso_mission.model.citygen import random_city
+    from pso_mission.model.endpoint import Requirement
+    from pso_mission.model.world import Clearance
+    from pso_mission.multi.serve import ServeProblem
+    from pso_mission.multi.users import GroundUser
+
+    rng = np.random.default_rng(seed)
+    xy = rng.uniform(100, 425, (3, 2))
+    world = random_city(np.random.default_rng(seed), 14, 500.0, keep_clear_m=[(30, 30, 30)] + [(x, y, 12) for x, y in xy],
+                        clearance=Clearance(5, 5), height_range_m=(60, 120), coverage=0.3)
+    users = tuple(GroundUser((float(x), float(y), 0.0), f"u{i + 1}") for i, (x, y) in enumerate(xy))
+    return ServeProblem.of(world, (30.0, 30.0, 10.0), users, ch.preset("default"), Requirement("min_plos", 0.75), 50.0,
+                           climb_limit_deg=30.0, serving_margin_m=3.0, hold_s=4.0, then="rtl", origin=_city_origin())
+
+
+def _city_origin():
+    from pso_mission.model.geodesy import GeoPoint, enu_to_geodetic
+
+    lat, lon, alt = enu_to_geodetic(np.array([[-30.0, -30.0, 0.0]]), HOME)[0]
+    return GeoPoint(float(lat), float(lon), float(alt))
+
+
+def test_a_smoothed_city_tour_flies_clear_and_serves_each_user(tmp_path, capsys):
+    """A three-user tour round buildings (legs smoothed, #15) flown on the built-in vehicle: the
+    logged track (what the vehicle really flew, corners cut within the acceptance radius)
+    collision-free by the independent checker, no corner stop in the mission, and every user
+    served at the requirement for its hold, from the log."""
+    from vehicle_support import fly_on_sim, mission_file
+
+    from pso_mission.mavlink.missionbuild import MissionOptions, build_mission, mission_metadata
+    from pso_mission.multi.flightservice import Stop, log_enu, measure_service, stops_to_metadata
+    from pso_mission.planning.contract import Plan, PlanResult
+    from pso_mission.multi.serve import plan_tour, tour_corner_radii
+
+    problem = _small_city(0)
+    plan = plan_tour(problem, rng=np.random.default_rng(0))
+    radii = tour_corner_radii(problem.world, plan.path_enu, plan.hold_index, 2.0)
+    assert not np.any(radii == 0)  # the planner's own legs have 25 corner stops in this city
+    metadata = mission_metadata(Plan(problem.problem, PlanResult(plan.path_enu, "multi", True, "several users")),
+                                serve="sequential", stops=stops_to_metadata(plan.services))
+    mission = build_mission(plan.path_enu, problem.origin, MissionOptions(hold_s=4.0, then="rtl", speed_m_s=problem.speed_m_s),
+                            world=problem.world, metadata=metadata, holds_s=plan.holds_by_path_index, corner_radius_m=radii)
+    log, _ = fly_on_sim(capsys, mission_file(tmp_path, mission), tmp_path / "f.csv", speedup=40.0, flight_timeout_s=300.0,
+                        acceptance_radius_m=2.0)
+    columns = log.columns
+    enu = log_enu(columns, problem.origin)
+    airborne = enu[enu[:, 2] > 0.5]
+    assert collisions(problem.world, airborne) == []
+    stops = [Stop(s.name, tuple(s.point_enu), s.hold_s) for s in plan.services]
+    served = measure_service(columns["time_s"], enu, stops, problem.users, problem.channel, problem.requirement,
+                             problem.altitude_m)
+    assert [s.name for s in served] == [s.name for s in plan.services]
+    for s in served:
+        assert s.served and s.held_s >= 4.0 - 1.0 and s.min_plos >= 0.75, s

@@ -119,6 +119,70 @@ def test_fleet_beats_one_uav_on_makespan():
     assert one.lower_bound_s <= one.makespan_s + 1e-9
 
 
+def _raw_tour_path(problem, plan):
+    """The tour's stops joined by the leg planner's own polylines (no room kept, no smoothing),
+    after a vertical take-off at home: (path (k, 3), path index of each stop)."""
+    from pso_mission.multi.legs import plan_leg
+
+    here = problem.start
+    path, index = [np.array([[here[0], here[1], 0.0]]), here[None]], []
+    count = 2
+    targets = [plan.path_enu[i] for i in plan.hold_index] + [plan.path_enu[-1]]
+    for target in targets:
+        leg = plan_leg(problem.world, here, target, channel=problem.channel, energy=problem.energy,
+                       speed_m_s=problem.speed_m_s, climb_limit_deg=CLIMB_DEG, rng=np.random.default_rng(0))
+        path.append(leg[1:])
+        count += len(leg) - 1
+        index.append(count - 1)
+        here = target
+    return np.vstack(path), index[: len(plan.hold_index)]
+
+
+def _predicted_s(problem, path, hold_index, holds_s, radii):
+    """Predicted ArduCopter time (s) of a tour: rest to rest between holds and corner stops
+    (pso_mission.mavlink.flighttime), plus the holds and the corner stops' delays."""
+    from pso_mission.mavlink.flighttime import autopilot_defaults, predict_flight
+    from pso_mission.planning.trajectory import CORNER_STOP_S
+
+    stops = set(np.flatnonzero(radii == 0).tolist())
+    cuts = sorted(set(hold_index) | stops) + [len(path) - 1]
+    total, a = 0.0, 0
+    for b in cuts:
+        if b > a:
+            total += predict_flight(path[a: b + 1], autopilot_defaults("ardupilot"), speed_m_s=problem.speed_m_s,
+                                    vertical_takeoff=a == 0, airborne=a != 0).time_s
+            a = b
+    return total + sum(holds_s) + len(stops) * CORNER_STOP_S
+
+
+def test_tour_legs_are_smoothed_like_one_users_path():
+    """A planner's leg round buildings hugs the clearance, so its corners become stops; the
+    tour's legs keep room and are smoothed (as a single user's path): collision-free and within
+    the climb limit by the independent checker, every corner the autopilot cuts clear, a hold
+    per user at its serving point, fewer corner stops and a shorter predicted flight."""
+    raw_stops = smooth_stops = 0
+    raw_time = smooth_time = 0.0
+    for seed in (3, 4, 5):
+        problem = _city_problem(seed, 3)
+        plan = plan_tour(problem, rng=np.random.default_rng(0))
+        _check_path(problem.world, plan.path_enu)
+        radii = tour_corner_radii(problem.world, plan.path_enu, plan.hold_index, 2.0)
+        assert corner_hits(problem.world, plan.path_enu, radii) == []
+        assert len(plan.hold_index) == 3 and len(set(plan.hold_index)) == 3
+        for service, index in zip(plan.services, plan.hold_index):
+            assert np.allclose(plan.path_enu[index], service.point_enu) and service.hold_s == 10.0
+        raw, raw_index = _raw_tour_path(problem, plan)
+        raw_radii = tour_corner_radii(problem.world, raw, raw_index, 2.0)
+        holds = [s.hold_s for s in plan.services]
+        raw_stops += int(np.sum(raw_radii == 0))
+        smooth_stops += int(np.sum(radii == 0))
+        raw_time += _predicted_s(problem, raw, raw_index, holds, raw_radii)
+        smooth_time += _predicted_s(problem, plan.path_enu, plan.hold_index, holds, radii)
+    assert raw_stops >= 10, "these cities were chosen for legs round buildings"
+    assert smooth_stops <= raw_stops / 5
+    assert smooth_time < raw_time - 30.0
+
+
 @pytest.mark.parametrize("seed", [1, 5])
 def test_tour_corners_cut_into_the_clearance_become_stops(seed):
     """The single-user trajectory's corner rule on a tour: a corner the autopilot would cut
@@ -131,21 +195,23 @@ def test_tour_corners_cut_into_the_clearance_become_stops(seed):
 
     problem = _city_problem(seed, 4)
     plan = plan_tour(problem, rng=np.random.default_rng(0))
-    path = plan.path_enu
-    radii = tour_corner_radii(problem.world, path, plan.hold_index, 2.0)
-    assert np.isnan(radii[list(plan.hold_index)]).all()
+    # The planner's own legs (no room, no smoothing): corners on the clearance's edge.
+    path, hold_index = _raw_tour_path(problem, plan)
+    holds = dict(zip(hold_index, plan.holds_by_path_index.values()))
+    radii = tour_corner_radii(problem.world, path, hold_index, 2.0)
+    assert np.isnan(radii[list(hold_index)]).all()
     cut_everywhere = np.where(np.isnan(radii), np.nan, 2.0)
     risky = corner_hits(problem.world, path, cut_everywhere)
     assert risky, "this city was chosen for corners that cannot be cut"
     assert corner_hits(problem.world, path, radii) == []
     assert set(np.flatnonzero(radii == 0)) >= set(risky)
     mission = build_mission(path, GeoPoint(47.0, 8.0, 400.0), MissionOptions(hold_s=10.0), world=problem.world,
-                            holds_s=plan.holds_by_path_index, corner_radius_m=radii)
+                            holds_s=holds, corner_radius_m=radii)
     waypoints = [i for i in mission.items if i.command in (MavCmd.NAV_WAYPOINT, MavCmd.NAV_LOITER_TIME)]
     # one item per path point after the take-off's top: stops where the corner is risky, holds at the users
     assert len(waypoints) == len(path) - 2
     for index, item in zip(range(2, len(path)), waypoints):
-        if index in plan.holds_by_path_index:
+        if index in holds:
             assert item.command is MavCmd.NAV_LOITER_TIME
         elif index in risky:
             assert item.param1 == CORNER_STOP_S

@@ -2,7 +2,10 @@
 
 A leg from ``a`` to ``b`` is the straight segment when that is clear of the obstacles
 (with the clearance), inside the area and within the climb limit: then it is the
-shortest. Otherwise a planner plans it: the target becomes a tiny serving region (a
+shortest. Otherwise a planner plans it, first with ``room_m`` more horizontal clearance
+(the room the smoothing of :func:`~pso_mission.planning.trajectory.smooth_leg` and the
+autopilot's corner cuts need: a planner's path hugs the clearance, so any smoothing of
+it cuts in), then, when that fails (a narrow passage), with the clearance itself. The target becomes a tiny serving region (a
 disc of ``tolerance_m`` around ``b``, made by a P_LoS requirement for a user 1 m below
 ``b``), the planner's path is checked as always, and the leg ends with the short level
 step onto ``b`` itself when that step is clear.
@@ -17,11 +20,11 @@ import numpy as np
 from ..model import channel as ch
 from ..model.endpoint import Requirement
 from ..model.energy import EnergyParams
-from ..errors import InfeasibleError
+from ..errors import InfeasibleError, InputError
 from ..planners import PlanProblem, plan
-from ..model.world import World
+from ..model.world import Clearance, World
 
-__all__ = ["straight_leg_ok", "plan_leg", "LEG_PLANNER"]
+__all__ = ["straight_leg_ok", "plan_leg", "give_room", "LEG_PLANNER"]
 
 #: The planner used for legs that the straight segment cannot fly.
 LEG_PLANNER = "swarm"
@@ -59,13 +62,78 @@ def plan_leg(
     tolerance_m: float = 0.5,
     planner: str = LEG_PLANNER,
     time_limit_s: float | None = None,
+    room_m: float = 0.0,
 ) -> np.ndarray:
-    """A clear polyline ``(k, 3)`` from ``a_enu`` to ``b_enu`` (both (3,)), straight when possible."""
+    """A clear polyline ``(k, 3)`` from ``a_enu`` to ``b_enu`` (both (3,)), straight when possible;
+    a planned one kept ``room_m`` further from the obstacles where the city leaves that room."""
     a, b = np.asarray(a_enu, dtype=float), np.asarray(b_enu, dtype=float)
     if np.linalg.norm(b - a) < 1e-9:
         return np.vstack([a, b])
     if straight_leg_ok(world, a, b, climb_limit_deg):
         return np.vstack([a, b])
+    common = dict(channel=channel, energy=energy, speed_m_s=speed_m_s, climb_limit_deg=climb_limit_deg,
+                  tolerance_m=tolerance_m, planner=planner, time_limit_s=time_limit_s)
+    if room_m > 0:
+        roomy = world.with_clearance(Clearance(world.clearance.horizontal_m + room_m, world.clearance.vertical_m))
+        if np.any(roomy.points_blocked(np.vstack([a, b]))):  # an end within that room: make room round the corners
+            return give_room(world, _planned_leg(world, a, b, rng=rng, **common), room_m, climb_limit_deg)
+        try:
+            path = _planned_leg(roomy, a, b, rng=rng, **common)
+        except (InfeasibleError, InputError):
+            path = None  # no such room (or an end within it): the clearance itself
+        if path is not None and not world.path_blocked(path) and np.all(world.points_in_area(path)):
+            return path
+        return give_room(world, _planned_leg(world, a, b, rng=rng, **common), room_m, climb_limit_deg)
+    return _planned_leg(world, a, b, rng=rng, **common)
+
+
+def give_room(world: World, path_enu: np.ndarray, room_m: float, climb_limit_deg: float = 90.0) -> np.ndarray:
+    """``path_enu`` (k, 3) with its corners moved up to ``room_m`` outwards, (k, 3).
+
+    A planner's path round an obstacle turns on the clearance's edge, the obstacle on the
+    inside of each turn; smoothing and the autopilot's corner cut both move inwards. Every
+    interior point moves horizontally along the outer bisector of its turn in the given
+    path by ``room_m``; where a leg is then blocked, out of the area or steeper than the
+    climb limit, its ends move half as far (three times, then not at all). The ends of the
+    path do not move; altitudes do not change.
+    """
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    k = len(path)
+    if k < 3 or room_m <= 0:
+        return path.copy()
+    d_in = path[1:-1, :2] - path[:-2, :2]
+    d_out = path[2:, :2] - path[1:-1, :2]
+    n_in = np.hypot(*d_in.T)[:, None]
+    n_out = np.hypot(*d_out.T)[:, None]
+    inward = d_out / np.maximum(n_out, 1e-12) - d_in / np.maximum(n_in, 1e-12)
+    size = np.hypot(*inward.T)[:, None]
+    outward = np.zeros((k, 2))
+    turning = (size[:, 0] > 1e-6) & (n_in[:, 0] > 1e-9) & (n_out[:, 0] > 1e-9)
+    outward[1:-1][turning] = -(inward[turning] / size[turning])
+    step = np.where(np.hypot(*outward.T) > 0, room_m, 0.0)
+    slope = math.inf if climb_limit_deg >= 90 else math.tan(math.radians(climb_limit_deg))
+    for attempt in range(5):
+        moved = path.copy()
+        moved[:, :2] += outward * step[:, None]
+        bad = world.segments_blocked(moved[:-1], moved[1:])
+        inside = world.points_in_area(moved)
+        bad |= ~(inside[:-1] & inside[1:])
+        seg = np.diff(moved, axis=0)
+        horizontal = np.hypot(seg[:, 0], seg[:, 1])
+        climbs = np.abs(seg[:, 2]) > 1e-9
+        bad |= climbs & (np.abs(seg[:, 2]) > horizontal * slope + 1e-6) & (horizontal > 1e-6)
+        if not np.any(bad):
+            return moved
+        ends = np.zeros(k, dtype=bool)
+        ends[:-1] |= bad
+        ends[1:] |= bad
+        step[ends] = 0.0 if attempt >= 3 else step[ends] / 2
+    return path.copy()
+
+
+def _planned_leg(world: World, a: np.ndarray, b: np.ndarray, *, channel, energy, speed_m_s, climb_limit_deg, rng,
+                 tolerance_m, planner, time_limit_s) -> np.ndarray:
+    """The planner's leg a -> b (3,) in ``world``, ending exactly on ``b``: (k, 3)."""
     problem = PlanProblem(
         world=world,
         start_enu=tuple(float(v) for v in a),

@@ -26,7 +26,7 @@ from ..model.endpoint import Requirement, ServingRegion
 from ..model.energy import PathMetrics, path_metrics
 from ..errors import InfeasibleError, InputError
 from ..planning.contract import PlanProblem
-from ..planning.trajectory import TrajectoryOptions, build_trajectory, corner_radii
+from ..planning.trajectory import TrajectoryOptions, build_trajectory, corner_radii, smooth_leg
 from ..model.world import World
 from .discs import nearest_point_of_discs
 from .legs import plan_leg, straight_leg_ok
@@ -34,7 +34,7 @@ from .tour import TourProblem, TourResult, optimise_points, polish, solve_tour
 from .users import GroundUser, hold_times_s
 
 __all__ = ["ServeProblem", "HoverChoice", "common_hover_point", "TourPlan", "UserService", "plan_tour", "route_path",
-           "tour_corner_radii"]
+           "tour_corner_radii", "leg_room_m"]
 
 ALTITUDE_STEP_M = 0.5
 _FREE_SAMPLES = 4096
@@ -308,15 +308,18 @@ def route_path(problem: ServeProblem, stops_enu: np.ndarray, *, rng: np.random.G
     """The flown path through ``stops_enu`` (K, 3) in order: (path (k, 3), path index of each stop).
 
     The first leg gets the vertical take-off and the climb ramp (:func:`build_trajectory`);
-    the others are the legs of :func:`plan_leg`. ``end_enu`` (3,): a last point after the stops.
+    the others are the legs of :func:`plan_leg`, smoothed like a single user's path
+    (:func:`smooth_leg`: the same spline, tolerance and re-check, from stop to stop).
+    ``end_enu`` (3,): a last point after the stops.
     """
     stops = np.asarray(stops_enu, dtype=float).reshape(-1, 3)
-    common = dict(channel=problem.channel, energy=problem.energy, speed_m_s=problem.speed_m_s,
-                  climb_limit_deg=problem.climb_limit_deg, rng=rng)
-    start = problem.start
-    first = plan_leg(problem.world, start, stops[0], **common)
     options = TrajectoryOptions(tolerance_m=tolerance_m, takeoff_alt_m=problem.takeoff_alt_m,
                                 climb_limit_deg=min(problem.climb_limit_deg, 90.0))
+    # Planned legs keep the room their smoothing and the corner cuts need from the clearance.
+    common = dict(channel=problem.channel, energy=problem.energy, speed_m_s=problem.speed_m_s,
+                  climb_limit_deg=problem.climb_limit_deg, rng=rng, room_m=leg_room_m(options))
+    start = problem.start
+    first = plan_leg(problem.world, start, stops[0], **common)
     path = [build_trajectory(first, problem.world, options).path_enu]
     index = [len(path[0]) - 1]
     targets = list(stops[1:]) + ([] if end_enu is None else [np.asarray(end_enu, dtype=float)])
@@ -324,12 +327,20 @@ def route_path(problem: ServeProblem, stops_enu: np.ndarray, *, rng: np.random.G
     count = len(path[0])
     for target in targets:
         leg = plan_leg(problem.world, here, target, **common)
+        if len(leg) > 2:  # a planner's leg round obstacles: its corners smoothed, as for one user
+            leg = smooth_leg(leg, problem.world, options).path_enu
         path.append(leg[1:])
         count += len(leg) - 1
         index.append(count - 1)
         here = target
     full = np.vstack(path)
     return full, index[: len(stops)]
+
+
+def leg_room_m(options: TrajectoryOptions) -> float:
+    """How much further than the clearance a planned leg keeps from the obstacles, metres: the
+    waypoints' tolerance plus the acceptance radius the autopilot cuts corners within."""
+    return float(options.tolerance_m + options.corner_radius_m)
 
 
 def tour_corner_radii(world: World, path_enu: np.ndarray, stop_index, radius_m: float) -> np.ndarray:

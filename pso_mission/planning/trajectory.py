@@ -28,6 +28,11 @@ Steps:
    blocked intervals; as a last resort the planner's own polyline (which the planner
    checked) is flown.
 
+A leg between two points in the air (a tour's leg from one serving point to the next)
+gets the same steps without the take-off (:func:`smooth_leg`): spline, ramp from the
+first point's altitude, waypoints, re-check, tightened spline, then the planner's own
+polyline as the last resort.
+
 Obstacles stand on the ground, so a point that is clear stays clear when raised: a path
 that is never lower than a clear path over the same ground track is clear. The
 last-resort path uses that fact.
@@ -55,6 +60,7 @@ __all__ = [
     "corner_regions",
     "corner_segments",
     "corner_radii",
+    "smooth_leg",
     "CORNER_STOP_S",
 ]
 
@@ -505,3 +511,67 @@ def build_trajectory(planner_path_enu: np.ndarray, world: World, options: Trajec
     if _clear(world, snapped):
         path = snapped
     return Trajectory(path, top, "polyline", 0.0, corner_radii(world, path, options.corner_radius_m))
+
+
+def _leg_waypoints(curve: np.ndarray, options: TrajectoryOptions) -> tuple[np.ndarray, float]:
+    """Douglas-Peucker waypoints of a leg's curve ``(n, 3)``, re-ramped along their chords from
+    the first point's altitude, tightened until within the tolerance: ((m, 3), deviation m)."""
+    z0, z1 = float(curve[0, 2]), float(curve[-1, 2])
+    tolerance = options.tolerance_m
+    for _ in range(12):
+        waypoints = curve[simplify(curve, tolerance)].copy()
+        waypoints[:, 2] = altitude_ramp(_arc(waypoints), z0, z1, options.climb_limit_deg)
+        deviation = max_deviation_m(waypoints, curve)
+        if deviation <= options.tolerance_m:
+            break
+        tolerance *= 0.7
+    return waypoints, deviation
+
+
+def smooth_leg(planner_path_enu: np.ndarray, world: World, options: TrajectoryOptions = TrajectoryOptions()) -> Trajectory:
+    """A planner's polyline ``(k, 3)`` between two points in the air, smoothed like
+    :func:`build_trajectory` (same spline, tolerance and re-check) but without the ground
+    start and the take-off: the result's ``path_enu`` (m, 3) runs from the polyline's first
+    point to its last, the altitude ramping from the first's to the last's at the climb
+    limit along the chords, then level (exactly the last point's altitude). A candidate
+    that cannot reach the last altitude within the limit, or whose waypoint polyline is not
+    clear and inside the area, is dropped; the last resort is the planner's polyline itself
+    (``method`` "polyline"). ``corner_radius_m``: NaN at both ends (the vehicle stops
+    there), else :func:`corner_radii`'s rule.
+
+    >>> leg = smooth_leg(np.array([[0, 0, 30], [50, 0, 30], [50, 50, 30.]]), World(()))
+    >>> leg.method, leg.path_enu[0].tolist(), leg.path_enu[-1].tolist(), len(leg.path_enu) > 3
+    ('spline', [0.0, 0.0, 30.0], [50.0, 50.0, 30.0], True)
+    """
+    nodes = _dedupe(np.asarray(planner_path_enu, dtype=float).reshape(-1, 3))
+    if not np.all(np.isfinite(nodes)):
+        raise InputError("the planned leg has non-finite coordinates")
+
+    def finish(path: np.ndarray, method: str, deviation: float) -> Trajectory:
+        # corner_radii leaves its first two points unrounded (ground and take-off): give it one in front.
+        radii = corner_radii(world, np.vstack([path[:1], path]), options.corner_radius_m)[1:]
+        radii[0] = np.nan
+        return Trajectory(path, float(path[0, 2]), method, deviation, radii)
+
+    track_nodes = nodes[np.concatenate([[True], np.hypot(*np.diff(nodes[:, :2], axis=0).T) > 1e-6])]
+    track_nodes[-1] = nodes[-1]
+    if len(track_nodes) <= 2:
+        return finish(nodes, "polyline", 0.0)
+    z0, z1 = float(nodes[0, 2]), float(nodes[-1, 2])
+    slope = math.inf if options.climb_limit_deg >= 90 else math.tan(math.radians(options.climb_limit_deg))
+    candidates = [("spline", options.smoothing_m), ("spline-tightened", options.smoothing_m / 4)] if options.smoothing_m > 0 else []
+    candidates.append(("spline-interpolating", 0.0))
+    for method, smoothing in candidates:
+        track = _spline_xy(track_nodes[:, :2], smoothing, options.sample_spacing_m)
+        arc = _arc(track)
+        if arc[-1] * slope < abs(z1 - z0) - 1e-9:
+            continue  # this track is too short to change altitude within the limit
+        curve = np.column_stack([track, altitude_ramp(arc, z0, z1, options.climb_limit_deg)])
+        waypoints, deviation = _leg_waypoints(curve, options)
+        path = _dedupe(waypoints)
+        if abs(float(path[-1, 2]) - z1) > 1e-9:
+            continue  # the chords are too short to change altitude within the limit
+        path[0], path[-1] = nodes[0], nodes[-1]
+        if _clear(world, path):
+            return finish(path, method, deviation)
+    return finish(nodes, "polyline", 0.0)
