@@ -584,6 +584,99 @@ def _blocked_by(polys: Polygons, ids: np.ndarray, a: np.ndarray, b: np.ndarray, 
     return out
 
 
+class _Shadows:
+    """Per graph node, the directions a nearby polygon blocks for every leg longer than a reach.
+
+    A convex polygon P seen from a point u outside it covers an open angle; a leg from u
+    in a direction strictly inside that angle enters P's interior, and when the leg is
+    at least as long as u's distance to P's farthest vertex it crosses P, so it is
+    blocked. ``mask[t, u, k]``: angular bin ``k`` (``bins`` per turn) lies wholly inside
+    the angle of some polygon within ``reach_m[t]`` of node ``u``, so every leg from
+    ``u`` that long in that direction is blocked. Only ever says "blocked" where the
+    exact test would (up to its 1e-7 m tolerance): a filter in front of it, the
+    same graph, far fewer exact segment tests (in a dense district most long candidate
+    legs between corners are shadowed by a building near one end).
+    """
+
+    def __init__(self, reach_m: tuple[float, ...] = (60.0, 200.0), bins: int = 720) -> None:
+        self.reach_m = np.asarray(reach_m, dtype=float)
+        self.bins = bins
+        self.mask = np.zeros((len(reach_m), 0, bins), dtype=bool)
+        self.n = 0
+
+    def grow(self, n: int) -> None:
+        """Room for ``n`` nodes (new rows are unshadowed)."""
+        if n > self.mask.shape[1]:
+            more = np.zeros((len(self.reach_m), max(n, 2 * self.mask.shape[1]), self.bins), dtype=bool)
+            more[:, : self.mask.shape[1]] = self.mask
+            self.mask = more
+        self.n = max(self.n, n)
+
+    def mark(self, node_xy: np.ndarray, nodes: np.ndarray, polys: Polygons, ids: np.ndarray) -> None:
+        """OR in the shadows of polygons ``ids`` on ``nodes`` (indices into ``node_xy (N, 2)``)."""
+        from scipy.spatial import cKDTree
+
+        if len(nodes) == 0 or len(ids) == 0:
+            return
+        reach = float(self.reach_m.max())
+        centre = 0.5 * (polys.bbox[ids, :2] + polys.bbox[ids, 2:])
+        size = 0.5 * np.hypot(polys.bbox[ids, 2] - polys.bbox[ids, 0], polys.bbox[ids, 3] - polys.bbox[ids, 1])
+        tree = cKDTree(centre)
+        width = 2.0 * np.pi / self.bins
+        step = 2000  # nodes at a time (the bin counts are (step, 2 bins + 1))
+        for s in range(0, len(nodes), step):
+            chunk = nodes[s : s + step]
+            near = tree.query_ball_point(node_xy[chunk], reach + float(size.max()))
+            counts = np.fromiter((len(h) for h in near), dtype=np.int64, count=len(near))
+            if counts.sum() == 0:
+                continue
+            row = np.repeat(np.arange(len(chunk)), counts)
+            poly = ids[np.concatenate([np.asarray(h, dtype=np.int64) for h in near])]
+            u = node_xy[chunk][row]
+            rel = polys.vertices[poly] - u[:, None, :]  # (k, V, 2); padding repeats a real vertex
+            dist = np.hypot(rel[..., 0], rel[..., 1])
+            far = dist.max(axis=1)
+            keep = far <= reach
+            row, poly, u, rel, dist, far = row[keep], poly[keep], u[keep], rel[keep], dist[keep], far[keep]
+            mid = 0.5 * (polys.bbox[poly, :2] + polys.bbox[poly, 2:]) - u
+            ref = np.arctan2(mid[:, 1], mid[:, 0])
+            d = (np.arctan2(rel[..., 1], rel[..., 0]) - ref[:, None] + np.pi) % (2 * np.pi) - np.pi
+            d = np.where(dist > 1e-9, d, 0.0)  # u a vertex of P: its own corner says nothing
+            lo = d.min(axis=1) + 1e-7
+            hi = d.max(axis=1) - 1e-7
+            # u outside P sees it under less than a half turn (on or in it: skip, no claim).
+            ok = (hi > lo) & (hi - lo < np.pi - 1e-6)
+            b0 = np.ceil((ref + lo) / width).astype(np.int64)  # first bin wholly inside
+            b1 = np.floor((ref + hi) / width).astype(np.int64)  # one past the last
+            ok &= b1 > b0
+            span = 2 * self.bins + 1  # angles in (-2 pi, 2 pi): bins -bins .. bins
+            for t, r_t in enumerate(self.reach_m):
+                sel = ok & (far <= r_t)
+                if not np.any(sel):
+                    continue
+                key = row[sel] * span + self.bins
+                diff = (np.bincount(key + b0[sel], minlength=len(chunk) * span)
+                        - np.bincount(key + b1[sel], minlength=len(chunk) * span))
+                cover = np.cumsum(diff.reshape(len(chunk), span), axis=1)[:, : 2 * self.bins] > 0
+                self.mask[t, chunk] |= cover[:, : self.bins] | cover[:, self.bins :]
+
+    def blocked(self, xy: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Whether the legs ``u - v`` (node indices) are surely blocked by a shadow at either end, ``(m,)``."""
+        out = np.zeros(len(u), dtype=bool)
+        if len(u) == 0:
+            return out
+        d = xy[v] - xy[u]
+        length = np.hypot(d[:, 0], d[:, 1])
+        width = 2.0 * np.pi / self.bins
+        bin_u = np.floor(np.arctan2(d[:, 1], d[:, 0]) / width).astype(np.int64) % self.bins
+        bin_v = np.floor(np.arctan2(-d[:, 1], -d[:, 0]) / width).astype(np.int64) % self.bins
+        for t, r_t in enumerate(self.reach_m):
+            sel = np.nonzero(length >= r_t)[0]
+            if len(sel):
+                out[sel] |= self.mask[t, u[sel], bin_u[sel]] | self.mask[t, v[sel], bin_v[sel]]
+        return out
+
+
 def bounded_route(
     blockers: "Blockers",
     start_xy: np.ndarray,
@@ -609,7 +702,9 @@ def bounded_route(
     (``g`` the straight distance from the start, ``h`` the straight distance into the
     disc) and an edge ``u-v`` with ``g(u) + |uv| + h(v) > upper_m`` lie on no path
     shorter than the incumbent and are dropped: only the ellipse with foci start and
-    disc and major axis ``upper_m`` is searched. (The graph's start distances are no
+    disc and major axis ``upper_m`` is searched. Candidate legs in the shadow of a
+    nearby active polygon (:class:`_Shadows`) skip the exact segment test: the same
+    graph, several times faster on dense maps. (The graph's start distances are no
     bound for later rounds: the graph keeps only edges tangent at both ends, so a
     corner may be reached more cheaply once a new corner gives a tangent way in.)
 
@@ -652,6 +747,7 @@ def bounded_route(
         _, first = blockers.hits(start[None], centre[None], allowed)
         add[first] = True
     best = Route(math.inf, None, 0, 0, active.copy(), complete=False)
+    shadows = _Shadows()
     rounds = 0
     while rounds == 0 or np.any(add):
         out_of_time = rounds and time.perf_counter() > deadline
@@ -692,6 +788,9 @@ def bounded_route(
         new_nodes = np.arange(first_new, len(xy))
         if rounds == 1:
             new_nodes = np.concatenate([[0], new_nodes])
+        shadows.grow(len(xy))
+        shadows.mark(xy, np.nonzero(alive[:first_new])[0], polys, new_ids)
+        shadows.mark(xy, new_nodes, polys, act_ids)
         # New pairs: each new node with every live node before it, tangent at both ends.
         live = np.nonzero(alive)[0]
         pair_i, pair_j = [], []
@@ -704,6 +803,8 @@ def bounded_route(
             sel = np.minimum(g[uu] + h[vv], g[vv] + h[uu]) + np.hypot(*(xy[uu] - xy[vv]).T) <= upper
             uu, vv = uu[sel], vv[sel]
             sel = _tangent_pairs(xy, prv, nxt, uu, vv)
+            uu, vv = uu[sel], vv[sel]
+            sel = ~shadows.blocked(xy, uu, vv)
             pair_i.append(uu[sel])
             pair_j.append(vv[sel])
         pi_, pj_ = np.concatenate(pair_i), np.concatenate(pair_j)
