@@ -138,3 +138,58 @@ def test_dense_district_plan_feasible_by_shapely_and_no_longer_than_a_grid_route
     grid = _grid_route(_Setup.of(problem))
     if grid is not None:
         assert result.metrics(problem).distance_m <= float(np.linalg.norm(np.diff(grid, axis=0), axis=1).sum())
+
+
+def _walls_problem():
+    """A flat flight of 2 km whose straight line crosses 20 posts, in an otherwise open
+    map padded with 450 posts far off to the side: many hits on the line, a small corridor."""
+    from pso_mission.model import channel as ch
+    from pso_mission.model.endpoint import Requirement
+    from pso_mission.model.world import Cylinder, World
+
+    posts = [Cylinder((100.0 + 90.0 * k, 1.5 * (-1) ** k), 4.0, 100.0) for k in range(20)]
+    rng = np.random.default_rng(3)
+    far = [Cylinder((float(x), float(y)), 3.0, 100.0)
+           for x, y in zip(rng.uniform(0, 2000, 450), rng.uniform(550, 950, 450))]
+    world = World(tuple(posts + far), Clearance(5.0, 5.0), ((-100.0, 2100.0), (-1000.0, 1000.0)))
+    return PlanProblem(world=world, start_enu=(0.0, 0.0, 60.0), user_enu=(2000.0, 0.0, 0.0),
+                       channel=ch.preset("default"), requirement=Requirement("min_plos", 0.75), altitude_m=60.0,
+                       serving_margin_m=3.0)
+
+
+def test_many_obstacles_across_the_line_in_a_small_corridor_get_the_exact_graph():
+    """Issue #16: the dense-map shortcut is decided by the corridor's size, not by crossings of
+    the straight line (cd5eb19 sent a map like this one to the local graph)."""
+    from pso_mission.planners.swarm import _corridor_obstacles, _Setup
+
+    problem = _walls_problem()
+    setup = _Setup.of(problem)
+    # Independently (shapely): the posts on the line cross it, the padding lies far outside the corridor.
+    from shapely.geometry import LineString, Point
+
+    line = LineString([problem.start[:2], problem.user[:2]])
+    crossing = [o for o in problem.world.obstacles if Point(o.center_m).distance(line) < o.radius_m + 5.0]
+    assert len(crossing) == 20
+    assert _corridor_obstacles(setup, 60.0) == 20
+    result = plan(problem, "swarm", rng=0)
+    assert result.info["graph_exact"] is True
+    assert collisions(problem.world, result.path_enu) == []
+    # The exact route: within 0.05 % of the lower bound among the inscribed polygons.
+    assert result.info["gap"] <= 5e-4
+
+
+def test_local_graph_edges_are_capped_where_corners_are_dense():
+    """The local graph's work is nodes x neighbours: on a close grid of corners the legs are
+    shortened so that a node has at most the cap within them (counted here by brute force)."""
+    from scipy.spatial import cKDTree
+
+    from pso_mission.planners.visgraph import _capped_edge_m
+
+    xy = np.stack(np.meshgrid(np.arange(0.0, 600.0, 4.0), np.arange(0.0, 300.0, 4.0)), axis=-1).reshape(-1, 2)
+    edge = _capped_edge_m(cKDTree(xy), 150.0, 100)
+    assert edge < 150.0
+    sample = xy[:: 97]
+    within = np.hypot(*(sample[:, None, :] - xy[None, :, :]).transpose(2, 0, 1)) <= edge
+    assert within.sum(axis=1).mean() - 1 <= 100
+    sparse = xy[::50]  # 50 times fewer corners: the legs keep their length
+    assert _capped_edge_m(cKDTree(sparse), 150.0, 100) == 150.0

@@ -93,8 +93,16 @@ DEFAULTS: dict[str, Any] = {
     "refine_seed": False,
 }
 
-# More blocking obstacles than this across the straight line: a dense map (local graph only).
-DENSE_LINE_HITS = 16
+# A dense map (the local graph only, no exact-graph attempt): more blocking obstacles in the
+# route's corridor than this many per corner the exact lazy graph may hold (``max_graph_nodes``).
+# The corridor is the ellipse (foci the start and B) of every path at most CORRIDOR_DETOUR
+# longer than the shortest conceivable one: the size of the problem the exact graph faces,
+# not how many obstacles one straight line happens to cross (a few walls across it in an
+# open map are an easy exact problem; a street along it in a dense one is not). Calibrated:
+# the benchmark's dense and sparse districts (10k, 100k) have 1,300-19,000 there and the
+# exact graph never completes; a 30 m-grid district's 750 m flight has 65 and completes.
+DENSE_CORRIDOR_PER_NODE = 0.5
+CORRIDOR_DETOUR = 0.01
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
 ROUTE_KEEP_RATIO = 1.25
@@ -391,12 +399,11 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     # A dense map (many blocking buildings across the straight line): the exact lazy
     # graph cannot fit, only the local graph among octagons is tried (and the finer
     # polygons are never built).
+    limit = DENSE_CORRIDOR_PER_NODE * int(opt["max_graph_nodes"])
     skip_exact = False
-    if len(problem.world.obstacles) > DENSE_LINE_HITS * 10:
-        octagons = _octagons(problem.world)
+    if len(problem.world.obstacles) > limit:  # (fewer in all: never dense; the octagons are not built)
         z_block = z_end if setup.flat else setup.z_range_m[1]
-        _, line_hits = visgraph.Blockers(octagons).hits(start[None, :2], setup.b_xy[None], octagons.top_m > z_block)
-        skip_exact = len(np.unique(line_hits)) > DENSE_LINE_HITS
+        skip_exact = _corridor_obstacles(setup, z_block) > limit
     polys = _octagons(problem.world) if skip_exact or n_circle == 8 else visgraph.obstacle_polygons(
         problem.world, outer=True, n_circle=n_circle)
     blockers = visgraph.Blockers(polys)
@@ -508,6 +515,27 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     return _Seeds(paths, lower, False, info, dense=not info.get("graph_exact", True))
 
 
+def _corridor_obstacles(setup: _Setup, z_block_m: float) -> int:
+    """How many obstacles blocking ``z_block_m`` reach into the route's corridor.
+
+    The corridor: every point p with |p - start| + |p - B| <= (1 + CORRIDOR_DETOUR) (d - r) + r
+    (d the straight distance to B, r the serving disc's radius), where a path at most that
+    much longer than the shortest conceivable one can run. An obstacle counts when the
+    disc around its bounding box's centre reaches in (a centre moved by h changes the sum
+    by at most 2 h).
+    """
+    octagons = _octagons(setup.problem.world)
+    box = octagons.bbox
+    centre = 0.5 * (box[:, :2] + box[:, 2:])
+    size = np.hypot(box[:, 2] - box[:, 0], box[:, 3] - box[:, 1])
+    a, b = setup.start[:2], setup.b_xy
+    r = max(float(setup.radius_m(np.array(setup.end_alt_m[0]))), 0.0)
+    d = float(np.hypot(*(b - a)))
+    reach = (1.0 + CORRIDOR_DETOUR) * max(d - r, 0.0) + r
+    total = np.hypot(centre[:, 0] - a[0], centre[:, 1] - a[1]) + np.hypot(centre[:, 0] - b[0], centre[:, 1] - b[1])
+    return int(np.count_nonzero((total <= reach + size) & (octagons.top_m > z_block_m)))
+
+
 def _octagons(world):
     """The world's obstacles as circumscribed octagons, built once per world."""
     if "octagons" not in world._cache:  # the same for every route of this plan
@@ -552,7 +580,8 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
     flat = _shortcut_2d(coarse_blockers, allowed, local.path_xy)
     # Second pass: a narrow corridor around that route, with legs twice as long.
     again = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed,
-                                 edge_m=300.0, corridor_m=80.0, axis_xy=flat)
+                                 edge_m=300.0, corridor_m=80.0, axis_xy=flat,
+                                 max_neighbours=4 * visgraph.LOCAL_MAX_NEIGHBOURS)
     if again.path_xy is not None:
         better = _shortcut_2d(coarse_blockers, allowed, again.path_xy)
         if _length_2d(better) < _length_2d(flat):

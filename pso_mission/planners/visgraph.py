@@ -40,7 +40,13 @@ __all__ = ["Polygons", "Blockers", "obstacle_polygons", "Route", "shortest_route
 _OUTSET_M = 1e-6  # circumscribed shapes grow by this: tangent legs stay clear of rounding
 _CHUNK = 50_000  # segment x polygon pairs tested at once (bounds the memory)
 _SHRINK_M = 1e-7
-_PAIR_CHUNK = 200_000  # candidate edges of the local graph tested at once  # pieces of a split segment: rounding puts them a hair off a side they run along
+_PAIR_CHUNK = 200_000  # candidate edges of the local graph tested at once
+#: Neighbours a node of the local graph may have within its edge length, on average: among
+#: small buildings on a close grid a 150 m leg reaches ~600 corners, and the local graph's
+#: cost (pairs, tangency and exact tests, their memory) is nodes times neighbours; the
+#: edges are shortened there instead (the chain is pulled straight afterwards). The
+#: benchmark's districts have 90-140 (60 m pitch): unchanged.
+LOCAL_MAX_NEIGHBOURS = 160  # pieces of a split segment: rounding puts them a hair off a side they run along
 
 
 @dataclass(frozen=True)
@@ -437,7 +443,8 @@ def lift(route_xy: np.ndarray, s_prof: np.ndarray, z_prof: np.ndarray) -> np.nda
 
 def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, radius_m: float,
                 area: tuple[float, float, float, float] | None, *, allowed: np.ndarray | None = None,
-                edge_m: float = 150.0, corridor_m: float = 300.0, axis_xy: np.ndarray | None = None) -> Route:
+                edge_m: float = 150.0, corridor_m: float = 300.0, axis_xy: np.ndarray | None = None,
+                max_neighbours: float = LOCAL_MAX_NEIGHBOURS) -> Route:
     """A short route on the *local* visibility graph: edges no longer than ``edge_m``.
 
     For dense maps, where the lazy full graph grows with the square of the obstacles
@@ -446,8 +453,11 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
     the start to B: corridor culling); the
     start and the disc targets join nodes within ``edge_m`` too. Every edge is tested
     exactly, so the route is feasible; it is near-optimal, not exact (a long free leg
-    becomes a chain of shorter ones; the caller pulls it straight). The corridor and
-    the edge length double until a route is found.
+    becomes a chain of shorter ones; the caller pulls it straight). Where the corners are
+    so dense that a node would have more than ``max_neighbours`` within
+    ``edge_m``, the legs between corners are shortened to keep that many (the graph's
+    cost stays linear in its nodes). The corridor and the edge length double until a
+    route is found.
     """
     from scipy.spatial import cKDTree
 
@@ -497,7 +507,8 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         nodes = np.vstack([start[None], vert[ok]])
         prev, nxt = np.vstack([start[None], prev[ok]]), np.vstack([start[None], nxt[ok]])
         n = len(nodes)
-        pairs = cKDTree(nodes).query_pairs(edge_m, output_type="ndarray")
+        node_tree = cKDTree(nodes)
+        pairs = node_tree.query_pairs(_capped_edge_m(node_tree, edge_m, max_neighbours), output_type="ndarray")
         edges = []
         for s in range(0, len(pairs), _PAIR_CHUNK):  # bounds the temporaries' memory
             ii, jj = pairs[s : s + _PAIR_CHUNK, 0], pairs[s : s + _PAIR_CHUNK, 1]
@@ -519,7 +530,7 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         if len(cross):
             # Crossings within edge_m of a node (a wide disc among many buildings has
             # thousands of each: not every pair).
-            near = cKDTree(nodes).query_ball_tree(cKDTree(cross), edge_m)
+            near = node_tree.query_ball_tree(cKDTree(cross), edge_m)
             src.append(np.repeat(np.arange(n), [len(c) for c in near]))
             dst.append(cross[np.concatenate([np.asarray(c, dtype=np.int64) for c in near])])
         src, dst = np.concatenate(src), np.concatenate(dst)
@@ -541,6 +552,24 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         corridor_m *= 2
         edge_m *= 1.5
     return Route(math.inf, None, 0, rounds)
+
+
+def _capped_edge_m(tree, edge_m: float, max_neighbours: float = LOCAL_MAX_NEIGHBOURS) -> float:
+    """``edge_m``, shortened until the nodes of ``tree`` (a cKDTree) have at most
+    ``max_neighbours`` others within it on average (sampled at up to 256 nodes), so the
+    local graph's pairs stay within nodes x that, whatever the map's density."""
+    n = tree.n
+    if n < 2:
+        return edge_m
+    sample = tree.data[:: max(1, n // 256)]
+    for _ in range(6):
+        mean = float(np.mean(tree.query_ball_point(sample, edge_m, return_length=True))) - 1.0
+        if mean <= max_neighbours:
+            break
+        # Uniform in the plane, neighbours grow with the square of the radius (in a narrow
+        # corridor more slowly, hence the loop).
+        edge_m *= max(math.sqrt(max_neighbours / mean), 0.25)
+    return edge_m
 
 
 # -- an incremental lazy graph, pruned by an upper bound: lower bounds on large maps --
