@@ -193,3 +193,37 @@ def test_local_graph_edges_are_capped_where_corners_are_dense():
     assert within.sum(axis=1).mean() - 1 <= 100
     sparse = xy[::50]  # 50 times fewer corners: the legs keep their length
     assert _capped_edge_m(cKDTree(sparse), 150.0, 100) == 150.0
+
+
+def _small_district(time_limit_s=None):
+    from pso_mission.model import channel as ch
+    from pso_mission.model.citygen import dense_district
+    from pso_mission.model.endpoint import Requirement
+
+    world = dense_district(np.random.default_rng(5), 400, 900.0, keep_clear_m=[(20, 20, 20), (880, 860, 20)],
+                           clearance=Clearance(5.0, 5.0))
+    return PlanProblem(world=world, start_enu=(20.0, 20.0, 60.0), user_enu=(880.0, 860.0, 0.0),
+                       channel=ch.preset("default"), requirement=Requirement("min_plos", 0.75), altitude_m=60.0,
+                       serving_margin_m=3.0, time_limit_s=time_limit_s)
+
+
+def test_time_limit_too_short_for_any_plan_returns_the_first_checked_one_and_says_by_how_much():
+    """Anytime contract (issue #16): never an unchecked plan; when the first checked plan comes
+    after the limit, it is returned, not successful, with the overshoot in the info and message."""
+    problem = _small_district(time_limit_s=1e-4)
+    result = plan(problem, "swarm", rng=0, options={"max_graph_nodes": 40})
+    assert result.info["graph_exact"] is False  # the dense branch
+    assert result.success is False and result.info["stopped_by_time_limit"] is True
+    assert result.info["time_limit_overshoot_s"] > 0
+    assert "past the 0.0001 s time limit" in result.message
+    assert collisions(problem.world, result.path_enu) == []
+    assert problem.region.satisfied(result.path_enu[-1:])[0]
+
+
+def test_time_limit_that_does_not_bind_loses_nothing():
+    unlimited = plan(_small_district(), "swarm", rng=0, options={"max_graph_nodes": 40})
+    generous = plan(_small_district(time_limit_s=600.0), "swarm", rng=0, options={"max_graph_nodes": 40})
+    assert generous.success and "time_limit_overshoot_s" not in generous.info
+    length = [r.metrics(_small_district()).distance_m for r in (unlimited, generous)]
+    assert length[1] <= length[0] + 1e-6
+    assert collisions(_small_district().world, generous.path_enu) == []

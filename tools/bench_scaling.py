@@ -16,7 +16,9 @@ Methods, each case in a fresh process (peak resident memory above the imports an
 built world):
 
 - ``ours``: ``plan(problem)`` (the default planner, default options);
-- ``ours@T``: the same with ``time_limit_s = T`` (anytime: the best checked plan by T);
+- ``ours@T``: the same with ``time_limit_s = T`` (anytime: the best checked plan by T;
+  the first checked plan is always completed, so the line says whether the call's wall
+  time met T or by how much it overshot, and whether the limit stopped the planner);
 - ``grid8``: an 8-connected grid search with ``--grid-m`` cells over the buildings grown by
   the clearance plus half a cell diagonal (so the route is exactly feasible), the
   "plain grid search" the issue compares with (up to 10,000 buildings: memory);
@@ -100,7 +102,8 @@ if method == "ours":
     p = problem if budget is None else replace(problem, time_limit_s=budget)
     r = plan(p, rng=0)
     path = r.path_enu
-    out.update(success=r.success, gap_to_lower=r.info.get("gap"), exact=r.info.get("graph_exact", True))
+    out.update(success=r.success, gap_to_lower=r.info.get("gap"), exact=r.info.get("graph_exact", True),
+               stopped=bool(r.info.get("stopped_by_time_limit")), overshoot_s=r.info.get("time_limit_overshoot_s"))
 elif method == "lower":
     # A certified lower bound (visgraph.bounded_route): the exact shortest path at the
     # flight altitude among the blocking obstacles' inscribed polygons (12-gons for grown
@@ -316,6 +319,11 @@ def main(argv: list[str] | None = None) -> int:
                 if "lower_m" in lower and r.get("feasible"):
                     gap_lb = (r["length_m"] - lower["lower_m"]) / lower["lower_m"]
                 lower_note = "" if gap_lb is None else f"  (lower bound gap {100 * gap_lb:.3f} %)"
+                if r["method"] == "ours" and r.get("budget_s") is not None:
+                    # The anytime contract as measured: the whole call's wall time against the limit.
+                    over = r["time_s"] - r["budget_s"]
+                    lower_note += (f"  [limit {r['budget_s']:g} s {'met' if over <= 0 else f'overshot by {over:.2f} s'}"
+                                   f"{', stopped by it' if r.get('stopped') else ''}]")
                 r["gap_lower_pct"] = 100 * gap_lb if gap_lb is not None else math.nan
                 print(f"{kind:6} {r['n']:>7} {label:14} {r['time_s']:8.2f} s ({r.get('cpu_s', math.nan):.2f} s CPU)  "
                       f"{(r['length_m'] or math.nan):10.1f} m  gap {r['gap_pct']:7.3f} %  peak +{r['peak_mib']:.0f} MiB"

@@ -6,6 +6,12 @@ by name (:data:`DEFAULT_PLANNER` when not given), one random source ``rng`` (a
 planner's defaults. Every path is checked exactly (collision with the clearance, the
 planning area, the climb limit) before it is returned.
 
+Anytime: ``problem.time_limit_s`` bounds the whole call (validation, planning, the
+check). A planner returns its best checked plan when the limit comes; the first checked
+plan is always completed, so when even that one comes later the call returns it, with
+``info["time_limit_overshoot_s"]`` and the message saying by how much (on the
+benchmark's dense 100,000-building city a first plan takes about 0.6 s CPU).
+
 Planners (each a function ``(problem, rng, options) -> PlanResult``):
 
 - ``swarm`` (default): exact visibility-graph seed, whole-path swarm, taut refinement
@@ -17,6 +23,7 @@ Planners (each a function ``(problem, rng, options) -> PlanResult``):
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Callable, Mapping
 
 import numpy as np
@@ -34,6 +41,9 @@ PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], Plan
 
 #: The planner used when none is named (the CLI's ``--planner`` default too).
 DEFAULT_PLANNER = "swarm"
+
+#: The least planning time a planner is given when validation used up the time limit.
+MIN_PLANNER_BUDGET_S = 1e-3
 
 PLANNERS: dict[str, PlannerFn] = {"swarm": swarm_planner, "paper": paper_planner, "direct": direct_planner}
 
@@ -78,19 +88,32 @@ def plan(
         seed, generator = None, rng
     else:
         raise InputError(f"rng must be a numpy.random.Generator or an int seed, not {type(rng).__name__}")
+    entered = time.perf_counter()
     problem.validate()
+    limit = problem.time_limit_s
+    # The time limit bounds this whole call: the planner gets what validation left of it.
+    budgeted = problem if limit is None else replace(
+        problem, time_limit_s=max(limit - (time.perf_counter() - entered), MIN_PLANNER_BUDGET_S))
     t0 = time.perf_counter()
-    result = PLANNERS[planner](problem, generator, dict(options or {}))
+    result = PLANNERS[planner](budgeted, generator, dict(options or {}))
     elapsed = time.perf_counter() - t0
     check_path(problem, result.path_enu)
+    info, message = dict(result.info), result.message
+    if limit is not None:
+        # Anytime contract: the best checked plan by the limit; when even the first checked
+        # plan came later, that plan is returned (never an unchecked one) and the overshoot said.
+        over_s = time.perf_counter() - entered - limit
+        if over_s > 0:
+            info["time_limit_overshoot_s"] = round(over_s, 3)
+            message += f" (the first checked plan took {over_s:.2f} s past the {limit:g} s time limit)"
     return PlanResult(
         path_enu=np.asarray(result.path_enu, dtype=float),
         planner=planner,
         success=result.success,
-        message=result.message,
+        message=message,
         nit=result.nit,
         nfev=result.nfev,
         seed=seed,
         planning_time_s=elapsed,
-        info=result.info,
+        info=info,
     )

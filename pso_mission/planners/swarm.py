@@ -103,6 +103,9 @@ DEFAULTS: dict[str, Any] = {
 # exact graph never completes; a 30 m-grid district's 750 m flight has 65 and completes.
 DENSE_CORRIDOR_PER_NODE = 0.5
 CORRIDOR_DETOUR = 0.01
+# The first local route on a dense map under a time limit: a quarter of the default
+# pass's work (dense 10k: 0.07 s instead of 0.26 s CPU; 2-5 % longer before the next passes).
+QUICK_LOCAL = {"corridor_m": 150.0, "edge_m": 100.0}
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
 ROUTE_KEEP_RATIO = 1.25
@@ -412,7 +415,8 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
     if setup.flat:
         allowed = polys.top_m > z_end
         # The one route: whatever the deadline.
-        route, exact = _route(setup, opt, blockers, radius, allowed, skip_exact=skip_exact)
+        # (On a dense map, with a time limit, a quick local route first, bettered while time remains.)
+        route, exact = _route(setup, opt, blockers, radius, allowed, skip_exact=skip_exact, dense_deadline=deadline)
         info.update(graph_obstacles=route.n_active, graph_rounds=route.n_rounds, graph_exact=exact)
         if route.path_xy is None:
             return _Seeds([], -math.inf, False, info)
@@ -460,7 +464,8 @@ def _graph_seeds(setup: _Setup, opt: Mapping[str, Any], deadline: float) -> _See
             # a hundred MiB each) is not tried for the alternatives.
             route, exact = _route(setup, opt, level_blockers, radius, avoid, start_hint,
                                   deadline=deadline if paths else math.inf, terrain_level=level,
-                                  dense=not (problem.world.terrain is not None and paths), skip_exact=skip_exact)
+                                  dense=not (problem.world.terrain is not None and paths), skip_exact=skip_exact,
+                                  dense_deadline=deadline)
             if route.path_xy is None:
                 break
             hint = route.active
@@ -545,10 +550,15 @@ def _octagons(world):
 
 def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allowed: np.ndarray, hint=None,
            deadline: float = math.inf, terrain_level: float | None = None, dense: bool = True,
-           skip_exact: bool = False):
+           skip_exact: bool = False, dense_deadline: float = math.inf):
     """The exact lazy route, or on a dense map (too many obstacles near the route, or
-    ``skip_exact``: too many across the straight line to try) the local-graph route
-    among octagons pulled straight (not tried without ``dense``); (route, exact?)."""
+    ``skip_exact``: too many in its corridor to try) the local-graph route among octagons
+    pulled straight (not tried without ``dense``); (route, exact?).
+
+    The local route is found whatever the time (an anytime plan needs one); with a finite
+    ``dense_deadline`` a quick one first (a narrow corridor, short legs: about a quarter
+    of the work), then the full two passes as long as the deadline allows, each one kept
+    only when it is shorter."""
     start = setup.start
     world = setup.problem.world
     if not skip_exact:
@@ -574,18 +584,33 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
     if not dense:
         return visgraph.Route(math.inf, None, n_active, n_rounds, None, complete=False), False
     # Dense map: the local graph among octagons.
-    local = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed)
-    if local.path_xy is None:
-        return local, False
-    flat = _shortcut_2d(coarse_blockers, allowed, local.path_xy)
-    # Second pass: a narrow corridor around that route, with legs twice as long.
-    again = visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed,
-                                 edge_m=300.0, corridor_m=80.0, axis_xy=flat,
-                                 max_neighbours=4 * visgraph.LOCAL_MAX_NEIGHBOURS)
-    if again.path_xy is not None:
-        better = _shortcut_2d(coarse_blockers, allowed, again.path_xy)
-        if _length_2d(better) < _length_2d(flat):
-            flat = better
+    def local_graph(**kw):
+        return visgraph.local_route(coarse_blockers, start[:2], setup.b_xy, radius, setup.area, allowed=allowed, **kw)
+
+    def pulled(route, until):
+        return _shortcut_2d(coarse_blockers, allowed, route.path_xy, deadline=until)
+
+    flat = local = None
+    if math.isfinite(dense_deadline):
+        local = local_graph(**QUICK_LOCAL)
+        if local.path_xy is not None:
+            flat = pulled(local, dense_deadline)
+    if flat is None or time.perf_counter() < dense_deadline:
+        wide = local_graph(deadline=dense_deadline if flat is not None else math.inf)
+        if wide.path_xy is not None:
+            better = pulled(wide, dense_deadline if flat is not None else math.inf)
+            if flat is None or _length_2d(better) < _length_2d(flat):
+                flat, local = better, wide
+        elif flat is None:
+            return wide, False
+    if time.perf_counter() < dense_deadline:
+        # Second pass: a narrow corridor around that route, with legs twice as long.
+        again = local_graph(edge_m=300.0, corridor_m=80.0, axis_xy=flat, deadline=dense_deadline,
+                            max_neighbours=4 * visgraph.LOCAL_MAX_NEIGHBOURS)
+        if again.path_xy is not None:
+            better = pulled(again, dense_deadline)
+            if _length_2d(better) < _length_2d(flat):
+                flat = better
     return visgraph.Route(_length_2d(flat), flat, local.n_active, local.n_rounds, None, complete=False), False
 
 
@@ -593,17 +618,19 @@ def _length_2d(path_xy: np.ndarray) -> float:
     return float(np.hypot(*np.diff(path_xy, axis=0).T).sum())
 
 
-def _shortcut_2d(blockers, allowed: np.ndarray, path_xy: np.ndarray, reach: int = 8, rounds: int = 3) -> np.ndarray:
+def _shortcut_2d(blockers, allowed: np.ndarray, path_xy: np.ndarray, reach: int = 8, rounds: int = 3,
+                 deadline: float = math.inf) -> np.ndarray:
     """The shortest chain of free legs between vertices of a 2D route, ``(k, 2) -> (k', 2)``.
 
     Every pair (i, j) with j - i <= ``reach`` is tested at once (exact), then the
     shortest path over those legs (a DAG) is taken; repeated ``rounds`` times, so legs
-    can skip up to reach**rounds vertices.
+    can skip up to reach**rounds vertices. No further round once ``deadline``
+    (``time.perf_counter()``) has passed (every round's chain is free).
     """
     path = np.asarray(path_xy, dtype=float)
     for _ in range(rounds):
         n = len(path)
-        if n < 3:
+        if n < 3 or time.perf_counter() > deadline:
             break
         i, d = np.meshgrid(np.arange(n), np.arange(1, reach + 1), indexing="ij")
         i, j = i.ravel(), (i + d).ravel()
@@ -966,9 +993,11 @@ def swarm_planner(problem: PlanProblem, rng: np.random.Generator, options: Mappi
         # A dense map: the local-graph route is pulled straight and checked; the
         # pattern search would cost seconds per kilometre for a fraction of a metre.
         best = seeds.paths[0]
-        return PlanResult(best, "swarm", True,
-                          f"local visibility graph of a dense map ({info.get('graph_obstacles')} obstacles near the route), "
-                          "pulled straight", info=info)
+        how = f"local visibility graph of a dense map ({info.get('graph_obstacles')} obstacles near the route), pulled straight"
+        if time.perf_counter() > deadline:
+            info.update(stopped_by_time_limit=True)
+            return PlanResult(best, "swarm", False, f"time limit reached: the best checked plan so far ({how})", info=info)
+        return PlanResult(best, "swarm", True, how, info=info)
     # Anytime: from here on the best checked path so far is always at hand.
     seeds_only = seeds.paths and not run_swarm and length_only and not opt["refine_seed"]
     # Graph routes are taut already (shortcuts cannot shorten them).

@@ -444,7 +444,7 @@ def lift(route_xy: np.ndarray, s_prof: np.ndarray, z_prof: np.ndarray) -> np.nda
 def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, radius_m: float,
                 area: tuple[float, float, float, float] | None, *, allowed: np.ndarray | None = None,
                 edge_m: float = 150.0, corridor_m: float = 300.0, axis_xy: np.ndarray | None = None,
-                max_neighbours: float = LOCAL_MAX_NEIGHBOURS) -> Route:
+                max_neighbours: float = LOCAL_MAX_NEIGHBOURS, deadline: float = math.inf) -> Route:
     """A short route on the *local* visibility graph: edges no longer than ``edge_m``.
 
     For dense maps, where the lazy full graph grows with the square of the obstacles
@@ -457,7 +457,8 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
     so dense that a node would have more than ``max_neighbours`` within
     ``edge_m``, the legs between corners are shortened to keep that many (the graph's
     cost stays linear in its nodes). The corridor and the edge length double until a
-    route is found.
+    route is found. Past ``deadline`` (``time.perf_counter()``, checked between rounds and
+    chunks of edges) it gives up: no path, ``complete=False``.
     """
     from scipy.spatial import cKDTree
 
@@ -485,6 +486,8 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
     poly_centre, poly_size, centre_tree = blockers.centres()
     max_size = float(poly_size.max()) if len(poly_size) else 0.0
     while rounds < 6:
+        if time.perf_counter() > deadline:
+            return Route(math.inf, None, 0, rounds, complete=False)
         rounds += 1
         # Corridor culling: the corridor is the points within ``corridor_m`` of a sample of
         # the axis (samples a quarter of that apart: within an eighth of the true distance).
@@ -511,6 +514,8 @@ def local_route(blockers: "Blockers", start_xy: np.ndarray, b_xy: np.ndarray, ra
         pairs = node_tree.query_pairs(_capped_edge_m(node_tree, edge_m, max_neighbours), output_type="ndarray")
         edges = []
         for s in range(0, len(pairs), _PAIR_CHUNK):  # bounds the temporaries' memory
+            if time.perf_counter() > deadline:
+                return Route(math.inf, None, 0, rounds, complete=False)
             ii, jj = pairs[s : s + _PAIR_CHUNK, 0], pairs[s : s + _PAIR_CHUNK, 1]
             good = _tangent_pairs(nodes, prev, nxt, ii, jj)
             ii, jj = ii[good], jj[good]
