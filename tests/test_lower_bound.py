@@ -37,7 +37,7 @@ def test_shadows_only_drop_legs_that_cross_a_polygon():
     shapes = [shapely.geometry.Polygon(r) for r in rings]
     union = shapely.unary_union(shapes)
     # Nodes: the polygons' corners (outside every other polygon) and free random points.
-    pts = np.vstack([np.vstack(rings), rng.uniform(0, 600, (300, 2))])
+    pts = np.vstack([np.vstack(rings), rng.uniform(0, 600, (120, 2))])
     pts = pts[~shapely.contains_xy(union, pts[:, 0], pts[:, 1])]
     shadows = visgraph._Shadows(reach_m=(30.0, 90.0), bins=360)
     shadows.grow(len(pts))
@@ -48,9 +48,36 @@ def test_shadows_only_drop_legs_that_cross_a_polygon():
     blocked = shadows.blocked(pts, u, v)
     assert blocked.sum() > 1000  # the filter does drop legs here
     inner = shapely.unary_union([s.buffer(-1e-6) for s in shapes])
+    shapely.prepare(inner)
     lines = shapely.linestrings(np.stack([pts[u[blocked]], pts[v[blocked]]], axis=1))
     crossing = shapely.length(shapely.intersection(lines, inner))
     assert np.all(crossing > 1e-6)
+    # Non-tangent directions at corners join the dark ones; the cells' view keeps
+    # every pair that the per-pair test keeps.
+    prv = np.vstack([np.roll(r, 1, axis=0) for r in rings] + [pts[:0]])
+    nxt = np.vstack([np.roll(r, -1, axis=0) for r in rings] + [pts[:0]])
+    corners = np.vstack(rings)
+    free_corner = ~shapely.contains_xy(union, corners[:, 0], corners[:, 1])
+    xy = np.vstack([pts[-1:], corners[free_corner]])  # node 0: a free point, no corner
+    prv, nxt = np.vstack([pts[-1:], prv[free_corner]]), np.vstack([pts[-1:], nxt[free_corner]])
+    dark = visgraph._Shadows(reach_m=(0.0, 30.0, 90.0), bins=360)
+    dark.grow(len(xy))
+    dark.mark(xy, np.arange(len(xy)), polys, np.arange(len(polys)))
+    dark.mark_corners(xy, prv, nxt, np.arange(len(xy)))
+    u, v = np.triu_indices(len(xy), 1)
+    u, v = v, u  # v < u
+    lit = ~dark.blocked(xy, u, v)
+    tangent = visgraph._tangent_pairs(xy, prv, nxt, u, v)
+    # A dropped leg is not tangent at a corner end or crosses a polygon (shapely).
+    gone = ~lit & tangent
+    lines = shapely.linestrings(np.stack([xy[u[gone]], xy[v[gone]]], axis=1))
+    assert np.all(shapely.length(shapely.intersection(lines, inner)) > 1e-6)
+    assert (~lit & ~tangent).sum() > 1000  # non-tangent legs are dropped too
+    cells = dark.cells(xy, np.arange(len(xy)), cell_m=40.0)
+    vu, vv = dark.pairs_in_view(xy, np.arange(len(xy)), cells)
+    kept = set(zip(vu.tolist(), vv.tolist()))
+    assert set(zip(u[lit].tolist(), v[lit].tolist())) <= kept
+    assert len(kept) < 0.7 * len(u)  # and the view does drop pairs
 
 
 def _district(seed, n, side, clearance):

@@ -629,10 +629,13 @@ class _Shadows:
     ``u`` that long in that direction is blocked. Only ever says "blocked" where the
     exact test would (up to its 1e-7 m tolerance): a filter in front of it, the
     same graph, far fewer exact segment tests (in a dense district most long candidate
-    legs between corners are shadowed by a building near one end).
+    legs between corners are shadowed by a building near one end). The directions not
+    tangent at a corner (:meth:`mark_corners`) are dark at every reach too, and
+    :meth:`pairs_in_view` never forms the pairs with a far cell of nodes that is wholly
+    dark: the graph's cost no longer grows with the square of its corners.
     """
 
-    def __init__(self, reach_m: tuple[float, ...] = (60.0, 200.0), bins: int = 720) -> None:
+    def __init__(self, reach_m: tuple[float, ...] = (0.0, 60.0, 200.0), bins: int = 720) -> None:
         self.reach_m = np.asarray(reach_m, dtype=float)
         self.bins = bins
         self.mask = np.zeros((len(reach_m), 0, bins), dtype=bool)
@@ -693,6 +696,94 @@ class _Shadows:
                         - np.bincount(key + b1[sel], minlength=len(chunk) * span))
                 cover = np.cumsum(diff.reshape(len(chunk), span), axis=1)[:, : 2 * self.bins] > 0
                 self.mask[t, chunk] |= cover[:, : self.bins] | cover[:, self.bins :]
+
+    def mark_corners(self, xy: np.ndarray, prv: np.ndarray, nxt: np.ndarray, nodes: np.ndarray) -> None:
+        """OR in, at every reach, the directions that are not tangent at corner nodes ``nodes``.
+
+        At a CCW corner u the polygon fills the wedge from u->next to u->prev; a line
+        through u is tangent unless it runs strictly inside that wedge or its opposite,
+        and legs not tangent at a corner lie on no shortest path (they are dropped).
+        """
+        nodes = nodes[nodes > 0]  # node 0, the start, is no corner
+        if len(nodes) == 0:
+            return
+        width = 2.0 * np.pi / self.bins
+        a_next = np.arctan2(*(nxt[nodes] - xy[nodes])[:, ::-1].T)
+        a_prev = np.arctan2(*(prv[nodes] - xy[nodes])[:, ::-1].T)
+        alpha = (a_prev - a_next) % (2 * np.pi)
+        ok = (alpha > 2e-6) & (alpha < np.pi - 1e-6)
+        nodes, a_next, alpha = nodes[ok], a_next[ok], alpha[ok]
+        span = 3 * self.bins + 1  # angles in (-pi, 3 pi): bins -bins/2 .. 3 bins/2
+        off = self.bins // 2 + 1
+        diff = np.zeros(len(nodes) * span, dtype=np.int64)
+        row = np.arange(len(nodes)) * span + off
+        for turn in (0.0, np.pi):
+            b0 = np.ceil((a_next + turn + 1e-6) / width).astype(np.int64)
+            b1 = np.floor((a_next + turn + alpha - 1e-6) / width).astype(np.int64)
+            good = b1 > b0
+            diff += np.bincount(row[good] + b0[good], minlength=len(diff))
+            diff -= np.bincount(row[good] + b1[good], minlength=len(diff))
+        cover = np.cumsum(diff.reshape(len(nodes), span), axis=1)[:, : 3 * self.bins] > 0
+        folded = np.zeros((len(nodes), self.bins), dtype=bool)
+        for k in range(3):
+            folded |= np.roll(cover[:, k * self.bins : (k + 1) * self.bins], -off, axis=1)
+        self.mask[:, nodes] |= folded[None]
+
+    @staticmethod
+    def cells(xy: np.ndarray, live: np.ndarray, cell_m: float = 150.0) -> tuple:
+        """The live nodes in square cells of ``cell_m``: (cell_m, sorted live nodes, first
+        index and count per cell, lower-left corners ``(c, 2)``)."""
+        origin = xy[live].min(axis=0)
+        cell = np.floor((xy[live] - origin) / cell_m).astype(np.int64)
+        key = cell[:, 0] * (int(cell[:, 1].max()) + 1) + cell[:, 1]
+        order = np.argsort(key, kind="stable")
+        _, first, per_cell = np.unique(key[order], return_index=True, return_counts=True)
+        return cell_m, live[order], first, per_cell, origin + cell[order][first] * cell_m
+
+    def pairs_in_view(self, xy: np.ndarray, new: np.ndarray, cells: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """Candidate legs ``(u, v)``, ``u`` in ``new``, ``v`` a live node of ``cells`` with
+        ``v < u``, not surely dark at ``u``: two ``(m,)`` arrays.
+
+        A far cell whose whole angular range seen from ``u`` is dark (shadowed or not
+        tangent at ``u`` at the cell's distance) contributes no pair, so most of the
+        square of the corners is never formed. Every pair dropped here would have been
+        dropped by :meth:`blocked`.
+        """
+        cell_m, live_sorted, first, per_cell, lo_xy = cells
+        if len(new) == 0 or len(live_sorted) == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        corner = np.stack([lo_xy, lo_xy + [cell_m, 0.0], lo_xy + [0.0, cell_m], lo_xy + cell_m], axis=1)
+        width = 2.0 * np.pi / self.bins
+        u = new
+        p = xy[u]
+        # Distance from u to each cell (0 inside), the cell's angular range from u.
+        gap = np.maximum(np.maximum(lo_xy[None] - p[:, None], p[:, None] - (lo_xy[None] + cell_m)), 0.0)
+        dist = np.hypot(gap[..., 0], gap[..., 1])  # (k, c)
+        rel = corner[None] - p[:, None, None]  # (k, c, 4, 2)
+        ang = np.arctan2(rel[..., 1], rel[..., 0])
+        ref = ang[..., 0]
+        d = (ang - ref[..., None] + np.pi) % (2 * np.pi) - np.pi
+        b_lo = np.floor((ref + d.min(axis=2) - 1e-9) / width).astype(np.int64) % self.bins
+        b_hi = np.floor((ref + d.max(axis=2) + 1e-9) / width).astype(np.int64) % self.bins
+        view = np.ones(dist.shape, dtype=bool)
+        far = dist >= cell_m  # the range is under a half turn: no wrap ambiguity
+        tier = np.searchsorted(self.reach_m, dist, side="right") - 1  # the longest reach within dist
+        for t in range(len(self.reach_m)):
+            ku, kc = np.nonzero(far & (tier == t))
+            if len(ku) == 0:
+                continue
+            lit = np.concatenate([np.zeros((len(u), 1), np.int32),
+                                  np.cumsum(~self.mask[t, u], axis=1, dtype=np.int32)], axis=1)  # (k, bins + 1)
+            lo, hi = b_lo[ku, kc], b_hi[ku, kc]
+            count = np.where(lo <= hi, lit[ku, hi + 1] - lit[ku, lo], lit[ku, self.bins] - lit[ku, lo] + lit[ku, hi + 1])
+            view[ku, kc] = count > 0
+        ku, kc = np.nonzero(view)
+        n_v = per_cell[kc]
+        uu = np.repeat(u[ku], n_v)
+        offset = np.arange(len(uu)) - np.repeat(np.cumsum(n_v) - n_v, n_v)
+        vv = live_sorted[np.repeat(first[kc], n_v) + offset]
+        keep = vv < uu
+        return uu[keep], vv[keep]
 
     def blocked(self, xy: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Whether the legs ``u - v`` (node indices) are surely blocked by a shadow at either end, ``(m,)``."""
@@ -827,18 +918,17 @@ def bounded_route(
         shadows.mark(xy, new_nodes, polys, act_ids)
         # New pairs: each new node with every live node before it, tangent at both ends.
         live = np.nonzero(alive)[0]
+        shadows.mark_corners(xy, prv, nxt, new_nodes)
+        cells = shadows.cells(xy, live)
         pair_i, pair_j = [], []
-        step = max(1, pair_chunk // max(len(live), 1))
+        step = max(1, min(4 * pair_chunk // max(len(live), 1), 200_000 // len(cells[2])))
         for s in range(0, len(new_nodes), step):
-            uu = np.repeat(new_nodes[s : s + step], len(live))
-            vv = np.tile(live, len(new_nodes[s : s + step]))
-            sel = vv < uu
+            uu, vv = shadows.pairs_in_view(xy, new_nodes[s : s + step], cells)
+            sel = ~shadows.blocked(xy, uu, vv)
             uu, vv = uu[sel], vv[sel]
             sel = np.minimum(g[uu] + h[vv], g[vv] + h[uu]) + np.hypot(*(xy[uu] - xy[vv]).T) <= upper
             uu, vv = uu[sel], vv[sel]
             sel = _tangent_pairs(xy, prv, nxt, uu, vv)
-            uu, vv = uu[sel], vv[sel]
-            sel = ~shadows.blocked(xy, uu, vv)
             pair_i.append(uu[sel])
             pair_j.append(vv[sel])
         pi_, pj_ = np.concatenate(pair_i), np.concatenate(pair_j)
