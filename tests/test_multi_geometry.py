@@ -85,6 +85,30 @@ def test_exact_enumeration_matches_socp_optimum(seed):
     assert sorted(ours.order.tolist()) == list(range(5))
 
 
+def test_one_disc_points_match_socp_including_two_local_minima():
+    """Each point solve (start a, one disc, return b) against Clarabel's SOCP; the first case
+    has two local minima on the circle, where the better one is not the scan's best sample
+    (the solver once stopped 0.6 m short there)."""
+    cases = [((-117.5550484, -66.05647584, 60.0), (-52.79774237, -49.27457931), 52.85340247351901,
+              (181.25531825, 130.91121641, 60.0 - 32.265113470759765))]
+    rng = np.random.default_rng(7)
+    for _ in range(60):
+        c = rng.uniform(-100, 100, 2)
+        r = float(rng.uniform(1, 80))
+        a = np.append(rng.uniform(-200, 200, 2), 60.0 - float(rng.choice([0.0, rng.uniform(0, 80)])))
+        b = np.append(rng.uniform(-200, 200, 2), 60.0 - float(rng.choice([0.0, rng.uniform(0, 80)])))
+        if rng.random() < 0.3:  # the start on the circle: a kink at the optimum
+            angle = rng.uniform(0, 2 * np.pi)
+            a[:2] = c + r * np.array([np.cos(angle), np.sin(angle)])
+        cases.append((tuple(a), tuple(c), r, tuple(b)))
+    for a, c, r, b in cases:
+        problem = TourProblem(a, np.array([c]), np.array([r]), 60.0, return_enu=b)
+        ours = solve_tour(problem, rng=np.random.default_rng(0), options={"polish": False})  # the point solver alone
+        _, best = socp_points(problem, [0])
+        assert ours.length_m == pytest.approx(best, abs=1e-6)
+        assert np.hypot(*(ours.points_enu[0, :2] - np.array(c))) <= r + 1e-6
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_heuristic_tour_near_optimum_and_better_than_nearest_neighbour(seed):
     problem = _random_tour(100 + seed, 6, back=True)

@@ -14,8 +14,10 @@ Method.
   ``a``, ``b`` (``min |p - a| + |p - b|`` over ``D_i``, with the legs' height
   differences): the unconstrained optimum lies on the segment ``ab`` (at
   ``t = h_a / (h_a + h_b)``, or anywhere on it when both are level); if that point is
-  in the disc it is the answer, else the optimum is on the circle, found by a
-  16-angle scan and a golden-section search. Sweeps alternate direction until the
+  in the disc it is the answer, else the optimum is on the circle: a 16-angle scan, then
+  safeguarded Newton on the angle from each of the scan's two best local minima (the
+  objective on a circle may have two), the projections of ``a`` and ``b`` as candidates
+  for its kinks. Sweeps alternate direction until the
   length changes by less than ``tol_m``. A final joint polish (SLSQP on the lengths
   smoothed by 0.1 mm, exact gradients) removes what coordinate descent leaves at
   coinciding points. All orders of a batch are solved at once with numpy.
@@ -28,7 +30,8 @@ Method.
   iterated-local-search kicks (a double bridge of the best tour, searched again, kept
   if shorter). A local search alternates until no move helps: the best *reinsertion*
   of one user at another position, its point re-solved exactly there (Or-opt with
-  neighbourhoods, every user and position at once); the best move of a run of 2 or 3
+  neighbourhoods, every user and position at once; a move whose lower bound, each leg its
+  gap to the disc, cannot gain is not solved); the best move of a run of 2 or 3
   visits, kept or reversed (Or-opt of runs); *2-opt* on the current points; after each
   move the points are re-optimised to ``search_tol_m``, at the end to ``tol_m``.
 - **Turns** (``turn_m > 0``): the energy's turn term at the stops (docs/model.md §4,
@@ -71,8 +74,8 @@ DEFAULTS: dict[str, Any] = {
     "time_budget_s": None,
 }
 
-_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
 _SCAN = 16
+_NEWTON_ITERS = 24
 #: Orders whose length is within this share of the shortest compete on length plus turns;
 #: a longer one is not taken for its turns (the length leaves out the legs' detours
 #: around obstacles, which are larger than the turns' worth).
@@ -228,34 +231,63 @@ def _best_on_disc(a, ha, b, hb, has_b, c, r):
     a, b, c, r, ha, hb, has_b = a[todo], b[todo], c[todo], r[todo], ha[todo], hb[todo], has_b[todo]
 
     def f(theta):
-        p = c[:, None, :] + r[:, None, None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
-        value = np.sqrt(((p - a[:, None, :]) ** 2).sum(-1) + ha[:, None] ** 2)
-        value = value + np.where(has_b[:, None], np.sqrt(((p - b[:, None, :]) ** 2).sum(-1) + hb[:, None] ** 2), 0.0)
+        """Objective at angles ``theta`` (n, m) -> (n, m)."""
+        px = c[:, 0, None] + r[:, None] * np.cos(theta)
+        py = c[:, 1, None] + r[:, None] * np.sin(theta)
+        value = np.sqrt((px - a[:, 0, None]) ** 2 + (py - a[:, 1, None]) ** 2 + ha[:, None] ** 2)
+        value = value + np.where(has_b[:, None], np.sqrt((px - b[:, 0, None]) ** 2 + (py - b[:, 1, None]) ** 2
+                                                          + hb[:, None] ** 2), 0.0)
         return value
 
-    # Single objective point (no b, or b with equal pull): the projection is exact.
+    # A 16-angle scan; on a circle the objective may have two local minima, so the two best
+    # local minima of the scan are each bracketed and refined by safeguarded Newton on the
+    # angle (bisection where Newton leaves the bracket or the curvature is not positive), to
+    # ~1e-12 rad. The projections of a and b onto the circle are candidates too: there the
+    # objective has a kink (a or b on the circle), where Newton only bisects.
     n = len(todo)
-    scan = np.linspace(0.0, 2 * np.pi, _SCAN, endpoint=False)[None, :] + np.zeros((n, 1))
     base = np.arctan2(*(q[todo] - c).T[::-1])
-    scan = scan + base[:, None]
-    k = np.argmin(f(scan), axis=1)
+    scan = base[:, None] + np.linspace(0.0, 2 * np.pi, _SCAN, endpoint=False)[None, :]
+    values = f(scan)
+    local = (values <= np.roll(values, 1, axis=1)) & (values <= np.roll(values, -1, axis=1))
+    ranked = np.argsort(np.where(local, values, np.inf), axis=1)[:, :2]
+    second_ok = local[np.arange(n), ranked[:, 1]]
+    ranked[:, 1] = np.where(second_ok, ranked[:, 1], ranked[:, 0])
+    rows = np.concatenate([np.arange(n), np.arange(n)])
+    x = np.concatenate([scan[np.arange(n), ranked[:, 0]], scan[np.arange(n), ranked[:, 1]]])
     step = 2 * np.pi / _SCAN
-    lo = scan[np.arange(n), k] - step
-    hi = scan[np.arange(n), k] + step
-    x1 = hi - _GOLDEN * (hi - lo)
-    x2 = lo + _GOLDEN * (hi - lo)
-    f1, f2 = f(x1[:, None])[:, 0], f(x2[:, None])[:, 0]
-    for _ in range(32):
-        left = f1 < f2
-        hi = np.where(left, x2, hi)
-        lo = np.where(left, lo, x1)
-        x2n = np.where(left, x1, lo + _GOLDEN * (hi - lo))
-        x1n = np.where(left, hi - _GOLDEN * (hi - lo), x2)
-        new = np.where(left, x1n, x2n)
-        fn = f(new[:, None])[:, 0]
-        f1, f2 = np.where(left, fn, f2), np.where(left, f1, fn)
-        x1, x2 = x1n, x2n
-    theta = 0.5 * (lo + hi)
+    lo, hi = x - step, x + step
+    ar, br, cr, rr, har, hbr, onr = a[rows], b[rows], c[rows], r[rows], ha[rows], hb[rows], has_b[rows]
+    active = np.arange(len(rows))
+    for _ in range(_NEWTON_ITERS):
+        xa, ca, sa = x[active], cr[active], rr[active]
+        cos, sin = np.cos(xa), np.sin(xa)
+        ux, uy = ca[:, 0] + sa * cos - ar[active, 0], ca[:, 1] + sa * sin - ar[active, 1]
+        tx, ty = -sa * sin, sa * cos  # dp/dtheta; d2p/dtheta2 = -(p - c)
+        da = np.maximum(np.sqrt(ux**2 + uy**2 + har[active] ** 2), 1e-12)
+        ut = ux * tx + uy * ty
+        g1 = ut / da
+        g2 = (sa**2 - sa * (ux * cos + uy * sin)) / da - ut**2 / da**3
+        vx, vy = ca[:, 0] + sa * cos - br[active, 0], ca[:, 1] + sa * sin - br[active, 1]
+        db = np.maximum(np.sqrt(vx**2 + vy**2 + hbr[active] ** 2), 1e-12)
+        vt = vx * tx + vy * ty
+        on = onr[active]
+        g1 = g1 + np.where(on, vt / db, 0.0)
+        g2 = g2 + np.where(on, (sa**2 - sa * (vx * cos + vy * sin)) / db - vt**2 / db**3, 0.0)
+        lo[active] = np.where(g1 < 0, xa, lo[active])
+        hi[active] = np.where(g1 < 0, hi[active], xa)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            newton = xa - g1 / g2
+        ok = (g2 > 0) & (newton >= lo[active]) & (newton <= hi[active])
+        # Converged (a Newton step below 1e-11 rad), or a kink bracketed to 1e-10 m of the objective: keep xa.
+        done = (ok & (np.abs(newton - xa) < 1e-11)) | (np.abs(g1) * (hi[active] - lo[active]) < 1e-10)
+        x[active] = np.where(done, xa, np.where(ok, newton, 0.5 * (lo[active] + hi[active])))
+        active = active[~done]
+        if len(active) == 0:
+            break
+    cands = np.column_stack([x[:n], x[n:], scan[np.arange(n), ranked[:, 0]],
+                             np.arctan2(a[:, 1] - c[:, 1], a[:, 0] - c[:, 0]),
+                             np.arctan2(b[:, 1] - c[:, 1], b[:, 0] - c[:, 0])])
+    theta = cands[np.arange(n), np.argmin(f(cands), axis=1)]
     out[todo] = c + r[:, None] * np.column_stack([np.cos(theta), np.sin(theta)])
     return out
 
@@ -431,11 +463,22 @@ def _reinsert(problem: TourProblem, order: np.ndarray, pts: np.ndarray) -> tuple
     hb = np.where(at_end & (ret is not None), problem.alt_m - (ret[2] if ret is not None else 0.0), 0.0)
     c = problem.centres_xy[order[users]]
     r = problem.radii_m[order[users]]
+    index = np.arange(k)
+    saving = _removal_saving(problem, nodes, index, index)[users]
+    # Lower bound of each insertion (each leg at least its gap to the disc): moves that cannot
+    # gain are not solved; the best move is the same as when every one is solved.
+    gap_a = np.maximum(np.hypot(*(a[:, :2] - c).T) - r, 0.0)
+    gap_b = np.maximum(np.hypot(*(b[:, :2] - c).T) - r, 0.0)
+    bound = np.sqrt(gap_a**2 + ha**2) + np.where(has_b, np.sqrt(gap_b**2 + hb**2) - _d3(a, b), 0.0) - saving
+    hopeful = np.nonzero(bound < -1e-6)[0]
+    if len(hopeful) == 0:
+        return order, pts, False
+    a, b, ha, hb, has_b, c, r = a[hopeful], b[hopeful], ha[hopeful], hb[hopeful], has_b[hopeful], c[hopeful], r[hopeful]
+    users, slots, saving = users[hopeful], slots[hopeful], saving[hopeful]
     best = _best_on_disc(a[:, :2].copy(), ha, b[:, :2].copy(), hb, has_b, c, r)
     p3 = np.column_stack([best, np.full(len(best), problem.alt_m)])
     insert = _d3(a, p3) + np.where(has_b, _d3(p3, b) - _d3(a, b), 0.0)
-    index = np.arange(k)
-    delta = insert - _removal_saving(problem, nodes, index, index)[users]
+    delta = insert - saving
     j = int(np.argmin(delta))
     if delta[j] >= -1e-6:
         return order, pts, False
