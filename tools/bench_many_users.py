@@ -12,7 +12,9 @@ P_LoS >= 0.75 with a 3 m margin, return to above home (``then=rtl``).
    points by an interior-point SOCP solve (Clarabel). Ours = the default solver (exact
    enumeration at K <= 7) and the heuristic alone (``exact_max_users=0``).
 2. **OR-Tools routing** (guided local search, 2 s): a TSP given our serving points, and
-   given the points above the users; tour length through those points, vs ours.
+   given the points above the users; tour length through those points, vs ours. And
+   OR-Tools' own TSP with neighbourhoods: a generalized TSP (one disjunction per user)
+   over M = 8 and 16 points on each serving circle, OR-Tools choosing points and order.
 3. **Naive baselines**, flown with obstacles (every leg collision-free): nearest-
    neighbour order over the points above the users (legs by the same leg planner), and
    one paper-planner run per user in nearest-neighbour order (from where the last run
@@ -54,6 +56,7 @@ from pso_mission.model.world import Clearance  # noqa: E402
 
 ALT_M = 80.0
 START = (50.0, 50.0, 10.0)
+ORTOOLS_CPU_S: list[float] = []  # CPU seconds of each OR-Tools solve (its limit is wall-clock time)
 
 
 def city(seed: int, k: int, n_obstacles: int = 40) -> ServeProblem:
@@ -72,29 +75,71 @@ def tour_problem(problem: ServeProblem) -> TourProblem:
     return TourProblem(START, centres, radii, ALT_M, return_enu=(START[0], START[1], ALT_M))
 
 
-def ortools_order(points_enu: np.ndarray, start: np.ndarray, ret: np.ndarray, seconds: float = 2.0) -> list[int]:
-    """OR-Tools routing: the order of ``points_enu`` (K, 3) from ``start`` back to ``ret``."""
+def _ortools_route(dist_mm: np.ndarray, seconds: float, groups=None) -> list[int]:
+    """OR-Tools routing (path cheapest arc, then guided local search for ``seconds``) from node 0
+    to the last node over the integer matrix ``dist_mm`` (n, n); with ``groups`` (lists of
+    nodes), a disjunction per group: exactly one node of each is visited (a generalized TSP).
+    Returns the visited inner nodes in order."""
     from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
-    nodes = np.vstack([start, points_enu, ret])
-    n = len(nodes)
-    dist = np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=-1) * 1000).astype(np.int64)  # millimetres
+    n = len(dist_mm)
     manager = pywrapcp.RoutingIndexManager(n, 1, [0], [n - 1])
     routing = pywrapcp.RoutingModel(manager)
-    callback = routing.RegisterTransitCallback(lambda i, j: int(dist[manager.IndexToNode(i), manager.IndexToNode(j)]))
+    callback = routing.RegisterTransitMatrix(dist_mm.tolist())
     routing.SetArcCostEvaluatorOfAllVehicles(callback)
+    if groups is not None:
+        penalty = int(dist_mm.max()) * n  # dearer than any route: one node of each group is always visited
+        for group in groups:
+            routing.AddDisjunction([manager.NodeToIndex(int(node)) for node in group], penalty, 1)
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     params.time_limit.FromMilliseconds(int(seconds * 1000))
+    cpu0 = time.process_time()
     solution = routing.SolveWithParameters(params)
-    order, index = [], routing.Start(0)
+    ORTOOLS_CPU_S.append(time.process_time() - cpu0)
+    route, index = [], routing.Start(0)
     while not routing.IsEnd(index):
         node = manager.IndexToNode(index)
         if 0 < node < n - 1:
-            order.append(node - 1)
+            route.append(node)
         index = solution.Value(routing.NextVar(index))
-    return order
+    return route
+
+
+def _mm(nodes: np.ndarray) -> np.ndarray:
+    """Integer distances, millimetres, between the 3-D ``nodes`` (n, 3)."""
+    return np.rint(np.linalg.norm(nodes[:, None] - nodes[None], axis=-1) * 1000).astype(np.int64)
+
+
+def ortools_order(points_enu: np.ndarray, start: np.ndarray, ret: np.ndarray, seconds: float = 2.0) -> list[int]:
+    """OR-Tools routing: the order of ``points_enu`` (K, 3) from ``start`` back to ``ret``."""
+    return [node - 1 for node in _ortools_route(_mm(np.vstack([start, points_enu, ret])), seconds)]
+
+
+def disc_candidates(tp: TourProblem, m: int) -> np.ndarray:
+    """``m`` points evenly spaced on each user's serving circle, (K, m, 3) at the serving altitude.
+
+    On the circle, not inside: an optimal tour through discs has every point on its circle
+    or on a straight leg that crosses the disc, where the crossing of the circle is as short."""
+    angle = 2 * np.pi * np.arange(m) / m
+    ring = np.stack([np.cos(angle), np.sin(angle)], axis=-1)
+    xy = tp.centres_xy[:, None, :] + tp.radii_m[:, None, None] * ring[None]
+    return np.concatenate([xy, np.full(xy.shape[:2] + (1,), tp.alt_m)], axis=-1)
+
+
+def ortools_gtsp(tp: TourProblem, m: int, start: np.ndarray, ret: np.ndarray, seconds: float) -> np.ndarray:
+    """OR-Tools' own tour through the discs: a generalized TSP over ``m`` candidate points per
+    user (:func:`disc_candidates`, a disjunction per user), points and order chosen by OR-Tools.
+    Returns the chosen points (K, 3) in visiting order."""
+    cand = disc_candidates(tp, m).reshape(-1, 3)
+    k = tp.n_users
+    groups = [list(range(1 + i * m, 1 + (i + 1) * m)) for i in range(k)]
+    route = _ortools_route(_mm(np.vstack([start, cand, ret])), seconds, groups)
+    users = [(node - 1) // m for node in route]
+    if sorted(users) != list(range(k)):
+        raise RuntimeError(f"OR-Tools' generalized tour visits users {sorted(users)}, not each of {k} once")
+    return cand[np.asarray(route) - 1]
 
 
 def chain_length(points: np.ndarray, start, ret) -> float:
@@ -124,9 +169,9 @@ def our_tour(seed: int, k: int):
     """City ``seed`` with ``k`` users, its tour problem, our tour of it and the seconds it took."""
     problem = city(seed, k)
     tp = tour_problem(problem)
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     ours = solve_tour(tp, rng=np.random.default_rng(seed))
-    return problem, tp, ours, time.perf_counter() - t0
+    return problem, tp, ours, time.process_time() - t0
 
 
 def part_exact(seeds, ks) -> list[str]:
@@ -137,9 +182,9 @@ def part_exact(seeds, ks) -> list[str]:
             problem, tp, ours, seconds = our_tour(seed, k)
             t_ours.append(seconds)
             h = solve_tour(tp, rng=np.random.default_rng(seed), options={"exact_max_users": 0})
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             _, _, best = exact_tour(tp)
-            t_ref.append(time.perf_counter() - t0)
+            t_ref.append(time.process_time() - t0)
             gaps.append(pct(ours.length_m, best))
             heur.append(pct(h.length_m, best))
         rows.append(f"| ours (default) vs exact | K={k} | {len(seeds)} | {np.median(gaps):+.4f} | {np.max(gaps):+.4f} | "
@@ -149,10 +194,12 @@ def part_exact(seeds, ks) -> list[str]:
     return rows
 
 
-def part_peers(seeds, ks, ortools_s: float) -> list[str]:
+def part_peers(seeds, ks, ortools_s: float, gtsp_ms=(8, 16)) -> list[str]:
     rows = []
     for k in ks:
         vs_ours_pts, vs_users, vs_hybrid, t_ours = [], [], [], []
+        vs_gtsp = {m: [] for m in gtsp_ms}
+        ORTOOLS_CPU_S.clear()
         for seed in seeds:
             problem, tp, ours, seconds = our_tour(seed, k)
             t_ours.append(seconds)
@@ -167,13 +214,19 @@ def part_peers(seeds, ks, ortools_s: float) -> list[str]:
             pts2, _ = optimise_points(tp, order2[None])
             pts2 = polish(tp, order2, pts2[0])
             vs_hybrid.append(pct(ours.length_m, float(tour_lengths_m(tp, pts2[None])[0])))
+            for m in gtsp_ms:  # OR-Tools choosing the points and the order (a discretised TSPN)
+                vs_gtsp[m].append(pct(ours.length_m, chain_length(ortools_gtsp(tp, m, start, ret, ortools_s), start, ret)))
         rows.append(f"| ours vs OR-Tools on our serving points | K={k} | {len(seeds)} | {np.median(vs_ours_pts):+.3f} | "
-                    f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools {ortools_s:g}) |")
+                    f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools limit {ortools_s:g} s wall, "
+                    f"{np.median(ORTOOLS_CPU_S):.2f} s CPU per solve) |")
         rows.append(f"| ours vs OR-Tools on the users' positions | K={k} | {len(seeds)} | {np.median(vs_users):+.3f} | "
                     f"{np.max(vs_users):+.3f} | |")
         rows.append(f"| ours vs OR-Tools' order (users' positions) with our points for it | K={k} | {len(seeds)} | "
                     f"{np.median(vs_hybrid):+.3f} | {np.max(vs_hybrid):+.3f} | |")
-        print(rows[-3], "\n" + rows[-2], "\n" + rows[-1], flush=True)
+        for m in gtsp_ms:
+            rows.append(f"| ours vs OR-Tools' generalized TSP, {m} points on each serving circle | K={k} | {len(seeds)} | "
+                        f"{np.median(vs_gtsp[m]):+.3f} | {np.max(vs_gtsp[m]):+.3f} | |")
+        print("\n".join(rows[-(3 + len(gtsp_ms)):]), flush=True)
     return rows
 
 
@@ -211,9 +264,9 @@ def part_baselines(seeds, ks) -> list[str]:
         vs_nn, vs_paper, t_ours, energy = [], [], [], []
         for seed in seeds:
             problem = city(seed, k)
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             ours = plan_tour(problem, rng=np.random.default_rng(seed))
-            t_ours.append(time.perf_counter() - t0)
+            t_ours.append(time.process_time() - t0)
             energy.append(ours.metrics.energy_j)
             vs_nn.append(pct(ours.metrics.energy_j, flown_nn_above(problem, np.random.default_rng(seed))))
             vs_paper.append(pct(ours.metrics.energy_j, flown_paper_per_leg(problem, np.random.default_rng(seed))))
@@ -232,10 +285,13 @@ def part_scale(seeds, ks) -> list[str]:
         times, energy, tsp_times = [], [], []
         for seed in seeds:
             problem = city(seed, k)
-            t0 = time.perf_counter()
+            tp = tour_problem(problem)
+            t0 = time.process_time()
+            solve_tour(tp, rng=np.random.default_rng(seed))
+            tsp_times.append(time.process_time() - t0)
+            t0 = time.process_time()
             ours = plan_tour(problem, rng=np.random.default_rng(seed))
-            times.append(time.perf_counter() - t0)
-            tsp_times.append(ours.tour.solve_time_s)
+            times.append(time.process_time() - t0)
             energy.append(ours.metrics.energy_j)
         rows.append(f"| K={k} | {len(seeds)} | {np.median(tsp_times):.2f} | {np.median(times):.2f} | {np.max(times):.2f} | "
                     f"{np.median(energy):.0f} |")
@@ -289,7 +345,7 @@ def main(argv=None) -> int:
     parts = {int(p) for p in args.parts.split(",")}
     n1 = 3 if args.quick else args.cities
     n2 = 2 if args.quick else args.peer_cities
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     if parts & {1, 2, 3}:
         print("| comparison | case | cities | median gap % | worst gap % | median time s |\n|---|---|---|---|---|---|")
     if 1 in parts:
@@ -310,7 +366,7 @@ def main(argv=None) -> int:
         print("\n| fleet | users | cities | makespan / lower bound (median) | worst | plan time s (median) |\n"
               "|---|---|---|---|---|---|")
         part_fleet(range(n2 if args.quick else args.fleet_cities), 20 if not args.quick else 8, (2, 3, 4, 5) if not args.quick else (2,))
-    print(f"\ntotal {time.perf_counter() - t0:.0f} s")
+    print(f"\ntotal {time.perf_counter() - t0:.0f} s wall, {time.process_time() - cpu0:.0f} s CPU (times above: CPU s)")
     return 0
 
 
