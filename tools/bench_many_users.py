@@ -24,6 +24,9 @@ P_LoS >= 0.75 with a 3 m margin, return to above home (``then=rtl``).
    the lower bound of :mod:`pso_mission.multi.fleet`.
 6. **Turns**: the flown energy of the whole tour planned with the energy's turn term in
    the tour's cost, against the same tour planner minimising the length only.
+7. **Order over our own points**: our order against every order through the points we
+   chose (K = 7): ours is the optimal order for its points, so a TSP solver given them can
+   only tie.
 
 Part 2 also compares with OR-Tools' order over the users' positions given our exact
 points for that order (what OR-Tools' order is worth once the points are chosen too).
@@ -32,6 +35,7 @@ points for that order (what OR-Tools' order is worth once the points are chosen 
 from __future__ import annotations
 
 import argparse
+import itertools
 import math
 import sys
 import time
@@ -230,6 +234,26 @@ def part_peers(seeds, ks, ortools_s: float, gtsp_ms=(8, 16)) -> list[str]:
     return rows
 
 
+def part_own_points(seeds, ks) -> list[str]:
+    """Our order against the best order over our own serving points (every order): why
+    OR-Tools given our points can only tie."""
+    rows = []
+    for k in ks:
+        gaps = []
+        for seed in seeds:
+            _, tp, ours, _ = our_tour(seed, k)
+            start, ret = np.array(START), np.array([START[0], START[1], ALT_M])
+            perms = np.array(list(itertools.permutations(range(k))), dtype=int)
+            chains = np.concatenate([np.broadcast_to(start, (len(perms), 1, 3)), ours.points_enu[perms],
+                                     np.broadcast_to(ret, (len(perms), 1, 3))], axis=1)
+            best = float(np.linalg.norm(np.diff(chains, axis=1), axis=2).sum(axis=1).min())
+            gaps.append(pct(ours.length_m, best))
+        rows.append(f"| ours vs the best order over our own serving points (all {math.factorial(k)} orders) | K={k} | "
+                    f"{len(seeds)} | {np.median(gaps):+.4f} | {np.max(gaps):+.4f} | |")
+        print(rows[-1], flush=True)
+    return rows
+
+
 def flown_nn_above(problem: ServeProblem, rng) -> float:
     tp = tour_problem(problem)
     order = nn_order(tp.centres_xy, np.array(START[:2]))
@@ -338,7 +362,7 @@ def main(argv=None) -> int:
     parser.add_argument("--cities", type=int, default=30, help="seeded cities for part 1 (default 30)")
     parser.add_argument("--peer-cities", type=int, default=10, help="seeded cities for parts 2-5 (default 10)")
     parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
-    parser.add_argument("--parts", default="1,2,3,4,5,6", help="which parts to run, e.g. 4,5 (default all)")
+    parser.add_argument("--parts", default="1,2,3,4,5,6,7", help="which parts to run, e.g. 4,5 (default all)")
     parser.add_argument("--peer-ks", default="7,20,50", help="user counts of part 2 (default 7,20,50)")
     parser.add_argument("--fleet-cities", type=int, default=5, help="seeded cities per fleet size in part 5 (default 5)")
     args = parser.parse_args(argv)
@@ -352,10 +376,12 @@ def main(argv=None) -> int:
         part_exact(range(n1), (5, 6, 7) if not args.quick else (5,))
     if 2 in parts:
         part_peers(range(n2), tuple(int(k) for k in args.peer_ks.split(",")) if not args.quick else (7,), args.ortools_s)
+    if 7 in parts:
+        part_own_points(range(n2), (7,))
     if 3 in parts:
         part_baselines(range(n2), (7, 20) if not args.quick else (5,))
     if 4 in parts:
-        print("\n| users | cities | TSPN time s (median) | whole plan s (median) | whole plan s (worst) | energy J (median) |\n"
+        print("\n| users | cities | TSPN CPU s (median) | whole plan CPU s (median) | whole plan CPU s (worst) | energy J (median) |\n"
               "|---|---|---|---|---|---|")
         part_scale(range(n2), (20, 50) if not args.quick else (8,))
     if 6 in parts:
