@@ -635,9 +635,11 @@ class _Shadows:
     dark: the graph's cost no longer grows with the square of its corners.
     """
 
-    def __init__(self, reach_m: tuple[float, ...] = (0.0, 60.0, 200.0), bins: int = 720) -> None:
+    def __init__(self, reach_m: tuple[float, ...] = (0.0, 60.0, 200.0, 600.0), bins: int = 720,
+                 stride: int = 2) -> None:
         self.reach_m = np.asarray(reach_m, dtype=float)
         self.bins = bins
+        self.stride = stride
         self.mask = np.zeros((len(reach_m), 0, bins), dtype=bool)
         self.n = 0
 
@@ -658,19 +660,39 @@ class _Shadows:
         reach = float(self.reach_m.max())
         centre = 0.5 * (polys.bbox[ids, :2] + polys.bbox[ids, 2:])
         size = 0.5 * np.hypot(polys.bbox[ids, 2] - polys.bbox[ids, 0], polys.bbox[ids, 3] - polys.bbox[ids, 1])
-        tree = cKDTree(centre)
-        width = 2.0 * np.pi / self.bins
-        step = 2000  # nodes at a time (the bin counts are (step, 2 bins + 1))
-        for s in range(0, len(nodes), step):
-            chunk = nodes[s : s + step]
-            near = tree.query_ball_point(node_xy[chunk], reach + float(size.max()))
+        # (node, polygon) pairs within reach: the tree on the fewer of the two.
+        if len(ids) <= len(nodes):
+            near = cKDTree(node_xy[nodes]).query_ball_point(centre, reach + size)
             counts = np.fromiter((len(h) for h in near), dtype=np.int64, count=len(near))
             if counts.sum() == 0:
+                return
+            poly_at = np.repeat(np.arange(len(ids)), counts)
+            node_at = np.concatenate([np.asarray(h, dtype=np.int64) for h in near])
+        else:
+            near = cKDTree(centre).query_ball_point(node_xy[nodes], reach + float(size.max()))
+            counts = np.fromiter((len(h) for h in near), dtype=np.int64, count=len(near))
+            if counts.sum() == 0:
+                return
+            node_at = np.repeat(np.arange(len(nodes)), counts)
+            poly_at = np.concatenate([np.asarray(h, dtype=np.int64) for h in near])
+        order = np.argsort(node_at, kind="stable")
+        node_at, poly_at = node_at[order], ids[poly_at[order]]
+        touched, row_of = np.unique(node_at, return_inverse=True)
+        width = 2.0 * np.pi / self.bins
+        span = 2 * self.bins + 1  # angles in (-2 pi, 2 pi): bins -bins .. bins
+        step = 2000  # touched nodes at a time (the bin counts are (step, 2 bins + 1))
+        bounds = np.searchsorted(row_of, np.arange(0, len(touched) + step, step))
+        for c in range(len(bounds) - 1):
+            sl = slice(bounds[c], bounds[c + 1])
+            if bounds[c] == bounds[c + 1]:
                 continue
-            row = np.repeat(np.arange(len(chunk)), counts)
-            poly = ids[np.concatenate([np.asarray(h, dtype=np.int64) for h in near])]
+            row0 = c * step
+            chunk = nodes[touched[row0 : row0 + step]]
+            row, poly = row_of[sl] - row0, poly_at[sl]
             u = node_xy[chunk][row]
-            rel = polys.vertices[poly] - u[:, None, :]  # (k, V, 2); padding repeats a real vertex
+            # Every other vertex: the polygon they span lies inside P, so its shadow is P's
+            # or less (any subset of the vertices would do), for half the work.
+            rel = polys.vertices[poly, :: self.stride] - u[:, None, :]  # (k, V', 2); padding repeats a real vertex
             dist = np.hypot(rel[..., 0], rel[..., 1])
             far = dist.max(axis=1)
             keep = far <= reach
@@ -686,7 +708,6 @@ class _Shadows:
             b0 = np.ceil((ref + lo) / width).astype(np.int64)  # first bin wholly inside
             b1 = np.floor((ref + hi) / width).astype(np.int64)  # one past the last
             ok &= b1 > b0
-            span = 2 * self.bins + 1  # angles in (-2 pi, 2 pi): bins -bins .. bins
             for t, r_t in enumerate(self.reach_m):
                 sel = ok & (far <= r_t)
                 if not np.any(sel):
