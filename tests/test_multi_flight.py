@@ -216,3 +216,45 @@ def test_a_smoothed_city_tour_flies_clear_and_serves_each_user(tmp_path, capsys)
     assert [s.name for s in served] == [s.name for s in plan.services]
     for s in served:
         assert s.served and s.held_s >= 4.0 - 1.0 and s.min_plos >= 0.75, s
+
+
+def test_a_fleet_whose_first_vehicle_arms_late_is_re_timed(tmp_path, capsys):
+    """Two UAVs on one altitude, time-separated, UAV 1 (which UAV 2 follows) refusing to arm
+    for its first seconds (the sim's ``arm_delay_s``, pre-arm checks running late): UAV 2's
+    mission start follows UAV 1's real one by the planned delay instead of the wall clock, and
+    every pair's separation, measured from the logs by independent interpolation, keeps the
+    planned one; both logs are on the release's clock."""
+    from pso_mission.model.geodesy import GeoPoint, geodetic_to_enu
+
+    users = USERS + [(HOME.lat_deg + 0.2e-3, HOME.lon_deg - 2.2e-3)]
+    user_args = [a for lat, lon in users for a in ("--user", f"{lat},{lon}")]
+    out, report = tmp_path / "f.plan", tmp_path / "r.json"
+    assert main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg},{HOME.alt_m}", *user_args, "--altitude", "40",
+                 "--uavs", "2", "--fleet-separation", "time", "--hold-s", "4", "--then", "rtl", "--out", str(out),
+                 "--report", str(report)]) == 0
+    capsys.readouterr()
+    data = json.loads(report.read_text())
+    delays = [u["launch_delay_s"] for u in data["uavs"]]
+    assert delays[0] == 0 and delays[1] > 0
+    speedup = 20.0
+    late_s = 6.0  # vehicle seconds; the link retries the arm once a wall second, so it is later still
+    with sim_running(speedup=speedup, arm_delay_s=late_s, heartbeat_hz=5) as (url1, _), \
+            sim_running(speedup=speedup, system_id=2, heartbeat_hz=5) as (url2, _):
+        code = main(["fly", str(report), "--connect", f"{url1},{url2}", "--log", str(tmp_path / "l.csv"),
+                     "--time-scale", str(speedup), "--flight-timeout", "120"])
+    printed = capsys.readouterr()
+    assert code == 0, printed.out + printed.err
+    origin = GeoPoint(**data["origin"])
+    tracks, takeoff = [], []
+    for u in range(2):
+        columns = _columns(tmp_path / f"l-uav{u + 1}.csv")
+        assert all(s.served for s in flown_service(columns, data, uav=u))
+        enu = geodetic_to_enu(np.column_stack([columns["lat_deg"], columns["lon_deg"],
+                                               origin.alt_m + columns["alt_rel_m"]]), origin)
+        tracks.append((columns["time_s"], enu))
+        # the moment it climbs past 3 m (above the take-off hover: its mission under way)
+        takeoff.append(float(np.interp(3.0, enu[:, 2][: np.argmax(enu[:, 2])], columns["time_s"][: np.argmax(enu[:, 2])])))
+    assert takeoff[0] >= late_s - 0.5  # UAV 1 was late on the release's clock
+    assert takeoff[1] - takeoff[0] >= delays[1] - 1.0  # and UAV 2 was re-timed after it
+    assert _independent_min_separation(tracks) >= data["separation_m"] - 0.05
+    assert "re-timed" in printed.err

@@ -402,6 +402,31 @@ def unserved_user(services, min_share: float | None) -> str | None:
     return None
 
 
+def _planned_timeline(mission, problem):
+    """A fleet mission's planned motion from its start (:func:`pso_mission.multi.fleet.path_timeline`
+    on its plan's path, holding at its stops, with its autopilot's limits), or None when its
+    metadata has no path or stops."""
+    from ..mavlink.flighttime import autopilot_defaults
+    from ..multi.fleet import path_timeline
+    from ..multi.flightservice import stops_from_metadata
+    from ..planning.contract import plan_from_metadata
+
+    plan = plan_from_metadata(mission.metadata)
+    stops = stops_from_metadata(mission.metadata)
+    if plan is None or not stops:
+        return None
+    path = np.asarray(plan.result.path_enu, dtype=float)
+    holds, begin = {}, 0
+    for stop in stops:
+        near = np.nonzero(np.linalg.norm(path[begin:] - np.asarray(stop.point_enu), axis=1) < 1e-3)[0]
+        if not len(near):
+            return None
+        begin += int(near[0])
+        holds[begin] = stop.hold_s
+    then = "land" if _mission_ends_on_ground(mission) else None
+    return path_timeline(path, holds, problem.speed_m_s, 0.0, then, autopilot_defaults(mission.autopilot))
+
+
 def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
     """``fly`` with several mission files (or a fleet report): the fleet flown at once."""
     import signal
@@ -456,7 +481,9 @@ def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
             fix_timeout_s=args.fix_timeout, link_timeout_s=args.link_timeout)
         watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin)
         members.append(FleetMember(None, mission, flight, 0.0, watch, _mission_ends_on_ground(mission)))
-    members = [replace(m, connection=c, launch_delay_s=d) for m, c, d in zip(members, connections, delays)]
+    timelines = [_planned_timeline(mission, problem) for mission, problem in zip(missions, problems)]
+    members = [replace(m, connection=c, launch_delay_s=d, timeline=t)
+               for m, c, d, t in zip(members, connections, delays, timelines)]
     for c in connections:
         announce(c)
     print(f"pso-mission: flying {n} UAVs at once: launch delays {', '.join(f'+{d:.0f} s' for d in delays)}, "
@@ -471,7 +498,7 @@ def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
         previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
         flights, released = fly_fleet(members, options, time_scale=scale, stop=stop, on_event=on_event,
-                                      tail_s=args.flight_timeout)
+                                      tail_s=args.flight_timeout, separation_m=separation_m)
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)

@@ -41,7 +41,7 @@ from ..errors import InfeasibleError, InputError
 from .serve import ServeProblem, TourPlan, plan_tour
 from .tour import TourProblem, solve_tour
 
-__all__ = ["FleetPlan", "plan_fleet", "timeline", "min_separation_m", "makespan_lower_bound_s", "OBJECTIVES", "SEPARATIONS"]
+__all__ = ["FleetPlan", "plan_fleet", "timeline", "path_timeline", "min_separation_m", "makespan_lower_bound_s", "OBJECTIVES", "SEPARATIONS"]
 
 OBJECTIVES = ("makespan", "energy")
 SEPARATIONS = ("layers", "time")
@@ -76,7 +76,14 @@ class FleetPlan:
 
 def timeline(plan: TourPlan, speed_m_s: float, launch_delay_s: float, then: str | None,
              limits=None) -> tuple[np.ndarray, np.ndarray]:
-    """Breakpoints of a vehicle's motion: times (m,) s and positions (m, 3).
+    """A tour's :func:`path_timeline`."""
+    return path_timeline(plan.path_enu, plan.holds_by_path_index, speed_m_s, launch_delay_s, then, limits)
+
+
+def path_timeline(path_enu: np.ndarray, holds_by_path_index: Mapping[int, float], speed_m_s: float, launch_delay_s: float,
+                  then: str | None, limits=None) -> tuple[np.ndarray, np.ndarray]:
+    """Breakpoints of a vehicle's motion along ``path_enu`` (k, 3), holding ``holds_by_path_index``
+    {path index: s}: times (m,) s and positions (m, 3).
 
     A stop of ``hold_s`` at each serving point, and a vertical descent to the ground at
     the end with ``then`` (rtl: above home; land: at the last point); it starts on the
@@ -86,8 +93,8 @@ def timeline(plan: TourPlan, speed_m_s: float, launch_delay_s: float, then: str 
     accelerations and corners; :func:`~pso_mission.mavlink.flighttime.predict_flight`, rest
     to rest between stops); without, constant ``speed_m_s`` along the path.
     """
-    path = plan.path_enu
-    holds = plan.holds_by_path_index
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    holds = dict(holds_by_path_index)
     sections, begin = [], 0
     for i in sorted(holds):
         sections.append((begin, i, holds[i]))

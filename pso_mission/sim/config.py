@@ -65,6 +65,9 @@ class SimConfig:
     #: Vehicle seconds after start before the vehicle has a GPS fix, a position and a home
     #: (0: from the start). ArduCopter SITL reports NO_GPS and no home for its first seconds.
     fix_after_s: float = 0.0
+    #: Vehicle seconds the vehicle refuses to arm after the first arm request (its pre-arm
+    #: checks still running, "PreArm: ..." as ArduCopter says): its arming runs that late (0: none).
+    arm_delay_s: float = 0.0
     #: The ground under the vehicle (a :class:`pso_mission.model.terrain.Dem`; ``sim
     #: --terrain FILE``): frame-10 items are flown above it. None: no terrain data.
     terrain: Any = None

@@ -58,6 +58,7 @@ class SimVehicle:
         home = config.home
         self._state = SimState(home.lat_deg, home.lon_deg, 0.0, speed_m_s=config.cruise_speed_m_s)
         self._lock = threading.Lock()
+        self._first_arm_request_s: float | None = None  # vehicle time of the first arm request (arm_delay_s)
         self._send_lock = threading.Lock()
         self._tasks: list[asyncio.Task] = []
         self._stop = threading.Event()
@@ -205,6 +206,7 @@ class SimVehicle:
             ):
                 with self._lock:
                     refusal = commands.arm_refusal(self._state, self.config)
+                    refusal = refusal or self._arm_delayed()
                 if refusal is not None:
                     # As ArduCopter does: the reason as STATUSTEXT, the command FAILED.
                     self._send_own(self._mav_out.statustext_encode(mavlink2.MAV_SEVERITY_CRITICAL, refusal.encode()))
@@ -214,6 +216,18 @@ class SimVehicle:
                     continue
             passed.append(msg.get_msgbuf())
         return b"".join(passed)
+
+    def _arm_delayed(self) -> str | None:
+        """The refusal of an arm request within ``arm_delay_s`` of the first one (under the lock), or None."""
+        if self.config.arm_delay_s <= 0 or self._state.armed:
+            return None
+        now = self._state.sim_time_s
+        first = self._first_arm_request_s
+        if first is None:
+            first = self._first_arm_request_s = now
+        if now - first < self.config.arm_delay_s:
+            return "PreArm: checks still running"
+        return None
 
     def _send_own(self, msg) -> None:
         with self._send_lock:

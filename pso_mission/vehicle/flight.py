@@ -299,6 +299,7 @@ async def fly(
     watch=None,
     stop: asyncio.Event | None = None,
     verify_before_start: Callable | None = None,
+    before_mission_start: Callable | None = None,
 ) -> FlightOutcome:
     """Fly ``mission`` on the vehicle behind ``link``; see the module docstring.
 
@@ -310,7 +311,9 @@ async def fly(
     :class:`~pso_mission.vehicle.clearance_watch.ClearanceWatch` (None: no obstacles known).
     ``verify_before_start(link, upload_report)`` is awaited right before the mission
     starts and raises :class:`VehicleError` if the vehicle's mission changed (default:
-    :meth:`VehicleLink.verify_unchanged`).
+    :meth:`VehicleLink.verify_unchanged`). ``before_mission_start(link)`` is awaited once the
+    vehicle is in the air and right before the mission starts (a fleet holds a vehicle
+    there until its start keeps the planned separation).
     Raises :class:`VehicleError` when the preflight refuses or a step fails before the
     flight is under way.
     """
@@ -479,6 +482,8 @@ async def fly(
                 await link.verify_unchanged(report)
             if not flying:
                 await link.arm_and_takeoff()
+            if before_mission_start is not None:
+                await before_mission_start(link)
             await link.start_mission()
             state["started"] = True
 
