@@ -371,13 +371,55 @@ def test_several_users_on_their_own_ground_one_hover_point_or_in_turn(tmp_path, 
         assert plos >= 0.75 - 1e-6 and service["plos"] == pytest.approx(plos, abs=0.01)
 
 
-def test_terrain_with_a_fleet_is_refused_not_ignored(tmp_path, capsys):
+@pytest.mark.parametrize("separation", ["layers", "time"])
+def test_a_fleet_over_terrain_flies_each_tour_over_the_dem(tmp_path, separation):
+    """#15 with #13: ``--uavs 2 --terrain``: each UAV's tour is planned over the DEM as the
+    single-UAV ``--serve sequential --terrain`` is (users on their own ground, the altitude above
+    the highest user's, every path clear of the terrain by the independent sampler), every user
+    served by one UAV at the requirement from its own ground, one mission per UAV."""
+    import pymap3d
+
+    path = tmp_path / "hills.tif"
+    first, rise = hill(height_m=70.0, at=(220.0, 0.0)), hill(base_m=0.0, height_m=30.0, at=(470.0, 90.0), sigma_m=60.0)
+    write_dem(path, HOME, lambda e, n: first(e, n) + rise(e, n), pixel_m=10.0)
+    ground = independent(path, HOME)
+    positions = np.array([[460.0, 80.0], [480.0, -60.0], [150.0, -250.0], [-200.0, 150.0]])
+    argv = ["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--terrain", str(path), "--uavs", "2", "--hold-s", "5",
+            "--fleet-separation", separation, "--then", "rtl", "--out", str(tmp_path / "f.plan"),
+            "--report", str(tmp_path / "r.json")]
+    for e, n in positions:
+        lat, lon, _ = pymap3d.enu2geodetic(e, n, 0.0, HOME.lat_deg, HOME.lon_deg, 0.0)
+        argv += ["--user", f"{lat:.7f},{lon:.7f}"]
+    assert main(argv) == 0
+    report = json.loads((tmp_path / "r.json").read_text())
+    users_ground = ground(positions) - ground.origin.alt_m
+    assert [u["position_enu"][2] for u in report["users"]] == pytest.approx(users_ground, abs=0.05)
+    c = ch.preset("default")
+    served = []
+    assert len(report["uavs"]) == 2 and all(uav["services"] for uav in report["uavs"])
+    for uav in report["uavs"]:
+        flown = np.array(uav["path_enu"])
+        assert clearance_violation_m(flown, ground, 5.0, 5.0) <= 1e-6
+        assert uav["altitude_m"] >= 60.0 + users_ground.max() - 0.05
+        for service in uav["services"]:
+            i = int(service["name"][1:]) - 1
+            point = np.array(service["point_enu"])
+            (e, n), z_user = positions[i], users_ground[i]
+            elevation = math.degrees(math.atan2(point[2] - z_user, math.hypot(point[0] - e, point[1] - n)))
+            assert min(c.b1 * max(elevation - c.zeta_deg, 0.0) ** c.b2, 1.0) >= 0.75 - 1e-6  # docs/model.md §2
+            served.append(service["name"])
+    assert sorted(served) == ["u1", "u2", "u3", "u4"]
+    assert (tmp_path / "f-uav1.plan").exists() and (tmp_path / "f-uav2.plan").exists()
+
+
+def test_terrain_with_a_home_per_uav_is_refused_not_ignored(tmp_path, capsys):
     path = tmp_path / "hill.tif"
     write_dem(path, HOME, hill(), pixel_m=20.0)
     code = main(["plan", "--home", f"{HOME.lat_deg},{HOME.lon_deg}", "--user", "47.3980,8.5480",
-                 "--user", "47.3985,8.5470", "--terrain", str(path), "--uavs", "2"])
+                 "--user", "47.3985,8.5470", "--terrain", str(path), "--uavs", "2", "--hold-s", "5",
+                 "--uav-home", f"{HOME.lat_deg},{HOME.lon_deg}", "--uav-home", "47.3980,8.5470"])
     err = capsys.readouterr().err.strip()
-    assert code == 2 and "--terrain plans one UAV for now" in err and "\n" not in err
+    assert code == 2 and "--terrain flies a fleet from one home" in err and "\n" not in err
 
 
 def ridge(base_m=500.0, height_m=100.0, x_m=250.0, sigma_m=40.0, half_length_m=None, end_sigma_m=20.0):

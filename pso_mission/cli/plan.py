@@ -414,9 +414,9 @@ def _geo(origin: GeoPoint) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     if multi_cli.wanted(args):  # several users, a tour or a fleet: pso_mission.cli.multi
-        if args.terrain and (args.uavs is not None or args.uav_home):
-            raise InputError("--terrain plans one UAV for now (one hover point or --serve sequential): "
-                             "drop --uavs, or drop --terrain for a fleet (flat ground at home's altitude)")
+        if args.terrain and args.uav_home:
+            raise InputError("--terrain flies a fleet from one home (--home): a home per UAV stands on its own ground, "
+                             "which its mission's altitudes (relative to home) do not follow yet: drop --uav-home")
         return multi_cli.run(args)
     args.user = args.user[0] if args.user else None
     flags = dict(RUN_FLAGS) if args.scenario else {**REAL_FLAGS, **RUN_FLAGS}

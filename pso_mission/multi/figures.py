@@ -186,7 +186,8 @@ def flight_users_figure(log_columns: Mapping[str, np.ndarray], report: Mapping[s
             plos_ax.axhline(requirement.value, color=colour, linestyle="--", linewidth=0.9)
     rate_ax.set_ylabel("rate (Mbit/s)")
     plos_ax.set_ylabel("P_LoS")
-    plos_ax.set_xlabel("flight time (s)")
+    # A fleet's logs count from its release: one clock for every UAV's panel.
+    plos_ax.set_xlabel("time since the fleet's release (s)" if len(report["uavs"]) > 1 else "flight time (s)")
     rate_ax.set_title(f"UAV {uav + 1}: each user's link over the flight (holds as flown shaded, requirements dashed)")
     # Below the axes, in the figure's own (constrained) layout: long labels are never cut off.
     fig.legend(*rate_ax.get_legend_handles_labels(), loc="outside lower center", fontsize=8,
