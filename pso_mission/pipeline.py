@@ -22,6 +22,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .atomic import check_writable
+from .planning.carry import carried_plan
 from .planning.contract import Plan, PlanProblem
 from .errors import InputError
 from .mavlink.files import write_mission
@@ -137,6 +138,7 @@ def plan_mission(
     mission_path: str | Path | None = None,
     report_path: str | Path | None = None,
     flight_limits: FlightLimits | None = None,
+    obstacle_source: tuple[str, str | None] = ("", None),
 ) -> PlannedMission:
     """Plan ``problem`` and, with ``mission`` options, build the trajectory and the mission.
 
@@ -150,6 +152,10 @@ def plan_mission(
       and the report JSON; both are checked before planning and written atomically.
     flight_limits: the connected vehicle's navigation limits (``plan --connect``): the
       report predicts its flight with them (issue #17).
+    obstacle_source: (file name, SHA-256) of the obstacles' file. The mission's metadata
+      and the report carry only the obstacles within reach of the flight
+      (:func:`~pso_mission.planning.carry.carried_plan`, which records how many were left
+      out and this source); the returned ``plan`` keeps them all.
     """
     for path in (mission_path, report_path):
         if path is not None:
@@ -167,16 +173,19 @@ def plan_mission(
                           corner_radius_m=mission.acceptance_radius_m)
         flown = build_trajectory(result.path_enu, problem.world, options)
     planned = Plan(problem, result, flown)
+    # What the files carry (issue #16): the obstacles within reach of this flight.
+    carried = carried_plan(planned, source=obstacle_source[0], source_sha256=obstacle_source[1]) if (
+        mission is not None or report_path is not None) else planned
     items = None
     extra: dict[str, Any] = {}
     if mission is not None:
         mission = replace(mission, speed_m_s=problem.speed_m_s)
         items = build_mission(flown.path_enu, problem.origin, mission, world=problem.world,
-                              metadata=mission_metadata(planned), corner_radius_m=flown.corner_radius_m)
+                              metadata=mission_metadata(carried), corner_radius_m=flown.corner_radius_m)
         extra = {"autopilot": items.autopilot.value, "mission_items": len(items.items)}
         if mission_path is not None:
             extra["mission_file"] = str(mission_path)
-    report = build_report(planned, scenario=name, extra=extra, flight_limits=flight_limits)
+    report = build_report(carried, scenario=name, extra=extra, flight_limits=flight_limits)
     if mission_path is not None:
         write_mission(mission_path, items)
     if report_path is not None:

@@ -27,7 +27,6 @@ the writer and reader, side by side.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -38,7 +37,7 @@ from .atomic import atomic_write_text
 from .planning.contract import Plan
 from .errors import FileFormatError
 from .mavlink.flighttime import FlightLimits, predicted_figures
-from .jsonfile import read_json_file
+from .jsonfile import dumps_readable, read_json_file
 
 __all__ = ["Report", "build_report", "report_figures", "write_report", "read_report", "FORMAT", "VERSION"]
 
@@ -157,7 +156,8 @@ def build_report(
 
 def write_report(path, report: Report) -> None:
     """Write ``report`` as JSON, atomically."""
-    atomic_write_text(path, json.dumps(report.to_dict(), indent=2, allow_nan=False) + "\n")
+    # Indented for people, the bulk geometry (obstacles, paths, DEM) on one line each.
+    atomic_write_text(path, dumps_readable(report.to_dict()) + "\n")
 
 
 def read_report(path: str | Path) -> Report:

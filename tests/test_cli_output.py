@@ -47,7 +47,9 @@ def test_plan_json_is_one_object_and_agrees_with_the_files(capsys, tmp_path):
     assert data["serving_point"]["alt_rel_m"] == pytest.approx(hold.z, abs=0.01)
     assert data["home"] == {"lat_deg": HOME.lat_deg, "lon_deg": HOME.lon_deg, "alt_m": 488.0, "alt_given": True,
                             "source": "--home"}
-    assert data["obstacles"]["within_area"] == len(mission.metadata["plan"]["problem"]["obstacles"]) == 41
+    carried = mission.metadata["plan"]["problem"]  # the obstacles within reach of the flight (#16)
+    left_out = (carried.get("obstacle_scope") or {}).get("n_left_out", 0)
+    assert data["obstacles"]["within_area"] == len(carried["obstacles"]) + left_out == 41
     assert data["obstacles"]["ignored"] == 0 and data["report_file"] == str(report)
 
 
@@ -214,6 +216,12 @@ def test_the_summary_counts_obstacles_kept_and_ignored(capsys, tmp_path):
     assert code == 0, err
     assert "obstacles: 41 obstacles within the planning area, 1 outside it ignored (city-and-one-far.geojson)" in out
     problem = read_report(tmp_path / "r.json").plan.problem
-    assert len(problem.world.obstacles) == 41 and problem.world.area_m is not None
+    # The report carries those within reach of the flight and says how many it left out, of which file (#16).
+    scope = problem.obstacle_scope
+    assert len(problem.world.obstacles) + (scope.n_left_out if scope else 0) == 41 and problem.world.area_m is not None
+    if scope is not None:
+        import hashlib
+
+        assert (scope.source, scope.source_sha256) == (path.name, hashlib.sha256(path.read_bytes()).hexdigest())
     (x0, x1), (y0, y1) = problem.world.area_m
     assert x0 <= 0 <= x1 and y0 <= 0 <= y1 and x1 >= problem.user_enu[0] + 1000 and y1 >= problem.user_enu[1] + 1000

@@ -177,8 +177,10 @@ def test_the_trajectory_dict_holds_every_field_of_the_trajectory(full_plan):
     from pso_mission.planning.trajectory import Trajectory
 
     assert set(full_plan.to_dict()["trajectory"]) == {f.name for f in fields(Trajectory)}
+    # (obstacle_scope is written only when a plan file leaves obstacles out: tests/test_carry.py;
+    # a reader that does not know it refuses such a file, naming the field.)
     assert set(full_plan.to_dict()["problem"]) - {"origin"} >= {
-        f.name for f in fields(PlanProblem) if f.name not in ("world", "origin")}
+        f.name for f in fields(PlanProblem) if f.name not in ("world", "origin", "obstacle_scope")}
 
 
 def test_fly_refuses_a_mission_of_another_schema_version_in_one_line(tmp_path, capsys):

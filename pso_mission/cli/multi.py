@@ -479,7 +479,7 @@ def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
             min_share=0.0 if tour else (args.min_share if args.min_share is not None else DEFAULT_MIN_SHARE),
             time_scale=scale, home_tolerance_m=args.home_tolerance, on_interrupt=args.on_interrupt,
             fix_timeout_s=args.fix_timeout, link_timeout_s=args.link_timeout)
-        watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin)
+        watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin, scope=problem.obstacle_scope)
         members.append(FleetMember(None, mission, flight, 0.0, watch, _mission_ends_on_ground(mission)))
     timelines = [_planned_timeline(mission, problem) for mission, problem in zip(missions, problems)]
     members = [replace(m, connection=c, launch_delay_s=d, timeline=t)

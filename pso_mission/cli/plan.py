@@ -426,6 +426,15 @@ def run(args: argparse.Namespace) -> int:
         raise type(exc)(flag_message(str(exc), flags), field=exc.field) from exc
 
 
+def _obstacle_source(args: argparse.Namespace) -> tuple[str, str | None]:
+    """(name, SHA-256) of the obstacle file, recorded where a plan file leaves obstacles out."""
+    if not getattr(args, "obstacles", None):
+        return "", None
+    import hashlib
+
+    return Path(args.obstacles).name, hashlib.sha256(Path(args.obstacles).read_bytes()).hexdigest()
+
+
 def _run(args: argparse.Namespace) -> int:
     _check_combination(args)
     if args.altitude_frame == AltitudeFrame.TERRAIN.value and not args.terrain:
@@ -472,6 +481,7 @@ def _run(args: argparse.Namespace) -> int:
         problem, planner=args.planner, seed=args.seed, mission=mission_options, planner_options=planner_options,
         trajectory=TrajectoryOptions(tolerance_m=tolerance_m, takeoff_alt_m=takeoff_m), name=name,
         mission_path=args.out, report_path=args.report, flight_limits=limits,
+        obstacle_source=_obstacle_source(args),
     )
     result, mission, report = outcome.plan.result, outcome.mission, outcome.report.figures
     origin = problem.origin

@@ -345,7 +345,7 @@ def run_fly(args: argparse.Namespace) -> int:
     # the watch judges every position against them.
     watch = None
     if problem is not None and problem.origin is not None:
-        watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin)
+        watch = ClearanceWatch(problem.world, problem.origin, args.clearance_margin, scope=problem.obstacle_scope)
     elif args.clearance_margin is not None:
         raise InputError("--clearance-margin needs a mission planned by pso-mission (its obstacles travel in its plan)")
     announce(connection)

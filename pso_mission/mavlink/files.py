@@ -28,6 +28,7 @@ from typing import Any, Mapping
 
 from ..atomic import atomic_write_text, is_stdout
 from ..errors import FileFormatError, InputError
+from ..jsonfile import dumps_readable
 from .mission import Autopilot, FenceZone, MavCmd, MavFrame, Mission, MissionItem, MissionType, VehicleType, deg_to_e7, e7_to_deg
 from ..model.geodesy import GeoPoint
 
@@ -542,7 +543,8 @@ def _parse_json(text: str, what: str) -> Any:
 
 def _dump_json(data: Any) -> str:
     try:
-        return json.dumps(data, indent=2, allow_nan=False) + "\n"
+        # Indented for people, the plan's bulk geometry (obstacles, paths, DEM) on one line each.
+        return dumps_readable(data) + "\n"
     except ValueError as exc:
         raise InputError(f"mission metadata holds a non-finite number: {exc}") from exc
 

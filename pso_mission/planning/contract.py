@@ -37,6 +37,13 @@ With a DEM (``terrain``, docs/model.md §6a) the origin is home on the ground,
 on and ``height`` its height above it; both keys are optional (absent: flat ground at
 home's altitude, what every plan meant before terrain), so older plans read unchanged.
 
+A plan written to a file carries only the obstacles within reach of its flight
+(:mod:`pso_mission.planning.carry`, issue #16): then ``problem.obstacle_scope`` =
+``{"region_enu": [[x, y], ...], "margin_m", "n_left_out", "source", "source_sha256"}``
+says where the obstacles are complete, how many were left out and from which file
+(absent when none was: every such plan reads as before; a reader that does not know
+the key refuses the file, naming it).
+
 The problem's reader also takes the shorthands a person writes in a scenario file: a
 channel preset name (``"paper"``) or ``{"preset": NAME, overrides...}``, and obstacles
 of type ``square``/``rectangle``/``cylinder``/``prism``. Errors are
@@ -75,6 +82,7 @@ __all__ = [
     "geopoint_from_dict",
     "plan_from_metadata",
     "MAX_OBSTACLES",
+    "ObstacleScope",
 ]
 
 FORMAT = "pso-mission-plan"
@@ -140,6 +148,62 @@ class GroundUser:
 
 
 @dataclass(frozen=True)
+class ObstacleScope:
+    """Where a problem's obstacles are complete: a plan written to a file carries only the
+    obstacles that reach into ``region_enu`` (issue #16, :mod:`pso_mission.planning.carry`).
+
+    region_enu: the region's ring ``(k, 2)``, local metres (counter-clockwise, not closed): the
+    planned flight's convex hull (path, home, user) grown by ``margin_m``. ``n_left_out``
+    obstacles of the planned world lay wholly outside it and are not carried; ``source``
+    and ``source_sha256`` name the obstacle file they came from (empty / None: not from a
+    file), so a reader can tell what the plan was checked against. A position farther
+    inside the region than the clearance watch looks (its ``search_m``) sees every
+    obstacle near it; beyond that the watch says so.
+    """
+
+    region_enu: tuple[tuple[float, float], ...]
+    margin_m: float
+    n_left_out: int
+    source: str = ""
+    source_sha256: str | None = None
+
+    def __post_init__(self) -> None:
+        ring = tuple((float(x), float(y)) for x, y in self.region_enu)
+        if len(ring) < 3 or not all(math.isfinite(v) for xy in ring for v in xy):
+            raise InputError("obstacle_scope.region_enu must be a ring of at least 3 finite [x, y] points",
+                             field="obstacle_scope.region_enu")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0) or self.n_left_out < 0:
+            raise InputError("obstacle_scope: margin_m and n_left_out must be zero or positive", field="obstacle_scope")
+        object.__setattr__(self, "region_enu", ring)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"region_enu": [list(xy) for xy in self.region_enu], "margin_m": float(self.margin_m),
+                "n_left_out": int(self.n_left_out), "source": self.source, "source_sha256": self.source_sha256}
+
+    @staticmethod
+    def from_dict(data: Any, where: str = "obstacle_scope") -> "ObstacleScope":
+        """The inverse of :meth:`to_dict`; raises FileFormatError naming the field."""
+        reader = _Reader(where)
+        if not isinstance(data, Mapping):
+            raise FileFormatError(f"{where} must be a JSON object")
+        unknown = sorted(set(data) - {"region_enu", "margin_m", "n_left_out", "source", "source_sha256"})
+        if unknown:
+            raise FileFormatError(f"{reader.name(unknown[0])} is not an obstacle_scope field")
+        ring = data.get("region_enu")
+        if not isinstance(ring, list):
+            raise FileFormatError(f"{reader.name('region_enu')} must be a list of [x, y] points")
+        sha = data.get("source_sha256")
+        if sha is not None and not (isinstance(sha, str) and len(sha) == 64):
+            raise FileFormatError(f"{reader.name('source_sha256')} must be 64 hex digits or null")
+        n_left = reader.number(data, "n_left_out", minimum=0.0)
+        if n_left != int(n_left):
+            raise FileFormatError(f"{reader.name('n_left_out')} must be a whole number")
+        return reader.wrap(lambda _: ObstacleScope(
+            tuple(reader.vector({"region_enu": xy}, "region_enu", 2) for xy in ring),
+            reader.number(data, "margin_m", minimum=0.0), int(n_left), str(data.get("source", "")), sha), None)
+
+
+@dataclass(frozen=True)
 class PlanProblem:
     """What to plan: from ``start_enu`` into the serving region of ``user_enu``.
 
@@ -153,6 +217,9 @@ class PlanProblem:
     ``users``: several users (:mod:`pso_mission.multi`), every one of them with its
     optional requirement, weight and hold; the first is at ``user_enu``. Empty for the
     one-user problem the planners solve.
+    ``obstacle_scope``: set when the world carries only the obstacles within reach of a
+    planned flight (a plan read back from a file, :class:`ObstacleScope`); such a
+    problem is not planned again (:meth:`validate` refuses it).
     """
 
     world: World
@@ -169,6 +236,7 @@ class PlanProblem:
     serving_margin_m: float = 0.0
     origin: GeoPoint | None = None
     users: tuple[GroundUser, ...] = ()
+    obstacle_scope: ObstacleScope | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "users", tuple(self.users))
@@ -232,6 +300,13 @@ class PlanProblem:
 
     def validate(self) -> None:
         """Raise a clear error for problems no planner can solve (the fields' ranges hold already)."""
+        scope = self.obstacle_scope
+        if scope is not None:
+            of = f" of {scope.source}" if scope.source else ""
+            raise InputError(
+                f"this problem carries only the obstacles within {scope.margin_m:g} m of its planned flight "
+                f"({scope.n_left_out} of the obstacles{of} left out): a new path could meet them; plan again from "
+                "the obstacle file", field="obstacle_scope")
         start = self.start
         bare = self.world.with_clearance(Clearance())
         inside = bare.blocking_obstacles(start)
@@ -341,6 +416,8 @@ class PlanProblem:
             "obstacles": [obstacle_to_dict(o) for o in world.obstacles],
             "users": [u.to_dict() for u in self.users],
             "terrain": None if world.terrain is None else world.terrain.to_dict(),
+            # Only when obstacles were left out: every other problem's dict is as before.
+            **({} if self.obstacle_scope is None else {"obstacle_scope": self.obstacle_scope.to_dict()}),
         }
 
     @staticmethod
@@ -397,6 +474,8 @@ class PlanProblem:
         if not isinstance(users, list):
             raise FileFormatError(f"{reader.name('users')} must be a list")
         users = tuple(GroundUser.from_dict(u, f"{reader.name('users')}[{i}]") for i, u in enumerate(users))
+        scope = data.get("obstacle_scope")
+        scope = None if scope is None else ObstacleScope.from_dict(scope, reader.name("obstacle_scope"))
         return reader.wrap(lambda _: PlanProblem(
             world=world,
             start_enu=reader.vector(data, "start_enu", 3),
@@ -412,13 +491,14 @@ class PlanProblem:
             serving_margin_m=reader.number(data, "serving_margin_m", 0.0),
             origin=geo,
             users=users,
+            obstacle_scope=scope,
         ), None)
 
 
 _PROBLEM_KEYS = frozenset({
     "origin", "area_m", "start_enu", "user_enu", "altitude_m", "altitude_limits_m", "channel", "requirement",
     "serving_margin_m", "clearance_m", "speed_m_s", "climb_limit_deg", "energy", "time_limit_s", "obstacles", "users",
-    "terrain",
+    "terrain", "obstacle_scope",
 })
 
 

@@ -19,6 +19,12 @@ margin around it; below the vertical margin is too close. The take-off column (w
 the planned horizontal clearance of the take-off spot) is exempt: it starts on the
 ground. Such a reading names the terrain (``obstacle`` -2).
 
+A plan read from a file may carry only the obstacles within reach of its flight (its
+problem's ``obstacle_scope``, :mod:`pso_mission.planning.carry`): a position less than
+``search_m`` inside that region, or outside it, may have obstacles near it the plan does
+not hold, so its reading is too close (``obstacle`` -3, "outside the plan's obstacles"):
+the watch never reads a position as clear that it cannot judge.
+
 Positions come from the vehicle as latitude, longitude and AMSL altitude; they go to the
 plan's local frame with the same convention the mission builder uses: horizontal
 through the tangent plane at the origin, height = altitude - origin altitude (the
@@ -32,13 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 import shapely
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 from ..errors import InputError
 from ..model.geodesy import GeoPoint, geodetic_to_enu
 from ..model.world import Cylinder, World
+from ..planning.carry import WATCH_SEARCH_M, trusted_region
+from ..planning.contract import ObstacleScope
 
-__all__ = ["ClearanceWatch", "ClearanceReading", "TERRAIN"]
+__all__ = ["ClearanceWatch", "ClearanceReading", "TERRAIN", "OUTSIDE_SCOPE"]
 
 
 @dataclass(frozen=True)
@@ -54,11 +62,14 @@ class ClearanceReading:
     @property
     def source(self) -> str:
         """What the clearance is kept from, for messages: "obstacle 3", "the terrain" or "nothing near"."""
-        return {-1: "nothing near", TERRAIN: "the terrain"}.get(self.obstacle, f"obstacle {self.obstacle}")
+        return {-1: "nothing near", TERRAIN: "the terrain",
+                OUTSIDE_SCOPE: "the region whose obstacles the plan carries"}.get(self.obstacle, f"obstacle {self.obstacle}")
 
 
 #: ``ClearanceReading.obstacle`` of a reading judged against the terrain.
 TERRAIN = -2
+#: ``ClearanceReading.obstacle`` of a position where the plan's obstacles may be incomplete.
+OUTSIDE_SCOPE = -3
 
 
 class ClearanceWatch:
@@ -66,7 +77,8 @@ class ClearanceWatch:
 
     ``margin_m`` (horizontal, vertical) or one number for both; default half of the
     world's (planned) clearance. Only obstacles within ``search_m`` horizontally are
-    measured; farther ones read as an infinite clearance.
+    measured; farther ones read as an infinite clearance. ``scope``: the plan's
+    :class:`~pso_mission.planning.contract.ObstacleScope` (default: the world is complete).
 
     >>> from pso_mission.model.world import Clearance, World, rectangle
     >>> w = World.of([rectangle((0.0, 0.0), (10.0, 10.0), 20.0)], Clearance(5, 5))
@@ -80,7 +92,8 @@ class ClearanceWatch:
     True
     """
 
-    def __init__(self, world: World, origin: GeoPoint, margin_m=None, *, search_m: float = 100.0) -> None:
+    def __init__(self, world: World, origin: GeoPoint, margin_m=None, *, search_m: float = WATCH_SEARCH_M,
+                 scope: ObstacleScope | None = None) -> None:
         planned = world.clearance
         if margin_m is None:
             margin = (planned.horizontal_m / 2.0, planned.vertical_m / 2.0)
@@ -109,6 +122,25 @@ class ClearanceWatch:
             if isinstance(o, Cylinder)
         ]
         self._tree = shapely.STRtree(list(geoms)) if geoms else None
+        self.scope = scope
+        # Where every obstacle within search_m is carried: the region shrunk by search_m.
+        self._trusted = None if scope is None else trusted_region(scope, self.search_m)
+
+    def covers_enu(self, points_enu: np.ndarray) -> np.ndarray:
+        """Whether the watch sees every obstacle near local points ``(n, 2|3)``, ``(n,)``
+        (always, without a scope)."""
+        pts = np.asarray(points_enu, dtype=float).reshape(-1, np.shape(points_enu)[-1])
+        if self._trusted is None:
+            return np.ones(len(pts), dtype=bool)
+        return shapely.contains_xy(self._trusted, pts[:, 0], pts[:, 1])
+
+    def covers_route_enu(self, route_enu: np.ndarray) -> bool:
+        """Whether the whole polyline ``(k, 2|3)`` lies where the watch sees every obstacle."""
+        xy = np.asarray(route_enu, dtype=float)[:, :2]
+        if self._trusted is None:
+            return True
+        shape = LineString(xy) if len(xy) > 1 else Point(xy[0])
+        return bool(self._trusted.contains(shape))
 
     def to_enu(self, lat_deg: float, lon_deg: float, alt_amsl_m: float) -> np.ndarray:
         """A vehicle position in the plan's local frame, shape (3,) (height above the origin's level)."""
@@ -139,7 +171,9 @@ class ClearanceWatch:
         n = max(int(math.ceil(float(np.linalg.norm(end - start)) / spacing_m)), 1)
         readings = [self.judge_enu(start + (end - start) * t) for t in np.linspace(0.0, 1.0, n + 1)[1:]]
         closest = min(readings, key=lambda r: r.clearance_m)
-        return ClearanceReading(closest.clearance_m, closest.obstacle, any(r.too_close for r in readings))
+        outside = any(r.obstacle == OUTSIDE_SCOPE for r in readings)
+        return ClearanceReading(closest.clearance_m, OUTSIDE_SCOPE if outside else closest.obstacle,
+                                any(r.too_close for r in readings))
 
     def judge_enu(self, point_enu: np.ndarray) -> ClearanceReading:
         """The clearance a local point (3,) keeps (from the obstacles and the terrain) and
@@ -147,10 +181,13 @@ class ClearanceWatch:
         p = np.asarray(point_enu, dtype=float).reshape(3)
         reading = self._judge_obstacles(p)
         ground = self._ground_reading(p)
-        if ground is None:
-            return reading
-        closest = ground if ground.clearance_m < reading.clearance_m else reading
-        return ClearanceReading(closest.clearance_m, closest.obstacle, reading.too_close or ground.too_close)
+        if ground is not None:
+            closest = ground if ground.clearance_m < reading.clearance_m else reading
+            reading = ClearanceReading(closest.clearance_m, closest.obstacle, reading.too_close or ground.too_close)
+        if not self.covers_enu(p[None])[0]:
+            # Obstacles the plan left out may be near: never read as clear.
+            return ClearanceReading(reading.clearance_m, OUTSIDE_SCOPE, True)
+        return reading
 
     def _ground_reading(self, p: np.ndarray) -> ClearanceReading | None:
         """The height above the terrain (highest within the horizontal margin), or None

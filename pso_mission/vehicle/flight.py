@@ -40,6 +40,7 @@ from pso_mission.model.geodesy import GeoPoint
 from pso_mission.vehicle.service import DEFAULT_MIN_SHARE, DEFAULT_SERVE_S, held_share
 from pso_mission.vehicle.preflight import DEFAULT_FIX_TIMEOUT_S, awaited
 
+from .clearance_watch import OUTSIDE_SCOPE
 from .commands import VehicleCommand, send_command
 from .items import is_positional as _positional
 from .items import serving_index
@@ -347,6 +348,14 @@ async def fly(
             rel_m = status.alt_rel_m if status.alt_rel_m is not None else status.position.alt_m - home.alt_m
             here = watch.to_enu(status.position.lat_deg, status.position.lon_deg, mission.home.alt_m + rel_m)
             route = route_from_here(here, items, mission.home, watch.origin, ground)
+            if not watch.covers_route_enu(route):
+                scope = watch.scope
+                raise VehicleError(
+                    f"the vehicle is in the air and the way from where it is through the mission leaves the region whose "
+                    f"obstacles the plan carries (within {scope.margin_m:g} m of the planned flight; {scope.n_left_out} "
+                    "obstacles left out): land it (pso-mission land) and fly from the ground, or re-plan from here with "
+                    "plan --connect URL"
+                )
             if watch.world.path_blocked(route):
                 hits = watch.world.blocking_obstacles(route)
                 raise VehicleError(
@@ -430,6 +439,10 @@ async def fly(
                     min_clearance[0] = min(min_clearance[0], reading.clearance_m)
                     if reading.too_close:
                         breach.append(
+                            f"outside the region whose obstacles the plan carries (more than "
+                            f"{watch.scope.margin_m - watch.search_m:g} m off the planned flight's hull): "
+                            "obstacles the plan left out may be near"
+                            if reading.obstacle == OUTSIDE_SCOPE else
                             f"{reading.clearance_m:.1f} m from {reading.source} "
                             f"(margin {watch.margin_m[0]:g} m sideways, {watch.margin_m[1]:g} m above)"
                         )
