@@ -26,8 +26,15 @@ built world):
   path at the flight altitude among the inscribed polygons of every blocking obstacle
   (grown by the clearance; 12-gons for rectangles), searched only inside the ellipse
   that our path's length bounds (foci start and serving disc): every path at that
-  altitude is at least this long. Past ``--lower-s`` it is the bound among the
-  obstacles reached by then (still a bound, weaker);
+  altitude is at least this long. Constraint generation: each round is the exact
+  shortest path among the obstacles some earlier round's path ran into (fewer
+  obstacles never lengthen a shortest path, so every round's length is a bound);
+  it stops when the path is free of all of them (then it is the shortest path). The
+  maps are flat (the planner's waypoints stay at the flight altitude), so the
+  obstacles whose blocking top is below it are left out; with an altitude range the
+  same holds with its highest altitude (what ``swarm._lower_bound_3d`` does). Past
+  ``--lower-s`` it is the bound among the obstacles reached by then (still a bound,
+  weaker);
 - ``bitstar@T`` (and ``aitstar``/``eitstar`` when the installed OMPL has them; OMPL
   2.0.1's Python bindings have neither, and the output says so):
   OMPL's BIT* in the plane with the world's exact validity and motion checks (the same
@@ -118,7 +125,8 @@ elif method == "lower":
     r = visgraph.bounded_route(visgraph.Blockers(inner), np.array(start[:2]), np.array(user[:2]), radius,
                                (0.0, side, 0.0, side), allowed=inner.top_m > alt, upper_m=upper,
                                deadline=time.perf_counter() + {lower_s})
-    out.update(lower_m=r.length_m, graph_obstacles=r.n_active, certified_exact=r.complete, upper_m=upper)
+    out.update(lower_m=r.length_m, graph_obstacles=r.n_active, certified_exact=r.complete, upper_m=upper,
+               rounds=r.n_rounds)
     path = None
 elif method == "long":
     # A long run: the local graph in a corridor four times as wide, legs twice as long.
@@ -303,7 +311,8 @@ def main(argv: list[str] | None = None) -> int:
                 what = ("exact among all blocking obstacles" if lower["certified_exact"]
                         else "among the obstacles reached by the budget")
                 print(f"{kind:6} {lower['n']:>7} lower bound    {lower['time_s']:8.2f} s ({lower['cpu_s']:.1f} s CPU)  {lower['lower_m']:10.1f} m "
-                      f"({what}: {lower['graph_obstacles']} obstacles; load {os.getloadavg()[0]:.1f})", flush=True)
+                      f"({what}: {lower['graph_obstacles']} obstacles, {lower.get('rounds')} rounds; "
+                      f"load {os.getloadavg()[0]:.1f})", flush=True)
                 lower_bounds[(kind, n)] = lower
             lengths = [r["length_m"] for r in case if r.get("feasible")]
             best = min(lengths) if lengths else math.nan

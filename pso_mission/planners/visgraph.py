@@ -640,13 +640,15 @@ class _Shadows:
         self.reach_m = np.asarray(reach_m, dtype=float)
         self.bins = bins
         self.stride = stride
-        self.mask = np.zeros((len(reach_m), 0, bins), dtype=bool)
+        if bins % 8:
+            raise ValueError(f"bins={bins} must be a multiple of 8 (packed bits)")
+        self.mask = np.zeros((len(reach_m), 0, bins // 8), dtype=np.uint8)  # bits, bin k at byte k // 8
         self.n = 0
 
     def grow(self, n: int) -> None:
         """Room for ``n`` nodes (new rows are unshadowed)."""
         if n > self.mask.shape[1]:
-            more = np.zeros((len(self.reach_m), max(n, 2 * self.mask.shape[1]), self.bins), dtype=bool)
+            more = np.zeros((len(self.reach_m), max(n, 2 * self.mask.shape[1]), self.bins // 8), dtype=np.uint8)
             more[:, : self.mask.shape[1]] = self.mask
             self.mask = more
         self.n = max(self.n, n)
@@ -716,7 +718,7 @@ class _Shadows:
                 diff = (np.bincount(key + b0[sel], minlength=len(chunk) * span)
                         - np.bincount(key + b1[sel], minlength=len(chunk) * span))
                 cover = np.cumsum(diff.reshape(len(chunk), span), axis=1)[:, : 2 * self.bins] > 0
-                self.mask[t, chunk] |= cover[:, : self.bins] | cover[:, self.bins :]
+                self.mask[t, chunk] |= np.packbits(cover[:, : self.bins] | cover[:, self.bins :], axis=1)
 
     def mark_corners(self, xy: np.ndarray, prv: np.ndarray, nxt: np.ndarray, nodes: np.ndarray) -> None:
         """OR in, at every reach, the directions that are not tangent at corner nodes ``nodes``.
@@ -748,7 +750,7 @@ class _Shadows:
         folded = np.zeros((len(nodes), self.bins), dtype=bool)
         for k in range(3):
             folded |= np.roll(cover[:, k * self.bins : (k + 1) * self.bins], -off, axis=1)
-        self.mask[:, nodes] |= folded[None]
+        self.mask[:, nodes] |= np.packbits(folded, axis=1)[None]
 
     @staticmethod
     def cells(xy: np.ndarray, live: np.ndarray, cell_m: float = 150.0) -> tuple:
@@ -794,7 +796,8 @@ class _Shadows:
             if len(ku) == 0:
                 continue
             lit = np.concatenate([np.zeros((len(u), 1), np.int32),
-                                  np.cumsum(~self.mask[t, u], axis=1, dtype=np.int32)], axis=1)  # (k, bins + 1)
+                                  np.cumsum(np.unpackbits(self.mask[t, u], axis=1) == 0, axis=1, dtype=np.int32)],
+                                 axis=1)  # (k, bins + 1) lit bins before each
             lo, hi = b_lo[ku, kc], b_hi[ku, kc]
             count = np.where(lo <= hi, lit[ku, hi + 1] - lit[ku, lo], lit[ku, self.bins] - lit[ku, lo] + lit[ku, hi + 1])
             view[ku, kc] = count > 0
@@ -805,6 +808,10 @@ class _Shadows:
         vv = live_sorted[np.repeat(first[kc], n_v) + offset]
         keep = vv < uu
         return uu[keep], vv[keep]
+
+    def dark(self, tier: int, node: np.ndarray, k: np.ndarray) -> np.ndarray:
+        """Whether bin ``k`` of ``node`` is dark at reach ``tier``, ``(m,)``."""
+        return ((self.mask[tier, node, k >> 3] >> (7 - (k & 7))) & 1).astype(bool)
 
     def blocked(self, xy: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Whether the legs ``u - v`` (node indices) are surely blocked by a shadow at either end, ``(m,)``."""
@@ -819,7 +826,7 @@ class _Shadows:
         for t, r_t in enumerate(self.reach_m):
             sel = np.nonzero(length >= r_t)[0]
             if len(sel):
-                out[sel] |= self.mask[t, u[sel], bin_u[sel]] | self.mask[t, v[sel], bin_v[sel]]
+                out[sel] |= self.dark(t, u[sel], bin_u[sel]) | self.dark(t, v[sel], bin_v[sel])
         return out
 
 
