@@ -105,7 +105,7 @@ DENSE_CORRIDOR_PER_NODE = 0.5
 CORRIDOR_DETOUR = 0.01
 # The first local route on a dense map under a time limit: a quarter of the default
 # pass's work (dense 10k: 0.07 s instead of 0.26 s CPU; 2-5 % longer before the next passes).
-QUICK_LOCAL = {"corridor_m": 150.0, "edge_m": 100.0}
+QUICK_LOCAL = {"corridor_m": 150.0, "edge_m": 100.0}  # (doubled, 1.5 times: the full pass's 300 m, 150 m)
 
 # Routes whose shortcut energy is more than this times the best one's are not refined.
 ROUTE_KEEP_RATIO = 1.25
@@ -595,7 +595,9 @@ def _route(setup: _Setup, opt: Mapping[str, Any], blockers, radius: float, allow
         local = local_graph(**QUICK_LOCAL)
         if local.path_xy is not None:
             flat = pulled(local, dense_deadline)
-    if flat is None or time.perf_counter() < dense_deadline:
+    # (A quick route that took a second round, the corridor and legs grown to the full
+    # pass's, is that pass already.)
+    if flat is None or (time.perf_counter() < dense_deadline and local.n_rounds < 2):
         wide = local_graph(deadline=dense_deadline if flat is not None else math.inf)
         if wide.path_xy is not None:
             better = pulled(wide, dense_deadline if flat is not None else math.inf)
