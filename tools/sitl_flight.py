@@ -13,6 +13,12 @@ each as its own ``python -m pso_mission`` process, printing every command and it
    then a ``fly`` from where it landed, which preflight must refuse (it stands away from the
    planned home), and the home the vehicle reports there.
 
+With ``--tour`` it flies issue #15's case instead: three users in the city, planned in turn
+from the vehicle's home (``plan --serve sequential --hold-s 10 --then rtl``), flown with
+``fly --log`` and followed until it has landed at home; each user's service as the log shows
+it (``fly``'s per-user table, and :func:`pso_mission.multi.flightservice.flown_service` of the
+report), and the logged track's clearance from the buildings judged by shapely alone.
+
 Run it in a loopback-only network namespace (PX4 and ArduPilot bind ports on every interface)::
 
     flock SITL.lock unshare -n sh -c 'ip link set lo up; python tools/sitl_flight.py ...'
@@ -21,6 +27,7 @@ Examples (run real SITL only under the team's SITL lock)::
 
     python tools/sitl_flight.py px4 --px4-dir PX4/build/px4_sitl_default
     python tools/sitl_flight.py ardupilot --ardupilot-bin ARDUPILOT/build/sitl/bin/arducopter
+    python tools/sitl_flight.py px4 --px4-dir PX4/build/px4_sitl_default --tour --speedup 10
 """
 
 from __future__ import annotations
@@ -44,6 +51,9 @@ from sitl_support import start_ardupilot, start_px4, stop  # noqa: E402
 CITY = ROOT / "missions" / "city" / "city.geojson"
 USER = "47.4008448,8.5499654"
 HOME = GeoPoint(47.397742, 8.545594, 488.0)
+#: Issue #15's tour: three users among the city's buildings, too far apart for one hover point.
+TOUR_USERS = ("47.4008448,8.5499654", "47.3995,8.5480", "47.4022,8.5525")
+TOUR_HOLD_S = 10.0
 
 
 def run(argv, *, quiet: bool = False, timeout_s: float = 900.0) -> tuple[int, str, str]:
@@ -121,6 +131,64 @@ def logged_clearance_m(log: Path, mission_file: Path) -> float:
     return best
 
 
+def service_rows(out: str) -> list[str]:
+    """``fly``'s per-user table (its lines after ``per user (from the log):``), stripped."""
+    lines = out.splitlines()
+    at = next((i for i, line in enumerate(lines) if line.startswith("per user (from the log)")), None)
+    if at is None:
+        return []
+    rows = []
+    for line in lines[at + 1:]:
+        if not line.startswith("  "):
+            break
+        rows.append(line.strip())
+    return rows
+
+
+def fly_tour(url: str, autopilot: str, work: Path, link: list, scale: list, cmd: list) -> dict[str, object]:
+    """Issue #15 on a real autopilot: plan the three-user tour from the vehicle's home, fly it,
+    wait until it has landed at home; the figures (exit codes, each user's service, clearance)."""
+    from pso_mission.multi.flightservice import flown_service
+    from pso_mission.vehicle.flightlog import read_csv
+
+    ext = "waypoints" if autopilot == "ardupilot" else "plan"
+    fence = ["--fence"] if autopilot == "ardupilot" else []
+    mission, report, log = work / f"tour.{ext}", work / "tour.json", work / "tour.csv"
+    users = [a for u in TOUR_USERS for a in ("--user", u)]
+    figures: dict[str, object] = {}
+    code, out, err = run(["plan", "--connect", url, *users, "--obstacles", CITY, "--serve", "sequential",
+                          "--hold-s", f"{TOUR_HOLD_S:g}", "--then", "rtl", "--autopilot", autopilot, *fence,
+                          "--out", mission, "--report", report])
+    print(err, flush=True)
+    if code != 0:
+        raise SystemExit(f"tour plan failed (exit {code})")
+    data = json.loads(report.read_text())
+    figures["tour_order"] = [s["name"] for s in data["uavs"][0]["services"]]
+    code, out, err = run(["fly", mission, *link, *fence, *scale, "--log", log, "--flight-timeout", "900"])
+    print(out, flush=True)
+    figures["tour_exit"] = code
+    figures["tour_error"] = err.strip().splitlines()[-1] if code and err.strip() else ""
+    figures["tour_result"] = summary_line(out, "result")
+    figures["tour_service_table"] = service_rows(out)
+    figures["tour_min_clearance_fly"] = summary_line(out, "minimum clearance")
+    if log.exists():
+        served = flown_service(read_csv(log).columns, data)
+        figures["tour_service"] = {s.name: {"served": s.served, "share": round(s.share, 3), "held_s": round(s.held_s, 1),
+                                            "min_plos": round(s.min_plos, 3), "min_rate_mbps": round(s.min_rate_mbps, 2)}
+                                   for s in served}
+        figures["tour_all_served"] = all(s.served for s in served) and len(served) == len(TOUR_USERS)
+        figures["tour_min_clearance_log_shapely_m"] = round(logged_clearance_m(log, mission), 2)
+    landed = wait_for(url, lambda s: s.get("armed") is False and s.get("on_ground"), 600.0, "landed after the tour")
+    home, at = landed.get("home") or {}, landed.get("position") or {}
+    if home and at:
+        import math
+
+        dn = (at["lat_deg"] - home["lat_deg"]) * 111_195.0
+        de = (at["lon_deg"] - home["lon_deg"]) * 111_195.0 * math.cos(math.radians(home["lat_deg"]))
+        figures["tour_landed_from_home_m"] = round(math.hypot(dn, de), 1)
+    return figures
+
+
 def summary_line(out: str, key: str) -> str:
     return next((line.split(":", 1)[1].strip() for line in out.splitlines() if line.startswith(key)), "n/a")
 
@@ -132,6 +200,8 @@ def main(argv=None) -> int:
     parser.add_argument("--ardupilot-bin", type=Path, help="arducopter SITL binary")
     parser.add_argument("--speedup", type=float, default=5.0)
     parser.add_argument("--rounds", type=int, default=20)
+    parser.add_argument("--tour", action="store_true",
+                        help="fly issue #15's three-user tour (plan --serve sequential) instead of the issue #11 cases")
     args = parser.parse_args(argv)
     work = Path(tempfile.mkdtemp(prefix=f"sitl-{args.autopilot}-"))
     console = None
@@ -147,6 +217,9 @@ def main(argv=None) -> int:
         ready = wait_for(url, lambda s: s.get("home") and s.get("position") and s.get("has_fix") is not False, 180.0, "ready (home, position, fix)")
         home = ready["home"]
         print(f"vehicle ready: home {home['lat_deg']:.7f},{home['lon_deg']:.7f} ({home['alt_m']:.1f} m)", flush=True)
+        if args.tour:
+            figures.update(fly_tour(url, args.autopilot, work, link, scale, cmd))
+            return 0 if figures["tour_exit"] == 0 and figures.get("tour_all_served") else 1
         ext = "waypoints" if args.autopilot == "ardupilot" else "plan"
         fence = ["--fence"] if args.autopilot == "ardupilot" else []
 
@@ -216,7 +289,7 @@ def main(argv=None) -> int:
         stop(proc)
         if console is not None:
             console.close()
-    print("\nFIGURES " + json.dumps(figures, default=str, indent=1), flush=True)
+        print("\nFIGURES " + json.dumps(figures, default=str, indent=1), flush=True)
     return 0
 
 
