@@ -242,3 +242,37 @@ def test_sim_command_takes_a_system_id():
         thread.join(10.0)
         listener.close()
     assert codes == [0] and msg is not None and msg.get_srcSystem() == 7
+
+
+@pytest.mark.parametrize("autopilot", [Autopilot.PX4, Autopilot.ARDUPILOT])
+def test_a_timed_hold_starts_where_the_autopilot_starts_it(autopilot):
+    """NAV_LOITER_TIME's timer: PX4 v1.16.2 starts it once within NAV_ACC_RAD (2 m) horizontally
+    and NAV_MC_ALT_RAD (0.8 m) vertically, still braking (a three-user tour on PX4 SITL moved on
+    from a 10 s hold that began 1.1 m short of its point at 1-2 m/s, and from one it never came
+    within 0.5 m of); ArduCopter once its S-curve has ended at the point (about at rest)."""
+    north = HOME.lat_deg + 6e-4  # ~67 m north, at 20 m
+    here = dict(x=deg_to_e7(HOME.lat_deg), y=deg_to_e7(HOME.lon_deg), z=20.0)  # seq 0: home on ArduCopter
+    mission = [item(0, MavCmd.NAV_WAYPOINT, **here),
+               item(1, MavCmd.NAV_LOITER_TIME, x=deg_to_e7(north), y=deg_to_e7(HOME.lon_deg), z=20.0, param1=5.0),
+               item(2, MavCmd.NAV_LOITER_UNLIM, x=deg_to_e7(north), y=deg_to_e7(HOME.lon_deg), z=20.0)]
+    sim = flying_sim(mission, autopilot=autopilot)
+    sim._state.alt_rel_m = 20.0
+    dt_s, t_s, track = 0.05, 0.0, []
+    while sim._state.current_seq <= 1 and t_s < 120.0:
+        s = sim._state
+        # distance to the hold's point by the haversine formula (not the simulator's frame)
+        p1, p2 = math.radians(s.lat_deg), math.radians(north)
+        a = math.sin((p2 - p1) / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(math.radians(HOME.lon_deg - s.lon_deg) / 2) ** 2
+        track.append((t_s, 2 * 6371008.8 * math.asin(math.sqrt(a)), abs(s.alt_rel_m - 20.0), math.hypot(*s.vel_enu[:2])))
+        sim._step(dt_s)
+        t_s += dt_s
+    assert sim._state.current_seq == 2, "the hold never ended"
+    start_s = t_s - 5.0  # the timer ran 5 s of simulated time
+    at = min(track, key=lambda row: abs(row[0] - start_s))
+    first_within = {r: next(row[0] for row in track if row[1] <= r and row[2] <= 0.8) for r in (2.0, 0.3)}
+    if autopilot is Autopilot.PX4:
+        assert abs(start_s - first_within[2.0]) <= 2 * dt_s, (start_s, first_within)
+        assert at[1] > 0.5 and at[3] > 0.5, at  # still braking towards the point
+    else:
+        assert start_s >= first_within[0.3] - dt_s, (start_s, first_within)
+        assert at[1] <= 0.3, at  # at the point (the simulator's stop: within 0.3 m)

@@ -151,6 +151,10 @@ class AutopilotModel:
     #: else a mission start resumes at the current item, restarting only a finished mission
     #: (the last item current: PX4's MissionBase::checkMissionRestart).
     resets_mission_on_disarm: bool = False
+    #: a NAV_LOITER_TIME's timer starts once the vehicle is within the waypoint radius
+    #: (NAV_ACC_RAD, NAV_MC_ALT_RAD), still braking (PX4); else once it has stopped at the point
+    #: (ArduCopter: its S-curve ended there).
+    hold_timer_at_acceptance: bool = False
 
     # ------------------------------------------------------------- vehicle rules
     def arm_refusal(self, custom_mode: int) -> str | None:
@@ -377,6 +381,7 @@ _MODELS = {
         Autopilot.PX4, fence_max_items=64, receive_timeout_s=5.0, request_retry_s=0.25, home_at_seq0=False,
         requests_int=True, deny_download_while_receiving=False, writes_in_place=False, supports_splines=False,
         takeoff_first=False, home_follows_landed_m=1.0, keeps_current_on_same_upload=True,
+        hold_timer_at_acceptance=True,
     ),
     Autopilot.ARDUPILOT: AutopilotModel(
         Autopilot.ARDUPILOT, fence_max_items=60, receive_timeout_s=8.0, request_retry_s=1.0, home_at_seq0=True,

@@ -369,13 +369,22 @@ def _fly_item(s: SimState, cfg: SimConfig, limits: FlightLimits, item: StoredIte
         if cmd != MavCmd.NAV_WAYPOINT or after is None:
             radius = min(radius, 0.3)  # a stop: arrive
         arrived = float(np.linalg.norm(target - pos)) <= max(radius, 1e-3)
-        if cmd == MavCmd.NAV_LOITER_TIME and arrived:
-            # Hold param1 seconds (simulated time) once there.
-            if s.loiter_since_s is None:
+        if cmd == MavCmd.NAV_LOITER_TIME:
+            if s.loiter_since_s is None and model_for(cfg.autopilot).hold_timer_at_acceptance:
+                # PX4 starts a hold's timer once within NAV_ACC_RAD horizontally and NAV_MC_ALT_RAD
+                # vertically, while still braking, and the item is done when it runs out
+                # (MissionBlock::is_mission_item_reached_or_completed); ArduCopter only once its
+                # S-curve has ended at the point, at rest (ModeAuto::verify_loiter_time).
+                gap = target - pos
+                if (math.hypot(gap[0], gap[1]) <= max(limits.acceptance_radius_m, 1e-3)
+                        and abs(gap[2]) <= max(limits.vertical_acceptance_m, 1e-3)):
+                    s.loiter_since_s = s.sim_time_s
+            elif s.loiter_since_s is None and arrived:
                 s.loiter_since_s = s.sim_time_s
-            if s.sim_time_s - s.loiter_since_s < float(item.param1):
-                return False, pos, True
+            if s.loiter_since_s is None or s.sim_time_s - s.loiter_since_s < float(item.param1):
+                return False, pos, True  # hold param1 seconds (simulated time) once there
             s.loiter_since_s = None
+            return True, pos, True
         return arrived, pos, True
     return True, pos, False  # commands the simulation does not model complete at once
 
