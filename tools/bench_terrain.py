@@ -95,7 +95,10 @@ def run_variant(folder: Path, terrain: bool) -> dict:
     data = json.loads(report.read_text())
     out = {"code": code, "wall_s": wall, "cpu_s": cpu, "planning_time_s": data["planning_time_s"], "terrain_s": spent["terrain_s"],
            "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
-           "obstacles": len(data["plan"]["problem"]["obstacles"]), "distance_m": data["distance_m"],
+           # The plan's obstacles: those the report carries (within reach of the flight, #16) and those it left out.
+           "obstacles": len(data["plan"]["problem"]["obstacles"])
+           + (data["plan"]["problem"].get("obstacle_scope") or {}).get("n_left_out", 0),
+           "carried": len(data["plan"]["problem"]["obstacles"]), "distance_m": data["distance_m"],
            "min_height_above_ground_m": data["min_height_above_ground_m"]}
     terrain_grid = data["plan"]["problem"].get("terrain")
     out["cells"] = 0 if terrain_grid is None else int(np.size(terrain_grid["top_m"]))
