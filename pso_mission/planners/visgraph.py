@@ -775,21 +775,22 @@ class _Shadows:
         cell_m, live_sorted, first, per_cell, lo_xy = cells
         if len(new) == 0 or len(live_sorted) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        corner = np.stack([lo_xy, lo_xy + [cell_m, 0.0], lo_xy + [0.0, cell_m], lo_xy + cell_m], axis=1)
         width = 2.0 * np.pi / self.bins
         u = new
         p = xy[u]
-        # Distance from u to each cell (0 inside), the cell's angular range from u.
-        gap = np.maximum(np.maximum(lo_xy[None] - p[:, None], p[:, None] - (lo_xy[None] + cell_m)), 0.0)
-        dist = np.hypot(gap[..., 0], gap[..., 1])  # (k, c)
-        rel = corner[None] - p[:, None, None]  # (k, c, 4, 2)
-        ang = np.arctan2(rel[..., 1], rel[..., 0])
-        ref = ang[..., 0]
-        d = (ang - ref[..., None] + np.pi) % (2 * np.pi) - np.pi
-        b_lo = np.floor((ref + d.min(axis=2) - 1e-9) / width).astype(np.int64) % self.bins
-        b_hi = np.floor((ref + d.max(axis=2) + 1e-9) / width).astype(np.int64) % self.bins
+        # Each cell lies in the disc of its half diagonal about its centre: seen from u
+        # (outside it) under the centre's direction +- asin(half diagonal / distance),
+        # every point of it at least (distance - half diagonal) away.
+        half = cell_m / math.sqrt(2.0)
+        rel = (lo_xy + 0.5 * cell_m)[None] - p[:, None]  # (k, c, 2)
+        centre_m = np.hypot(rel[..., 0], rel[..., 1])
+        dist = centre_m - half
+        far = dist >= cell_m  # a range under a half turn
+        ref = np.arctan2(rel[..., 1], rel[..., 0])
+        spread = np.arcsin(np.minimum(half / np.maximum(centre_m, 1e-300), 1.0)) + 1e-9
+        b_lo = np.floor((ref - spread) / width).astype(np.int64) % self.bins
+        b_hi = np.floor((ref + spread) / width).astype(np.int64) % self.bins
         view = np.ones(dist.shape, dtype=bool)
-        far = dist >= cell_m  # the range is under a half turn: no wrap ambiguity
         tier = np.searchsorted(self.reach_m, dist, side="right") - 1  # the longest reach within dist
         for t in range(len(self.reach_m)):
             ku, kc = np.nonzero(far & (tier == t))
