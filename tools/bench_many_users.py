@@ -61,6 +61,7 @@ from pso_mission.model.world import Clearance  # noqa: E402
 ALT_M = 80.0
 START = (50.0, 50.0, 10.0)
 ORTOOLS_CPU_S: list[float] = []  # CPU seconds of each OR-Tools solve (its limit is wall-clock time)
+ORTOOLS_CPU = {"on": False, "share": 1.0}  # --ortools-cpu: the limit in CPU seconds (see _ortools_route)
 
 
 def city(seed: int, k: int, n_obstacles: int = 40) -> ServeProblem:
@@ -98,10 +99,20 @@ def _ortools_route(dist_mm: np.ndarray, seconds: float, groups=None) -> list[int
     params = pywrapcp.DefaultRoutingSearchParameters()
     params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
-    params.time_limit.FromMilliseconds(int(seconds * 1000))
-    cpu0 = time.process_time()
-    solution = routing.SolveWithParameters(params)
-    ORTOOLS_CPU_S.append(time.process_time() - cpu0)
+    # ORTOOLS_CPU["on"]: ``seconds`` is CPU time. The limit is wall-clock time, which a loaded
+    # machine turns into a fraction of a CPU second, so the wall limit is scaled by the CPU
+    # share seen so far until OR-Tools has had ``seconds`` of CPU (up to 4 tries, 10 min each).
+    wall = seconds / ORTOOLS_CPU["share"] if ORTOOLS_CPU["on"] else seconds
+    for _ in range(4 if ORTOOLS_CPU["on"] else 1):
+        params.time_limit.FromMilliseconds(int(min(wall, 600.0) * 1000))
+        cpu0, wall0 = time.process_time(), time.perf_counter()
+        solution = routing.SolveWithParameters(params)
+        cpu, spent = time.process_time() - cpu0, time.perf_counter() - wall0
+        ORTOOLS_CPU["share"] = max(min(cpu / max(spent, 1e-3), 1.0), 0.02)
+        if cpu >= 0.9 * seconds or not ORTOOLS_CPU["on"]:
+            break
+        wall = 1.2 * seconds / ORTOOLS_CPU["share"]
+    ORTOOLS_CPU_S.append(cpu)
     route, index = [], routing.Start(0)
     while not routing.IsEnd(index):
         node = manager.IndexToNode(index)
@@ -221,7 +232,7 @@ def part_peers(seeds, ks, ortools_s: float, gtsp_ms=(8, 16)) -> list[str]:
             for m in gtsp_ms:  # OR-Tools choosing the points and the order (a discretised TSPN)
                 vs_gtsp[m].append(pct(ours.length_m, chain_length(ortools_gtsp(tp, m, start, ret, ortools_s), start, ret)))
         rows.append(f"| ours vs OR-Tools on our serving points | K={k} | {len(seeds)} | {np.median(vs_ours_pts):+.3f} | "
-                    f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools limit {ortools_s:g} s wall, "
+                    f"{np.max(vs_ours_pts):+.3f} | {np.median(t_ours):.2f} (OR-Tools limit {ortools_s:g} s {'CPU' if ORTOOLS_CPU['on'] else 'wall'}, "
                     f"{np.median(ORTOOLS_CPU_S):.2f} s CPU per solve) |")
         rows.append(f"| ours vs OR-Tools on the users' positions | K={k} | {len(seeds)} | {np.median(vs_users):+.3f} | "
                     f"{np.max(vs_users):+.3f} | |")
@@ -362,11 +373,15 @@ def main(argv=None) -> int:
     parser.add_argument("--cities", type=int, default=30, help="seeded cities for part 1 (default 30)")
     parser.add_argument("--peer-cities", type=int, default=10, help="seeded cities for parts 2-5 (default 10)")
     parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
+    parser.add_argument("--ortools-cpu", action="store_true",
+                        help="OR-Tools' limit is CPU time (its wall limit scaled by the machine's load)")
+    parser.add_argument("--gtsp-ms", default="8,16", help="candidate points per serving circle for OR-Tools' TSPN (default 8,16)")
     parser.add_argument("--parts", default="1,2,3,4,5,6,7", help="which parts to run, e.g. 4,5 (default all)")
     parser.add_argument("--peer-ks", default="7,20,50", help="user counts of part 2 (default 7,20,50)")
     parser.add_argument("--fleet-cities", type=int, default=5, help="seeded cities per fleet size in part 5 (default 5)")
     args = parser.parse_args(argv)
     parts = {int(p) for p in args.parts.split(",")}
+    ORTOOLS_CPU["on"] = args.ortools_cpu
     n1 = 3 if args.quick else args.cities
     n2 = 2 if args.quick else args.peer_cities
     t0, cpu0 = time.perf_counter(), time.process_time()
@@ -375,7 +390,8 @@ def main(argv=None) -> int:
     if 1 in parts:
         part_exact(range(n1), (5, 6, 7) if not args.quick else (5,))
     if 2 in parts:
-        part_peers(range(n2), tuple(int(k) for k in args.peer_ks.split(",")) if not args.quick else (7,), args.ortools_s)
+        part_peers(range(n2), tuple(int(k) for k in args.peer_ks.split(",")) if not args.quick else (7,), args.ortools_s,
+                   tuple(int(m) for m in args.gtsp_ms.split(",")))
     if 7 in parts:
         part_own_points(range(n2), (7,))
     if 3 in parts:
