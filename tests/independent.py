@@ -75,3 +75,21 @@ def corner_hits(world, path, radii):
             if low < top and tri.intersection(geom.buffer(-1e-6)).area > 1e-9:
                 hits.append(i)
     return hits
+
+
+def flown_way(track_enu, track_items, waypoints_enu):
+    """The way a logged track flew (m, 3): between two samples, through the waypoints the
+    vehicle reached in between (sample heading for item a, then for item b: waypoints
+    a..b-1), as an autopilot flies from waypoint to waypoint; the chord across a corner
+    passed between two sparse samples is not where the vehicle went.
+
+    ``track_items`` (n,): each sample's current mission item; ``waypoints_enu``: the
+    positional items' positions by sequence number (a dict).
+    """
+    track = np.asarray(track_enu, dtype=float).reshape(-1, 3)
+    points = [track[0]]
+    for i in range(1, len(track)):
+        a, b = int(track_items[i - 1]), int(track_items[i])
+        points += [np.asarray(waypoints_enu[seq], dtype=float) for seq in range(a, b) if seq in waypoints_enu]
+        points.append(track[i])
+    return np.array(points)

@@ -87,6 +87,53 @@ def test_watch_default_margin_is_half_the_planned_clearance_and_geodetic_input_l
     assert reading.clearance_m == pytest.approx(3.0, abs=0.01) and reading.obstacle == 0
 
 
+def test_watch_judges_the_way_between_samples_round_the_waypoints_passed_not_the_chord():
+    # Round the block's corner (10, 5): from 8 m off its east face to 7 m off its north face,
+    # via a waypoint 7 m off each; the chord between the two samples runs over the corner.
+    watch = ClearanceWatch(World.of([BLOCK], Clearance(5.0, 5.0)), ORIGIN)
+    a, corner, b = np.array([18.0, -3.0, 10.0]), np.array([17.0, 12.0, 10.0]), np.array([3.0, 12.0, 10.0])
+    via = watch.judge_leg(a, b, [corner])
+    chord = watch.judge_leg(a, b)
+    # Independently: the clearance along each way, analytically, sampled finely.
+    t = np.linspace(0, 1, 2001)[:, None]
+    def block(p):
+        return max(math.hypot(max(abs(p[0]) - 10.0, 0.0), max(abs(p[1]) - 5.0, 0.0)), p[2] - 30.0)
+
+    def along(p, q):
+        return min(block(x) for x in p + t * (q - p))
+
+    assert via.clearance_m == pytest.approx(min(along(a, corner), along(corner, b)), abs=0.01)
+    assert chord.clearance_m == pytest.approx(along(a, b), abs=0.26)  # judged every 0.5 m
+    assert not via.too_close and chord.too_close and via.unjudged_m == 0.0
+    # A way of unknown shape (the mission went back): a straight line while within twice the
+    # margin of a sample, else the end sample only, its length reported.
+    unknown = watch.judge_leg(a, b, None)
+    assert unknown.unjudged_m == pytest.approx(float(np.linalg.norm(b - a)))
+    assert unknown.clearance_m == pytest.approx(block(b), abs=1e-6) and not unknown.too_close
+    near = np.array([16.0, -4.0, 10.0])
+    short = watch.judge_leg(near, near + [0.0, 4.0, 0.0], None)
+    assert short.unjudged_m == 0.0 and short.clearance_m == pytest.approx(6.0, abs=0.01)
+
+
+def test_passed_waypoints_are_the_positional_items_between_two_current_items():
+    from pso_mission.mavlink.mission import MavCmd, MavFrame, MissionItem
+    from pso_mission.model.geodesy import enu_to_geodetic
+    from pso_mission.vehicle.flight import _passed_enu
+
+    watch = ClearanceWatch(World.of([BLOCK], Clearance(5.0, 5.0)), ORIGIN)
+    enu = np.array([[0.0, 0.0, 0.0], [30.0, 0.0, 10.0], [16.0, 11.0, 10.0], [0.0, 25.0, 10.0]])
+    geo = enu_to_geodetic(enu, ORIGIN)
+    items = [MissionItem(0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_TAKEOFF, z=10.0),
+             MissionItem(1, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=round(geo[1, 0] * 1e7), y=round(geo[1, 1] * 1e7), z=10.0),
+             MissionItem(2, MavFrame.MISSION, MavCmd.DO_CHANGE_SPEED, param2=5.0),
+             MissionItem(3, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=round(geo[2, 0] * 1e7), y=round(geo[2, 1] * 1e7), z=10.0),
+             MissionItem(4, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=round(geo[3, 0] * 1e7), y=round(geo[3, 1] * 1e7), z=10.0)]
+    assert _passed_enu(items, 3, 3, watch, ORIGIN.alt_m) == ()
+    assert _passed_enu(items, 4, 3, watch, ORIGIN.alt_m) is None and _passed_enu(items, -1, 3, watch, ORIGIN.alt_m) is None
+    passed = np.array(_passed_enu(items, 0, 4, watch, ORIGIN.alt_m))  # take-off at no position: skipped
+    assert passed == pytest.approx(enu[1:3], abs=0.02)
+
+
 # ------------------------------------------------------------------ preflight
 def _status(**kw):
     base = dict(autopilot="px4", url="udpin://x", armed=False, in_air=False, landed_state="ON_GROUND",

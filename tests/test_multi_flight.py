@@ -6,10 +6,11 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pymap3d
 import pytest
 from vehicle_support import HOME, sim_running
 
-from independent import collisions
+from independent import collisions, flown_way
 from pso_mission.cli import main
 from pso_mission.vehicle.flightlog import read_csv
 from pso_mission.multi.flightservice import flown_service
@@ -208,8 +209,14 @@ def test_a_smoothed_city_tour_flies_clear_and_serves_each_user(tmp_path, capsys)
                         acceptance_radius_m=2.0)
     columns = log.columns
     enu = log_enu(columns, problem.origin)
-    airborne = enu[enu[:, 2] > 0.5]
-    assert collisions(problem.world, airborne) == []
+    airborne = enu[:, 2] > 0.5
+    # Between two logged samples the vehicle flew through the waypoints it reached in between
+    # (a log taken on a busy machine at 40x has samples tens of metres apart, round corners).
+    waypoints = {i: np.array(pymap3d.geodetic2enu(it.lat_deg, it.lon_deg, problem.origin.alt_m + it.z,
+                                                  problem.origin.lat_deg, problem.origin.lon_deg, problem.origin.alt_m))
+                 for i, it in enumerate(mission.items) if (it.x != 0 or it.y != 0) and it.frame in (3, 6)}
+    way = flown_way(enu[airborne], np.asarray(columns["mission_item"])[airborne], waypoints)
+    assert collisions(problem.world, way) == []
     stops = [Stop(s.name, tuple(s.point_enu), s.hold_s) for s in plan.services]
     served = measure_service(columns["time_s"], enu, stops, problem.users, problem.channel, problem.requirement,
                              problem.altitude_m)

@@ -430,6 +430,7 @@ def run_fly(args: argparse.Namespace) -> int:
         "share_of_hold": outcome.held_share, "min_share": outcome.min_share,
         "min_clearance_m": outcome.min_clearance_m, "time_to_serve_s": summary.time_to_serve_s,
         "samples": summary.samples, "samples_skipped": outcome.samples_skipped,
+        "unjudged_legs": outcome.unjudged_legs, "longest_unjudged_m": outcome.longest_unjudged_m,
         "link_lost": outcome.link_lost, "breach": outcome.breach, "interrupted": outcome.interrupted,
         "log": args.log, "users": None if not services else [vars(s) for s in services],
     })
@@ -568,6 +569,9 @@ def _print_clearance(outcome, say=print) -> None:
         say("minimum clearance: no obstacle within 100 m")
     else:
         say(f"minimum clearance: {outcome.min_clearance_m:.1f} m")
+    if getattr(outcome, "unjudged_legs", 0):
+        say(f"telemetry gaps:    {outcome.unjudged_legs} way(s) between samples, up to {outcome.longest_unjudged_m:.0f} m, "
+            "too long to judge as straight: judged at their samples only")
 
 
 def _run_link(args: argparse.Namespace, action):

@@ -58,6 +58,8 @@ class ClearanceReading:
     clearance_m: float
     obstacle: int
     too_close: bool
+    #: length of the way between two samples that was too long to judge (0: judged whole)
+    unjudged_m: float = 0.0
 
     @property
     def source(self) -> str:
@@ -158,22 +160,45 @@ class ClearanceWatch:
         """:meth:`judge_enu` of a geodetic position."""
         return self.judge_enu(self.to_enu(lat_deg, lon_deg, alt_amsl_m))
 
-    def judge_leg(self, start_enu: np.ndarray | None, end_enu: np.ndarray, spacing_m: float = 0.5) -> ClearanceReading:
-        """The closest :meth:`judge_enu` along the straight leg between two samples (3,).
+    def judge_leg(self, start_enu: np.ndarray | None, end_enu: np.ndarray, via_enu=(), spacing_m: float = 0.5) -> ClearanceReading:
+        """The closest :meth:`judge_enu` along the way flown between two samples (3,).
 
         Telemetry comes a few times a second; a vehicle (or a sped-up simulator) moves
-        metres between two reports, so the watch judges the way between them too.
+        metres between two reports, so the watch judges the way between them too: the
+        straight line when both samples are on one leg of the mission, through the
+        mission's waypoints ``via_enu`` (k, 3) that it passed in between (an autopilot
+        flies straight from waypoint to waypoint; the chord across a corner would cut past
+        a building the vehicle went round). ``via_enu`` None: the way is unknown (the
+        mission went back, or none is flown): the straight line is judged while it is
+        short (:attr:`max_leg_m`), a longer one at its end sample only, its length
+        reported as ``unjudged_m``.
         """
         end = np.asarray(end_enu, dtype=float).reshape(3)
         if start_enu is None:
             return self.judge_enu(end)
         start = np.asarray(start_enu, dtype=float).reshape(3)
-        n = max(int(math.ceil(float(np.linalg.norm(end - start)) / spacing_m)), 1)
-        readings = [self.judge_enu(start + (end - start) * t) for t in np.linspace(0.0, 1.0, n + 1)[1:]]
+        if via_enu is None:
+            length_m = float(np.linalg.norm(end - start))
+            if length_m > self.max_leg_m:
+                r = self.judge_enu(end)
+                return ClearanceReading(r.clearance_m, r.obstacle, r.too_close, length_m)
+            via_enu = ()
+        corners = np.vstack([start[None], np.asarray(via_enu, dtype=float).reshape(-1, 3), end[None]])
+        readings = []
+        for a, b in zip(corners[:-1], corners[1:]):
+            n = max(int(math.ceil(float(np.linalg.norm(b - a)) / spacing_m)), 1)
+            readings += [self.judge_enu(a + (b - a) * t) for t in np.linspace(0.0, 1.0, n + 1)[1:]]
         closest = min(readings, key=lambda r: r.clearance_m)
         outside = any(r.obstacle == OUTSIDE_SCOPE for r in readings)
         return ClearanceReading(closest.clearance_m, OUTSIDE_SCOPE if outside else closest.obstacle,
                                 any(r.too_close for r in readings))
+
+    @property
+    def max_leg_m(self) -> float:
+        """The longest way of unknown shape between two samples judged as a straight line:
+        twice the horizontal margin (at least 2 m), so that every point judged is within
+        one margin of a sample where the vehicle really was."""
+        return max(2.0 * self.margin_m[0], 2.0)
 
     def judge_enu(self, point_enu: np.ndarray) -> ClearanceReading:
         """The clearance a local point (3,) keeps (from the obstacles and the terrain) and

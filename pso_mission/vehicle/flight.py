@@ -121,6 +121,8 @@ class FlightOutcome:
     link_lost: the telemetry stopped (or the vehicle restarted) mid-flight; ``last_sample_s``
     is then the time of the last sample of this flight (later ones, if any, are another boot's).
     samples_skipped: samples the supervisor passed over because it fell behind (:class:`SampleFeed`).
+    unjudged_legs, longest_unjudged_m: ways between two samples too long for the clearance
+    watch to judge as straight (:meth:`ClearanceWatch.judge_leg`), judged at their ends only.
     """
 
     reached: bool
@@ -143,6 +145,8 @@ class FlightOutcome:
     link_lost: bool = False
     last_sample_s: float | None = None
     samples_skipped: int = 0
+    unjudged_legs: int = 0
+    longest_unjudged_m: float = 0.0
 
     @property
     def success(self) -> bool:
@@ -188,6 +192,28 @@ def distance_to_go_m(
         total += math.dist(here, there)
         here = there
     return total
+
+
+def _passed_enu(items: Sequence[MissionItem], before: int, now: int, watch, home_alt_m: float, ground=None):
+    """The positional items (k, 3) a vehicle reached between two samples, the first heading
+    for item ``before`` and the second for item ``now``, in the watch's frame (relative
+    altitudes above the planned home's ``home_alt_m``, as the samples are read); () when
+    both are on one leg, None when the way is unknown (the mission went back)."""
+    from pso_mission.mavlink.mission import MavFrame
+    from pso_mission.mavlink.missionbuild import item_alt_amsl_m
+
+    if now == before:
+        return ()
+    if before < 0 or now < before or now > len(items):
+        return None
+    points = []
+    for item in items[before:now]:
+        if not _positional(item) or (item.lat_deg == 0 and item.lon_deg == 0):
+            continue
+        if int(item.seq) == 0 and int(item.frame) in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
+            continue  # ArduPilot's seq 0 is home, not flown
+        points.append(watch.to_enu(item.lat_deg, item.lon_deg, item_alt_amsl_m(item, home_alt_m, ground)))
+    return points
 
 
 def _mission_hold_s(items: Sequence[MissionItem], target_index: int) -> float | None:
@@ -331,6 +357,7 @@ async def fly(
     state: dict[str, object] = {"report": None, "target_index": -1, "started": False}
     first: dict = {"sample": None, "before": None}  # the samples around the mission start
     min_clearance: list[float] = [math.inf] if watch is not None else []
+    unjudged: dict = {"unjudged_legs": 0, "longest_unjudged_m": 0.0}  # the watch's long gaps
     # Items above the terrain (frame 10) are read over the plan's ground (#13).
     ground = watch.ground_amsl_m if watch is not None and watch.world.terrain is not None else None
     breach: list[str] = []
@@ -371,7 +398,7 @@ async def fly(
         off_since: float | None = None
         progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
         arrived_at: float | None = None
-        last_enu: list = [None]  # the previous airborne sample, plan frame
+        last_enu: list = [None, -1]  # the previous airborne sample, plan frame, and its current item
         feed = SampleFeed(link)
         seen: dict = {"last": None, "togo": None}  # the last sample and its distance to go
         gap: dict = {"before": None, "until": None, "togo": None}  # the last pause in the telemetry
@@ -391,7 +418,7 @@ async def fly(
             return FlightOutcome(
                 reached, reason, arrived_at, report, target_index, window, share, options.min_share,
                 min_clearance[0] if min_clearance else None, bool(breach), None, status,
-                samples_skipped=feed.skipped, last_sample_s=times[n - 1] if n else None, **kw,
+                samples_skipped=feed.skipped, last_sample_s=times[n - 1] if n else None, **unjudged, **kw,
             )
 
         async def follow() -> FlightOutcome:
@@ -411,7 +438,7 @@ async def fly(
                     )
                 if last is not None and sample.time_s - last.time_s >= RESTART_GAP_S:
                     gap["before"], gap["until"], gap["togo"] = last, sample.time_s, seen["togo"]
-                    last_enu[0] = None  # the way flown across the pause is unknown
+                    last_enu[:] = [None, -1]  # the way flown across the pause is unknown
                 before = gap["before"]
                 if (before is not None and before.armed and before.in_air and not sample.armed
                         and sample.time_s - gap["until"] <= RESTART_WINDOW_S):
@@ -434,9 +461,13 @@ async def fly(
                     # Heights from the vehicle's relative altitude over the planned home: the
                     # items are relative to home, whatever AMSL altitude the vehicle gives it.
                     here_enu = watch.to_enu(sample.lat_deg, sample.lon_deg, mission.home.alt_m + sample.alt_rel_m)
-                    reading = watch.judge_leg(last_enu[0], here_enu)
-                    last_enu[0] = here_enu
+                    via = _passed_enu(items, last_enu[1], sample.mission_current, watch, mission.home.alt_m, ground)
+                    reading = watch.judge_leg(last_enu[0], here_enu, via)
+                    last_enu[:] = [here_enu, sample.mission_current]
                     min_clearance[0] = min(min_clearance[0], reading.clearance_m)
+                    if reading.unjudged_m > 0:
+                        unjudged["unjudged_legs"] += 1
+                        unjudged["longest_unjudged_m"] = max(unjudged["longest_unjudged_m"], reading.unjudged_m)
                     if reading.too_close:
                         breach.append(
                             f"outside the region whose obstacles the plan carries (more than "
@@ -520,7 +551,7 @@ async def fly(
                 arrived_at is not None, f"the serving point was not {where} within {options.timeout_s:g} s",
                 arrived_at, report, target_index, None, None, options.min_share,
                 min_clearance[0] if min_clearance else None, bool(breach), None, status,
-                samples_skipped=feed.skipped, last_sample_s=times[-1] if times else None,
+                samples_skipped=feed.skipped, last_sample_s=times[-1] if times else None, **unjudged,
             )
         finally:
             for task in (starting, watcher):
@@ -549,7 +580,7 @@ async def fly(
     tell(f"interrupted: the vehicle is {doing}")
     return FlightOutcome(
         False, f"interrupted: the vehicle is {doing}", None, report, int(state["target_index"]), None, None,
-        options.min_share, min_clearance[0] if min_clearance else None, bool(breach), action, status,
+        options.min_share, min_clearance[0] if min_clearance else None, bool(breach), action, status, **unjudged,
     )
 
 
