@@ -375,6 +375,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ortools-s", type=float, default=2.0, help="OR-Tools time limit per solve (default 2 s)")
     parser.add_argument("--ortools-cpu", action="store_true",
                         help="OR-Tools' limit is CPU time (its wall limit scaled by the machine's load)")
+    parser.add_argument("--scale-ks", default="20,50", help="user counts of part 4 (default 20,50)")
     parser.add_argument("--gtsp-ms", default="8,16", help="candidate points per serving circle for OR-Tools' TSPN (default 8,16)")
     parser.add_argument("--parts", default="1,2,3,4,5,6,7", help="which parts to run, e.g. 4,5 (default all)")
     parser.add_argument("--peer-ks", default="7,20,50", help="user counts of part 2 (default 7,20,50)")
@@ -399,7 +400,7 @@ def main(argv=None) -> int:
     if 4 in parts:
         print("\n| users | cities | TSPN CPU s (median) | whole plan CPU s (median) | whole plan CPU s (worst) | energy J (median) |\n"
               "|---|---|---|---|---|---|")
-        part_scale(range(n2), (20, 50) if not args.quick else (8,))
+        part_scale(range(n2), tuple(int(k) for k in args.scale_ks.split(",")) if not args.quick else (8,))
     if 6 in parts:
         print("\n| users | cities | energy with turns in the cost vs length only, median % | worst % | best % | "
               "turn share of the energy % (median) |\n|---|---|---|---|---|---|")
