@@ -42,7 +42,8 @@ PlannerFn = Callable[[PlanProblem, np.random.Generator, Mapping[str, Any]], Plan
 #: The planner used when none is named (the CLI's ``--planner`` default too).
 DEFAULT_PLANNER = "swarm"
 
-#: The least planning time a planner is given when validation used up the time limit.
+#: The least planning time a planner is given when validation used up the time limit
+#: (the limit itself when that is shorter).
 MIN_PLANNER_BUDGET_S = 1e-3
 
 PLANNERS: dict[str, PlannerFn] = {"swarm": swarm_planner, "paper": paper_planner, "direct": direct_planner}
@@ -92,8 +93,10 @@ def plan(
     problem.validate()
     limit = problem.time_limit_s
     # The time limit bounds this whole call: the planner gets what validation left of it.
+    # (At least MIN_PLANNER_BUDGET_S, never more than the limit itself: a limit of 1 us given
+    # 1 ms would let a fast run find a plan that a slow one cannot, a race, not a limit.)
     budgeted = problem if limit is None else replace(
-        problem, time_limit_s=max(limit - (time.perf_counter() - entered), MIN_PLANNER_BUDGET_S))
+        problem, time_limit_s=max(limit - (time.perf_counter() - entered), min(MIN_PLANNER_BUDGET_S, limit)))
     t0 = time.perf_counter()
     result = PLANNERS[planner](budgeted, generator, dict(options or {}))
     elapsed = time.perf_counter() - t0
