@@ -218,3 +218,36 @@ def test_stop_corners_become_waypoints_with_a_hold():
         mission = build_mission(path, origin, MissionOptions(autopilot=autopilot), world=world, corner_radius_m=radii)
         waypoints = [i for i in mission.items if i.command is MavCmd.NAV_WAYPOINT]
         assert [i.param1 for i in waypoints] == [CORNER_STOP_S, 0.0, 0.0]
+
+
+def test_a_leg_in_the_air_round_a_cylinder_is_smoothed_clear():
+    """``smooth_leg`` (a tour's leg, #15): a polyline hugging a cylinder's clearance, given
+    room outwards by ``legs.give_room``, is smoothed into fewer, gentler corners that stay
+    clear by the independent checker with every corner cut (acceptance radius 2 m); the ends
+    and the altitude are kept exactly; the planner's own polyline, whose corners sit on the
+    clearance's edge, could not be cut."""
+    from pso_mission.multi.legs import give_room
+    from pso_mission.planning.trajectory import corner_radii, smooth_leg
+
+    world = World.of([Cylinder((0.0, 0.0), 20.0, 100.0)], Clearance(5, 5))
+    angles = np.linspace(np.pi, 0.0, 19)  # half way round at the clearance's edge (25 m), 10 degree steps
+    arc = np.column_stack([25.0 * np.cos(angles) / np.cos(np.radians(5)), 25.0 * np.sin(angles) / np.cos(np.radians(5)),
+                           np.full(len(angles), 50.0)])  # the polygon's edges tangent to the circle
+    hugging = np.vstack([[-80.0, 0.0, 50.0], arc, [80.0, 0.0, 50.0]])
+    assert collisions(world, hugging) == []
+    ground = np.vstack([[hugging[0, 0], hugging[0, 1], 0.0], hugging])  # corner_hits' convention: path[0], [1] not corners
+    assert corner_hits(world, ground, np.full(len(ground), 2.0)) != []
+    bare = smooth_leg(hugging, world, TrajectoryOptions(corner_radius_m=2.0))  # without room: no smoothing fits
+    assert bare.method == "polyline" and np.sum(bare.corner_radius_m == 0) > 10
+    leg = smooth_leg(give_room(world, hugging, 3.0, 30.0), world, TrajectoryOptions(corner_radius_m=2.0))
+    path = leg.path_enu
+    assert leg.method != "polyline"
+    assert np.array_equal(path[0], hugging[0]) and np.array_equal(path[-1], hugging[-1])
+    assert np.all(path[:, 2] == 50.0)
+    assert collisions(world, path) == []
+    assert np.all(np.isnan(leg.corner_radius_m[[0, -1]]))
+    inner = leg.corner_radius_m[1:-1]
+    assert np.all(inner == 2.0)  # no stop left
+    flown = np.vstack([[path[0, 0], path[0, 1], 0.0], path])
+    assert corner_hits(world, flown, np.concatenate([[np.nan], leg.corner_radius_m])) == []
+    assert np.array_equal(corner_radii(world, flown, 2.0)[2:-1], inner)
