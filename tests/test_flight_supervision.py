@@ -323,3 +323,33 @@ def test_downloaded_missions_load_in_mavsdk_importers_and_mavwp(tmp_path, autopi
     loader = mavwp.MAVWPLoader()
     assert loader.load(str(tmp_path / "back.waypoints")) >= len(mission.items) + 1
     assert deg_to_e7(loader.wp(loader.count() - 1).x) == mission.items[-1].x
+
+
+def test_the_flight_time_out_runs_from_the_start_not_through_a_fleet_gate_wait():
+    """A vehicle waiting at the start's gate (a fleet member behind a late predecessor) is not
+    flying yet: a 6 s wait there with a 4 s flight time-out still flies and serves."""
+    import asyncio
+    import time
+
+    from pso_mission.vehicle import LinkOptions, VehicleLink
+    from pso_mission.vehicle.flight import FlightOptions, fly
+
+    mission = line_mission(2, spacing_deg=1.5e-4, alt_m=6.0, speed_m_s=10.0, metadata=plan_metadata(_user_at(3e-4)))
+    waited: list[float] = []
+
+    async def gate(link, report):
+        await link.verify_unchanged(report)
+        t0 = time.monotonic()
+        await asyncio.sleep(6.0)
+        waited.append(time.monotonic() - t0)
+
+    async def go(url):
+        options = LinkOptions(connect_timeout_s=10.0, transfer_timeout_s=10.0, retries=2, retry_delay_s=0.2)
+        async with await VehicleLink.connect(url, options) as link:
+            return await fly(link, mission, FlightOptions(timeout_s=4.0, time_scale=SPEEDUP, serve_s=1.0, min_share=0.0),
+                             verify_before_start=gate)
+
+    with sim_running(speedup=SPEEDUP, heartbeat_hz=10.0) as (url, _sim):
+        outcome = asyncio.run(go(url))
+    assert waited and waited[0] >= 6.0 > 4.0
+    assert outcome.success, outcome.reason

@@ -469,7 +469,7 @@ def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
     planned = [(m.metadata or {}).get("separation_m") for m in missions]
     separation_m = max((float(s) for s in planned if s is not None), default=DEFAULT_SEPARATION_M)
     scale = args.time_scale
-    timeout_s = args.flight_timeout + max(delays) / scale
+    timeout_s = args.flight_timeout  # each vehicle's, from its launch (its wait for the fleet is not counted)
     members = []
     for mission, problem in zip(missions, problems):
         tour = len(problem.users) > 1 and (mission.metadata or {}).get("serve") != "together"

@@ -110,7 +110,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--time-scale", type=positive_float, default=1.0, metavar="K",
         help="vehicle seconds per wall second, for simulators run faster than real time (default 1)",
     )
-    p.add_argument("--flight-timeout", type=positive_float, default=900.0, metavar="S", help="give up after this long (wall clock, default 900)")
+    p.add_argument("--flight-timeout", type=positive_float, default=900.0, metavar="S", help="give up when the serving point is not reached and served this long after the start (wall clock from the mission's read-back before arming; a fleet's vehicle: from its launch; default 900)")
     p.add_argument("--stall-timeout", type=positive_float, default=60.0, metavar="S",
                    help="fail if the vehicle makes no progress for this long (wall clock, default 60)")
     p.add_argument("--arrival-radius", type=positive_float, default=2.0, metavar="M",

@@ -524,6 +524,9 @@ async def fly(
                 await verify_before_start(link, report)
             else:
                 await link.verify_unchanged(report)
+            # The flight's time-out runs from here: a fleet's vehicle waiting (in the gate) for
+            # the vehicles it follows is not flying yet.
+            deadline[0] = time.monotonic() + options.timeout_s
             if not flying:
                 await link.arm_and_takeoff()
             if before_mission_start is not None:
@@ -531,20 +534,23 @@ async def fly(
             await link.start_mission()
             state["started"] = True
 
-        deadline = time.monotonic() + options.timeout_s
+        # Until the start's read-back (or a fleet's gate) has passed, the time-out is that of
+        # the read-back itself (a fleet's gate ends when its predecessors start or fail).
+        deadline = [math.inf]
         watcher = asyncio.ensure_future(follow())
         starting = asyncio.ensure_future(start())
         try:
             # The watcher runs from here on: a vehicle that goes silent (or restarts) while it
             # is being armed and started ends the flight as well as one that does so later.
-            await asyncio.wait({watcher, starting}, timeout=options.timeout_s, return_when=asyncio.FIRST_COMPLETED)
-            if watcher.done():
-                return watcher.result()
-            if not starting.done():
-                raise asyncio.TimeoutError
-            starting.result()  # a refusal raises here
-            left_s = max(1.0, deadline - time.monotonic())
-            return await asyncio.wait_for(asyncio.shield(watcher), left_s)
+            while not watcher.done():
+                if starting.done():
+                    starting.result()  # a refusal raises here
+                left_s = deadline[0] - time.monotonic()
+                if left_s <= 0:
+                    raise asyncio.TimeoutError
+                waiting = {watcher} if starting.done() else {watcher, starting}
+                await asyncio.wait(waiting, timeout=min(left_s, 1.0), return_when=asyncio.FIRST_COMPLETED)
+            return watcher.result()
         except asyncio.TimeoutError:
             where = "reached and served" if arrived_at is None else "served for the whole hold"
             return FlightOutcome(
