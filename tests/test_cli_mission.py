@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from shapely.geometry import LineString, Point, Polygon
 
 from independent import collisions
 from cli_support import HOME, HOME_ARG, USER_ARG, run
@@ -13,7 +14,7 @@ from pso_mission.mavlink.files import read_mission, sidecar_path
 from pso_mission.model.geodesy import enu_to_geodetic, geodetic_to_enu
 from pso_mission.model.geojson import load_obstacles
 from pso_mission.mavlink.mission import Autopilot, MavCmd, MavFrame
-from pso_mission.model.world import Clearance, World
+from pso_mission.model.world import Clearance, Cylinder, World
 
 ROOT = Path(__file__).resolve().parent.parent
 CITY = ROOT / "missions" / "city"
@@ -61,7 +62,21 @@ def test_city_mission_avoids_every_building_and_the_report_is_what_is_flown(caps
     assert data["plos_endpoint"] >= 0.75 and mission.fence
     # One contract: the report and the mission file carry the same plan, unchanged.
     assert mission.metadata["plan"] == data["plan"]
-    assert plan_from_metadata(mission.metadata).problem.world.obstacles == world.obstacles
+    # The file carries the city's buildings within reach of the flight (#16), in the file's
+    # order; every one left out lies wholly outside that region (shapely, independently).
+    carried = plan_from_metadata(mission.metadata).problem
+    scope = carried.obstacle_scope
+    region = Polygon(scope.region_enu)
+    assert region.contains(LineString(path[:, :2]).buffer(0.9 * scope.margin_m))  # the ring: a polygon of the grown hull
+    near = [o for o in world.obstacles if _footprint(o).intersects(region)]
+    assert list(carried.world.obstacles) == near and len(near) + scope.n_left_out == len(world.obstacles)
+    assert 0 < scope.n_left_out < len(world.obstacles)
+
+
+def _footprint(obstacle):
+    if isinstance(obstacle, Cylinder):
+        return Point(obstacle.center_m).buffer(obstacle.radius_m)
+    return Polygon(obstacle.vertices_m)
 
 
 def test_waypoints_output_defaults_to_ardupilot_with_sidecar(capsys, tmp_path):
