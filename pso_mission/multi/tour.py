@@ -25,7 +25,9 @@ Method.
   above (every order screened with ``screen_sweeps`` sweeps, the ``screen_keep`` best
   solved to convergence and polished); the best order wins. That is the exact optimum up to the point solver's
   tolerance (checked against an interior-point SOCP solve in the tests and the bench).
-- **Larger K**: local searches from the nearest-neighbour order (over the disc centres)
+- **Larger K**: local searches from a plain TSP order over the disc centres (nearest
+  neighbour, Or-opt and 2-opt on the fixed centres, ``centre_kicks`` double-bridge kicks
+  each kept if shorter), the nearest-neighbour order
   and ``n_restarts`` random perturbations of it drawn from ``rng``, then ``n_kicks``
   iterated-local-search kicks (a double bridge of the best tour, searched again, kept
   if shorter). A local search alternates until no move helps: the best *reinsertion*
@@ -65,6 +67,7 @@ DEFAULTS: dict[str, Any] = {
     "exact_max_users": 7,
     "n_restarts": 8,
     "n_kicks": 6,
+    "centre_kicks": 10,
     "tol_m": 1e-6,
     "search_tol_m": 1e-3,
     "max_sweeps": 200,
@@ -418,6 +421,37 @@ def _nearest_neighbour(problem: TourProblem, first: np.ndarray, noise: np.ndarra
     return np.array(order, dtype=int)
 
 
+def _centre_descent(problem: TourProblem, order: np.ndarray) -> tuple[np.ndarray, float]:
+    """Or-opt of runs of 1-3 and 2-opt on the fixed disc centres until none helps: (order, length)."""
+    pts = problem.centres_xy[order].copy()
+    for _ in range(20 * problem.n_users):
+        order, pts, moved = _or_opt(problem, order, pts, lengths=(1, 2, 3))
+        if not moved:
+            order, pts, moved = _two_opt(problem, order, pts)
+        if not moved:
+            break
+    return order, float(tour_lengths_m(problem, pts[None])[0])
+
+
+def _centre_tour(problem: TourProblem, n_kicks: int) -> np.ndarray:
+    """A good order over the disc centres as points (a plain TSP): nearest neighbour, then
+    :func:`_centre_descent`, then ``n_kicks`` double-bridge kicks, each kept if shorter (an
+    iterated local search). A start for the local search with neighbourhoods, whose basin
+    the perturbed nearest-neighbour orders can miss at large K. The kicks are a fixed
+    schedule (a generator of their own, seeded by K), so the caller's ``rng`` stream, which
+    draws the restarts, is the same with or without this start."""
+    k = problem.n_users
+    rng = np.random.default_rng(k)
+    order, length = _centre_descent(problem, _nearest_neighbour(problem, None))
+    for _ in range(n_kicks if k >= 8 else 0):
+        cut = np.sort(rng.choice(np.arange(1, k), size=3, replace=False))
+        kicked = np.concatenate([order[: cut[0]], order[cut[2]:], order[cut[1]: cut[2]], order[cut[0]: cut[1]]])
+        o, value = _centre_descent(problem, kicked)
+        if value < length - 1e-9:
+            order, length = o, value
+    return order
+
+
 def _nodes3(problem: TourProblem, pts: np.ndarray) -> np.ndarray:
     """The tour's points (K, 2) as 3-D nodes at the serving altitude, (K, 3)."""
     return np.column_stack([pts, np.full(len(pts), problem.alt_m)])
@@ -609,7 +643,7 @@ def solve_tour(problem: TourProblem, *, rng: np.random.Generator, options: Mappi
         order, points = best
         method, n_orders = "exact-enumeration", len(orders)
     else:
-        starts = [_nearest_neighbour(problem, None)]
+        starts = [_centre_tour(problem, int(opts["centre_kicks"])), _nearest_neighbour(problem, None)]
         scale = float(np.median(problem.radii_m) + 1.0)
         restarts = int(opts["n_restarts"])
         for _ in range(restarts):
