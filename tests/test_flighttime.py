@@ -368,3 +368,79 @@ def test_objective_time_is_never_slower_than_the_papers_energy_by_the_model(auto
         return ft.predict_flight(flown.path_enu, limits, speed_m_s=problem.speed_m_s).time_to_serving_s
 
     assert predicted_s({"objective": "time", "autopilot": autopilot}) <= predicted_s({"objective": "energy"}) + 1e-6
+
+
+def _trapezoid_s(length_m: float, v: float, a: float) -> float:
+    """Rest-to-rest time over a leg long enough to reach ``v`` at constant acceleration ``a``."""
+    assert length_m >= v * v / a
+    return length_m / v + v / a
+
+
+@pytest.mark.parametrize("autopilot", ["ardupilot", "px4"])
+def test_a_hold_stops_the_vehicle_and_waits_by_its_autopilots_clock(autopilot):
+    """Holds (NAV_LOITER_TIME, a tour's users) against the trapezoid's closed form (issue #17).
+
+    On a straight line the vehicle would pass the inner point at cruise speed; a hold makes
+    both legs rest-to-rest. ArduCopter starts the clock at rest on the point; PX4 when it
+    is NAV_ACC_RAD out, braking at constant ``a`` from there: ``sqrt(2 R / a)`` before rest.
+    """
+    lim = replace(ft.autopilot_defaults(autopilot), jerk_m_s3=math.inf, vertical_jerk_m_s3=math.inf, tracking=None)
+    v, a, hold = 10.0, lim.accel_m_s2, 12.0
+    path = np.array([[0.0, 0.0, 30.0], [120.0, 0.0, 30.0], [300.0, 0.0, 30.0]])
+    moving = _trapezoid_s(120.0, v, a) + _trapezoid_s(180.0, v, a)
+    head_start = 0.0 if autopilot == "ardupilot" else math.sqrt(2.0 * lim.acceptance_radius_m / a)
+    held = ft.predict_flight(path, lim, speed_m_s=v, vertical_takeoff=False, holds_s={1: hold})
+    assert held.time_s == pytest.approx(moving + hold - head_start, abs=0.05)
+    passing = ft.predict_flight(path, lim, speed_m_s=v, vertical_takeoff=False)
+    assert passing.time_s == pytest.approx(300.0 / v + v / a, abs=0.05)  # no stop at all without the hold
+    # the predicted track stands on the point for the hold, less PX4's head start (within 1 mm: +-0.06 s)
+    at_point = np.linalg.norm(held.position_enu - path[1], axis=1) < 1e-3
+    assert float(np.count_nonzero(at_point)) * 0.02 == pytest.approx(hold - head_start, abs=0.15)
+    # a hold at the serving point comes after the serving: it changes nothing
+    assert ft.predict_flight(path, lim, speed_m_s=v, vertical_takeoff=False, holds_s={2: hold}).time_s == passing.time_s
+
+
+def test_a_px4_hold_shorter_than_its_braking_only_stops_the_vehicle():
+    lim = replace(ft.autopilot_defaults("px4"), jerk_m_s3=math.inf, vertical_jerk_m_s3=math.inf, tracking=None)
+    path = np.array([[0.0, 0.0, 30.0], [120.0, 0.0, 30.0], [300.0, 0.0, 30.0]])
+    short = ft.predict_flight(path, lim, speed_m_s=10.0, vertical_takeoff=False, holds_s={1: 0.5})  # braking: 1.15 s
+    assert short.time_s == pytest.approx(_trapezoid_s(120.0, 10.0, 3.0) + _trapezoid_s(180.0, 10.0, 3.0), abs=0.05)
+
+
+def test_holds_from_the_mission_start_are_counted_on_the_planned_path():
+    """``predict_from_mission_start`` takes the holds by the planned path's indices (ground, take-off top, ...)."""
+    lim = replace(ft.autopilot_defaults("ardupilot"), tracking=None)
+    path = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [80.0, 0.0, 30.0], [160.0, 60.0, 30.0], [0.0, 0.0, 30.0]])
+    base = ft.predict_from_mission_start(path, lim, speed_m_s=10.0, start_alt_m=2.0)
+    one = ft.predict_from_mission_start(path, lim, speed_m_s=10.0, start_alt_m=2.0, holds_s={3: 7.0})
+    two = ft.predict_from_mission_start(path, lim, speed_m_s=10.0, start_alt_m=2.0, holds_s={3: 7.0, 2: 5.0})
+    # on the point within 1 mm: the hold plus the S-curve's last and first mm (s = J t^3 / 6 each way)
+    corner = np.linalg.norm(one.position_enu - path[3], axis=1) < 1e-3
+    creep_s = 2.0 * (6.0 * 1e-3 / lim.jerk_m_s3) ** (1.0 / 3.0)
+    assert float(np.count_nonzero(corner)) * 0.02 == pytest.approx(7.0 + creep_s, abs=0.1)
+    assert one.time_to_serving_s > base.time_to_serving_s + 7.0 - 0.05
+    assert two.time_to_serving_s > one.time_to_serving_s + 5.0 - 0.05
+    with pytest.raises(InputError):
+        ft.predict_flight(path, lim, holds_s={1: -1.0})
+
+
+def test_fly_finds_the_tours_holds_on_the_planned_path_in_mission_order():
+    """``fly``'s prediction takes each NAV_LOITER_TIME item at the path point it serves (a revisited point: the later visit)."""
+    from pso_mission.cli.vehicle import _mission_holds
+    from pso_mission.mavlink.mission import MavCmd, MavFrame, Mission, MissionItem
+    from pso_mission.model.geodesy import enu_to_geodetic
+
+    path = np.array([[0, 0, 0], [0, 0, 10], [50, 0, 30], [100, 40, 30], [150, 0, 30], [100, 40.5, 30], [0, 0, 30.]])
+
+    def loiter(seq, enu, seconds):
+        lat, lon, _ = enu_to_geodetic(np.array([enu], dtype=float), HOME)[0]
+        return MissionItem(seq, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_LOITER_TIME, param1=seconds,
+                           x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=30.0)
+
+    def waypoint(seq, enu):
+        return replace(loiter(seq, enu, 0.0), command=MavCmd.NAV_WAYPOINT)
+
+    items = (waypoint(0, path[2]), loiter(1, path[3], 10.0), loiter(2, path[4], 5.0), loiter(3, path[5], 8.0), waypoint(4, path[6]))
+    mission = Mission(items=items, home=HOME)
+    assert _mission_holds(mission, path, HOME) == {3: 10.0, 4: 5.0, 5: 8.0}
+    assert _mission_holds(mission, path, None) == {}

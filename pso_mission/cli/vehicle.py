@@ -493,6 +493,32 @@ async def _flight_limits(link):
     return limits
 
 
+def _mission_holds(mission: Mission, path_enu, origin: GeoPoint | None) -> dict[int, float]:
+    """Path index -> seconds of each NAV_LOITER_TIME item of ``mission`` (a tour's users), for the prediction.
+
+    Each hold is matched, in mission order, to the nearest later point of the planned
+    ``path_enu`` (k, 3) horizontally. Empty without an origin to place the items.
+    """
+    import numpy as np
+
+    from pso_mission.mavlink.mission import MavCmd
+    from pso_mission.model.geodesy import geodetic_to_enu
+
+    if origin is None:
+        return {}
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    holds: dict[int, float] = {}
+    after = 1
+    for item in mission.items:
+        if int(item.command) != int(MavCmd.NAV_LOITER_TIME) or not item.param1 > 0 or after >= len(path):
+            continue
+        xy = geodetic_to_enu(np.array([[item.lat_deg, item.lon_deg, origin.alt_m]]), origin)[0, :2]
+        k = after + int(np.argmin(np.linalg.norm(path[after:, :2] - xy, axis=1)))
+        holds[k] = holds.get(k, 0.0) + float(item.param1)
+        after = k + 1
+    return holds
+
+
 def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_m: float, say=print) -> None:
     """Predicted vs flown time to the serving point, both from the mission start (issue #17)."""
     from pso_mission.planning.contract import plan_from_metadata
@@ -506,6 +532,7 @@ def _print_predicted(mission: Mission, outcome, limits, scale: float, tolerance_
         plan.path_enu, limits, speed_m_s=plan.problem.speed_m_s, tolerance_m=tolerance_m,
         start_alt_m=outcome.mission_start_alt_m or 0.0,
         start_climb_m_s=(outcome.mission_start_climb_m_s or 0.0) / scale,  # wall m/s -> vehicle m/s
+        holds_s=_mission_holds(mission, plan.path_enu, plan.problem.origin),
     ).time_to_serving_s
     if outcome.served_time_s is None or outcome.mission_start_s is None:
         say(f"to serving point:  predicted {predicted:.1f} s ({limits.autopilot.value} model), not reached")

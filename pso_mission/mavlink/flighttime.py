@@ -34,6 +34,8 @@ ground, the second the top of the vertical take-off, the last the serving point)
   Take-off below ``MPC_LAND_ALT1`` climbs at ``MPC_TKO_SPEED`` with the acceleration
   ramp ``MPC_TKO_SPEED / MPC_TKO_RAMP_T``.
 - Junction speeds are made reachable within each leg by a backward and a forward pass.
+- A hold (NAV_LOITER_TIME, a tour's users) stops the vehicle on its point; the next leg
+  starts from rest when the hold ends, by the autopilot's clock (:func:`hold_pause_s`).
 
 Parameter defaults are those of the sources, cited on :data:`ARDUPILOT_DEFAULTS` and
 :data:`PX4_DEFAULTS`. Energy along the profile uses the rotary-wing power model of
@@ -75,6 +77,7 @@ __all__ = [
     "leg_profile",
     "FlightPrediction",
     "predict_flight",
+    "hold_pause_s",
     "rotor_power_w",
     "format_limits",
     "predicted_figures",
@@ -682,7 +685,8 @@ class FlightPrediction:
       ``fly`` measures as reached).
     takeoff_s: the vertical take-off. energy_j: along the predicted profile, to the
       serving point (:func:`rotor_power_w` plus the climb's potential energy).
-    leg_s: (k-1,) time on each leg (overlaps at ArduCopter's corners counted once, on the later leg).
+    leg_s: (k-1,) time on each leg (overlaps at ArduCopter's corners counted once, on the later leg;
+      a hold counted on the leg that ends there).
     corner_speed_m_s: (k-2,) the speed at each inner point of the path.
     t_s, position_enu: (n,), (n, 3) the predicted track, sampled.
     """
@@ -957,6 +961,26 @@ def track_response(
     return np.array(out_t), np.array(out_p), np.array(out_v), np.array(out_tau)
 
 
+def hold_pause_s(leg: LegProfile, direction: np.ndarray, hold_s: float, limits: FlightLimits) -> float:
+    """How long after ``leg`` (braking onto a NAV_LOITER_TIME point) ends the next leg starts.
+
+    ArduCopter (``mode_auto.cpp`` ``verify_loiter_time``): the clock starts once
+    ``reached_wp_destination()``, i.e. when the leg's S-curve has finished at the point:
+    ``hold_s`` after the leg's end. PX4 (``navigator/mission_block.cpp``
+    ``is_mission_item_reached``): it starts once the vehicle is within ``NAV_ACC_RAD``
+    horizontally and ``NAV_MC_ALT_RAD`` vertically, while still braking: ``hold_s``
+    after that moment, or none if the braking outlasts it. ``direction`` (3,) unit vector.
+    """
+    if limits.corner_rule == "overlap":
+        return float(hold_s)
+    d = np.asarray(direction, dtype=float)
+    left = leg.length_m - leg.s_m  # distance to the point along the leg, (n,)
+    inside = (left * math.hypot(d[0], d[1]) <= limits.acceptance_radius_m + 1e-9) & (
+        left * abs(d[2]) <= max(limits.vertical_acceptance_m, 1e-9) + 1e-9)
+    t_in = float(leg.t_s[np.flatnonzero(inside)[0]]) if inside.any() else leg.duration_s
+    return max(t_in + float(hold_s) - leg.duration_s, 0.0)
+
+
 def predict_flight(
     path_enu: np.ndarray,
     limits: FlightLimits,
@@ -966,6 +990,7 @@ def predict_flight(
     vertical_takeoff: bool = True,
     start_speed_m_s: float = 0.0,
     airborne: bool = False,
+    holds_s: Mapping[int, float] | None = None,
     dt_s: float = 0.02,
 ) -> FlightPrediction:
     """Predict the flight along ``path_enu`` (k, 3) local metres with ``limits``.
@@ -977,6 +1002,9 @@ def predict_flight(
     ``start_speed_m_s``: the speed along the first leg at the start (default at rest).
     ``airborne``: the vehicle starts in the air (PX4's slow take-off does not apply; seen
     on PX4 SITL: a mission's take-off item started in the air climbs at the climb limit).
+    ``holds_s``: path index -> seconds the vehicle holds at that inner point (a
+    NAV_LOITER_TIME item: a tour's user). It stops there and holds (:func:`hold_pause_s`),
+    then starts the next leg from rest; a hold at the last point comes after the serving.
     """
     path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
     if not np.all(np.isfinite(path)):
@@ -988,6 +1016,14 @@ def predict_flight(
     keep = np.ones(len(path), dtype=bool)
     keep[1:] = np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-6
     points = path[keep]
+    hold = np.zeros(len(points))
+    kept = np.flatnonzero(keep)
+    for index, seconds in (holds_s or {}).items():
+        if not (math.isfinite(seconds) and seconds >= 0):
+            raise InputError(f"hold {seconds!r} s at path point {index} must be zero or positive")
+        if not 0 <= int(index) < len(path):
+            raise InputError(f"hold at path point {index}: the path has {len(path)} points")
+        hold[int(np.searchsorted(kept, int(index), side="right")) - 1] += float(seconds)  # a repeated point: its first copy
     # PX4 climbs slowly below MPC_LAND_ALT1: split the take-off there.
     if airborne:
         limits = replace(limits, takeoff_slow_alt_m=0.0, takeoff_speed_m_s=limits.climb_speed_m_s,
@@ -997,7 +1033,10 @@ def predict_flight(
         top = points[0, 2] + limits.takeoff_slow_alt_m
         if np.hypot(first[0], first[1]) < 1e-6 and first[2] > 0 and points[1, 2] > top + 1e-6:
             points = np.vstack([points[:1], [[points[0, 0], points[0, 1], top]], points[1:]])
+            hold = np.insert(hold, 1, 0.0)
     n = len(points)
+    holding = np.zeros(n, dtype=bool)
+    holding[1:-1] = hold[1:-1] > 0
     if n < 2:
         pos = points[:1] if n else np.zeros((1, 3))
         return FlightPrediction(limits.autopilot, 0.0, speed, 0.0, 0.0, 0.0, 0.0, tolerance_m, np.zeros(0), np.zeros(0), np.zeros(1), pos)
@@ -1029,6 +1068,8 @@ def predict_flight(
             stops[i] = tolerance_m
         elif i < takeoff_legs:
             stops[i] = limits.vertical_acceptance_m
+        elif holding[i + 1]:
+            stops[i] = 0.0  # a hold: PX4 brakes onto the point (the hold's clock runs meanwhile)
         else:
             stops[i] = limits.acceptance_radius_m  # PX4 switches this far out (any speed)
     junction = np.zeros(n)
@@ -1038,6 +1079,7 @@ def predict_flight(
         junction[1 : takeoff_legs + 1] = np.minimum(junction[1 : takeoff_legs + 1], v_legs[:takeoff_legs])
         if takeoff_legs:
             junction[takeoff_legs] = 0.0  # the take-off item ends at rest
+        junction[holding] = 0.0  # a hold is at rest
         for i in range(n - 2, -1, -1):  # backward: brake in time
             if junction[i] > junction[i + 1]:
                 stop = stops[i] if junction[i + 1] == 0 else 0.0
@@ -1068,7 +1110,7 @@ def predict_flight(
         lengths[i] = length
         if i == 0:
             v_start = junction[0]
-        elif limits.corner_rule == "overlap":
+        elif limits.corner_rule == "overlap" or holding[i]:
             v_start = 0.0  # ArduCopter: each leg is its own S-curve from rest, blended at the corner
         else:
             v_start = min(legs[-1].v_end_m_s, v_legs[i])
@@ -1080,12 +1122,15 @@ def predict_flight(
         here = here + dirs[i] * float(leg.s_m[-1])
     starts = np.zeros(n - 1)
     overlaps = np.zeros(n - 1)
+    pauses = np.zeros(n - 1)
     for i in range(n - 2):
-        if limits.corner_rule == "overlap" and i + 1 >= takeoff_legs and i >= takeoff_legs:
+        if holding[i + 1]:
+            pauses[i] = hold_pause_s(legs[i], dirs[i], hold[i + 1], limits)
+        elif limits.corner_rule == "overlap" and i + 1 >= takeoff_legs and i >= takeoff_legs:
             overlaps[i] = _overlap_s(legs[i], dirs[i], legs[i + 1], dirs[i + 1], limits, min(v_legs[i], v_legs[i + 1]), dt_s)
         # the next leg never starts before this one did
         overlaps[i] = min(overlaps[i], legs[i].duration_s)
-        starts[i + 1] = starts[i] + legs[i].duration_s - overlaps[i]
+        starts[i + 1] = starts[i] + legs[i].duration_s - overlaps[i] + pauses[i]
     total = float(starts[-1] + legs[-1].duration_s)
     t = np.arange(0.0, total + dt_s, dt_s)
     t[-1] = min(t[-1], total)
@@ -1113,7 +1158,7 @@ def predict_flight(
     power = rotor_power_w(np.hypot(vel[:, 0], vel[:, 1])) + ROTOR_MODEL["weight_n"] * np.maximum(vel[:, 2], 0.0)
     upto = t <= served
     energy = float(np.trapezoid(power[upto], t[upto])) if upto.sum() > 1 else 0.0
-    leg_s = np.array([leg.duration_s for leg in legs]) - np.concatenate([[0.0], overlaps[:-1]])
+    leg_s = np.array([leg.duration_s for leg in legs]) - np.concatenate([[0.0], overlaps[:-1]]) + pauses
     takeoff_s = float(sum(leg.duration_s for leg in legs[:takeoff_legs]))
     return FlightPrediction(
         limits.autopilot, distance_m, speed, total, served, takeoff_s, energy, tolerance_m,
@@ -1161,7 +1206,7 @@ def predicted_figures(path_enu: np.ndarray, speed_m_s: float, vehicle: FlightLim
 
 def predict_from_mission_start(
     path_enu: np.ndarray, limits: FlightLimits, *, speed_m_s: float, start_alt_m: float, tolerance_m: float = 2.0,
-    start_climb_m_s: float = 0.0,
+    start_climb_m_s: float = 0.0, holds_s: Mapping[int, float] | None = None,
 ) -> FlightPrediction:
     """The flight from where ``fly`` starts the mission: ``start_alt_m`` above home, climbing at ``start_climb_m_s``.
 
@@ -1169,17 +1214,21 @@ def predict_from_mission_start(
     starts the mission: the rest of the planned ``path_enu`` (k, 3) (its first point on
     the ground at home, its second the top of the vertical take-off) is flown from there.
     Measuring from the mission start leaves out arming and the autopilot's pre-flight
-    checks, which no model of the path can predict.
+    checks, which no model of the path can predict. ``holds_s``: index into ``path_enu`` ->
+    seconds held there (:func:`predict_flight`).
     """
     path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
     if len(path) < 2:
         return predict_flight(path, limits, speed_m_s=speed_m_s, tolerance_m=tolerance_m)
-    rest = path[1:] if start_alt_m < path[1, 2] else path[2:]
+    skipped = 1 if start_alt_m < path[1, 2] else 2
+    rest = path[skipped:]
     start = np.array([[path[0, 0], path[0, 1], path[0, 2] + max(start_alt_m, 0.0)]])
     climbing = rest[0, 2] > start[0, 2] and np.allclose(rest[0, :2], start[0, :2])
+    # path[skipped + j] is point 1 + j of the flown path
+    holds = {int(k) - skipped + 1: h for k, h in (holds_s or {}).items() if int(k) >= skipped}
     return predict_flight(np.vstack([start, rest]), limits, speed_m_s=speed_m_s, tolerance_m=tolerance_m,
                           start_speed_m_s=max(start_climb_m_s, 0.0) if climbing else 0.0,
-                          airborne=start_alt_m >= 0.5)
+                          airborne=start_alt_m >= 0.5, holds_s=holds)
 
 
 # --------------------------------------------------------------------- planner cost
