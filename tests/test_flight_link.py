@@ -151,7 +151,7 @@ class _FastLink:
         self.n = n
         self.latest = -1
 
-    async def samples(self):
+    async def samples(self, clock=None):
         for k in range(self.n):
             self.latest = k
             yield k
@@ -192,6 +192,76 @@ def test_a_fast_stream_at_x10_drops_no_subscription_callbacks(tmp_path, capfd):
     samples = int(_summary_value(captured.out, "samples").split()[0])
     flown_s = float(_summary_value(captured.out, "time flown").split()[0])
     assert samples >= 0.5 * 100.0 * flown_s / 10.0, "the stream was really that fast"
+
+
+# ------------------------------------------------------------------ the vehicle's clock
+def test_sample_clock_spaces_a_burst_by_the_vehicles_time_and_starts_anew_after_a_restart():
+    from pso_mission.vehicle.link import SampleClock
+
+    clock = SampleClock(time_scale=10.0)
+    # Five reports one vehicle second apart that reach the ground in one burst at 3 s.
+    stamps = [clock.stamp(0.5, 100.0)] + [clock.stamp(3.0, 100.0 + k) for k in range(1, 5)]
+    assert stamps == pytest.approx([0.5, 0.6, 0.7, 0.8, 0.9]), "the vehicle's spacing over the scale"
+    assert clock.name == "vehicle"
+    # A restart: the vehicle's time goes back; the clock goes on from the later arrival.
+    assert clock.stamp(9.0, 2.0) == pytest.approx(9.0)
+    assert clock.stamp(9.0, 3.0) == pytest.approx(9.1)
+    # No vehicle time: the arrival, never earlier than the last stamp.
+    assert clock.stamp(9.05, None) == pytest.approx(9.1) and clock.name == "vehicle and arrival"
+    only = SampleClock()
+    assert [only.stamp(t, None) for t in (1.0, 2.0)] == [1.0, 2.0] and only.name == "arrival"
+
+
+def test_a_slow_ground_does_not_stretch_a_short_lapse_over_the_hold_on_the_vehicles_clock(tmp_path):
+    """The ground stalls (a blocking 1.5 s in ``on_sample``) on the one sample at the serving point
+    where the requirement failed; the reports of the stall reach it in a burst. On the vehicle's
+    clock the lapse lasts one report (0.1 s of 1.5 s of hold, wall): the flight succeeds, and the
+    share is the one of the vehicle's own times. On the arrival clock the lapse would cover the
+    stall, most of the hold: the same good flight would fail."""
+    from pso_mission.vehicle import LinkOptions, VehicleLink
+    from pso_mission.vehicle.flight import FlightOptions, fly
+    from pso_mission.vehicle.items import serving_index
+    from pso_mission.vehicle.service import held_share
+
+    scale, serve_s, stall_s = 10.0, 15.0, 1.5
+    mission = line_mission(2, spacing_deg=1.5e-4, alt_m=6.0, speed_m_s=10.0, metadata=plan_metadata(_user_at(3e-4)))
+    target = serving_index(mission.items)
+    seen: list = []
+
+    def on_sample(sample, togo_m):
+        lapse = not any(not m for _, m in seen) and sample.mission_current >= target and togo_m <= 1.9
+        seen.append((sample, not lapse))
+        if lapse:
+            time.sleep(stall_s)  # the ground is slow: the loop (and the link's task) stand still
+        return not lapse
+
+    async def go(url):
+        options = LinkOptions(connect_timeout_s=10.0, transfer_timeout_s=10.0, retries=2, retry_delay_s=0.2)
+        async with await VehicleLink.connect(url, options) as link:
+            return await fly(link, mission, FlightOptions(time_scale=scale, serve_s=serve_s, min_share=0.9),
+                             on_sample=on_sample)
+
+    with sim_running(speedup=scale, heartbeat_hz=10.0) as (url, _sim):
+        outcome = asyncio.run(go(url))
+    samples = [s for s, _ in seen]
+    met = [m for _, m in seen]
+    assert outcome.clock == "vehicle" and all(s.vehicle_time_s is not None for s in samples)
+    lapse = met.index(False)
+    assert outcome.success, outcome.reason
+    # The reports of the stall came in a burst: on the arrival clock they share (about) one time.
+    after = [s.arrival_s for s in samples[lapse + 1:lapse + 6]]
+    assert after[0] - samples[lapse].arrival_s >= stall_s - 0.05 and max(after) - min(after) < 0.1
+    # The hold and its share on the vehicle's own times (seconds since boot, in vehicle seconds).
+    v = np.array([s.vehicle_time_s for s in samples])
+    start = next(s.vehicle_time_s for s in samples if s.time_s == outcome.served_time_s)
+    assert outcome.serve_window_s[1] - outcome.serve_window_s[0] == pytest.approx(serve_s / scale)
+    by_vehicle = held_share(v, met, start, start + serve_s)
+    assert outcome.held_share == pytest.approx(by_vehicle, abs=0.02)
+    assert outcome.held_share >= 0.9
+    # The same samples on the ground's arrival clock: the lapse would hold through the stall.
+    a = np.array([s.arrival_s for s in samples])
+    a_start = next(s.arrival_s for s in samples if s.time_s == outcome.served_time_s)
+    assert held_share(a, met, a_start, a_start + serve_s / scale) < 0.9
 
 
 # ------------------------------------------------------------------ one service share

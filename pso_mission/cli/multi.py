@@ -515,7 +515,8 @@ def run_fly_fleet(args: argparse.Namespace, files: list[str]) -> int:
             logger.add((clock - zero) * scale, sample.lat_deg, sample.lon_deg, sample.alt_rel_m, sample.mission_current)
         loggers.append(logger)
         if args.log:
-            logger.write_csv(_uav_path(args.log, u, n), extra_columns=user_log_columns(mission, logger))
+            logger.write_csv(_uav_path(args.log, u, n), extra_columns=user_log_columns(mission, logger),
+                             clock="arrival")  # the fleet's shared clock is the ground's
     output = Output(json_mode=args.json)
     services = []
     for u, (flight, logger, mission) in enumerate(zip(flights, loggers, missions)):

@@ -405,7 +405,7 @@ def run_fly(args: argparse.Namespace) -> int:
             logger.rows = [row for row in logger.rows if row.time_s <= cut_s]
         if args.log and logger is not None:
             logger.write_csv(args.log, hold_s=_hold_window(outcome, scale),
-                             extra_columns=user_log_columns(mission, logger))
+                             extra_columns=user_log_columns(mission, logger), clock=outcome.clock)
     logger = state["logger"]  # set once the preflight passed: fly raises before that
     served = outcome.served_time_s * scale if outcome.served_time_s is not None else None
     summary = flightlog.summarize(logger.rows, home=state["home"], served_time_s=served)

@@ -1,7 +1,8 @@
 """MAVLink rewriting: make what MAVSDK's server plugins send look like the configured autopilot.
 
 MAVSDK heartbeats as "generic"; these functions change such messages in place: the
-heartbeat (autopilot, type, armed flag, custom mode) and the home position's altitude.
+heartbeat (autopilot, type, armed flag, custom mode), the home position's altitude, and the
+position's ``time_boot_ms`` (the vehicle's simulated clock, as an autopilot stamps it).
 (Mission items are answered by :mod:`.mission_protocol`, from the autopilot model.)
 """
 
@@ -12,7 +13,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from pso_mission.mavlink.mission import Autopilot
 from pso_mission.model.geodesy import GeoPoint
 
-__all__ = ["rewrite_heartbeat", "rewrite_home"]
+__all__ = ["rewrite_heartbeat", "rewrite_home", "rewrite_position_time"]
 
 
 def rewrite_heartbeat(msg, autopilot: Autopilot, *, armed: bool, custom: int, in_air: bool) -> None:
@@ -33,3 +34,9 @@ def rewrite_home(msg, home: GeoPoint) -> None:
     """telemetry_server drops the home altitude; send the vehicle's ``home`` (where it is now, altitude included)."""
     msg.latitude, msg.longitude = round(home.lat_deg * 1e7), round(home.lon_deg * 1e7)
     msg.altitude = round(home.alt_m * 1000.0)
+
+
+def rewrite_position_time(msg, sim_time_s: float) -> None:
+    """GLOBAL_POSITION_INT's ``time_boot_ms`` on the simulated clock (telemetry_server stamps the wall
+    clock): at a speed-up the vehicle's time runs that much faster, as a sped-up SITL's does."""
+    msg.time_boot_ms = int(round(sim_time_s * 1000.0)) & 0xFFFFFFFF

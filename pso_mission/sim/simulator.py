@@ -31,7 +31,7 @@ from .config import SimConfig
 from .mission_protocol import MissionServer
 from .modes import reported_custom_mode
 from .physics import SimState, StoredItem
-from .rewrite import rewrite_heartbeat, rewrite_home
+from .rewrite import rewrite_heartbeat, rewrite_home, rewrite_position_time
 from .telemetry import publish_loop
 from .udp import UdpLink
 
@@ -58,6 +58,7 @@ class SimVehicle:
         home = config.home
         self._state = SimState(home.lat_deg, home.lon_deg, 0.0, speed_m_s=config.cruise_speed_m_s)
         self._lock = threading.Lock()
+        self._position_time_s = 0.0  # simulated time of the position being published
         self._first_arm_request_s: float | None = None  # vehicle time of the first arm request (arm_delay_s)
         self._send_lock = threading.Lock()
         self._tasks: list[asyncio.Task] = []
@@ -121,7 +122,7 @@ class SimVehicle:
             self._watch_command(int(MavCmd.NAV_RETURN_TO_LAUNCH), self._locked(commands.rtl, self.config)),
             self._physics_loop(),
             self._heartbeat_loop(),
-            publish_loop(self._telemetry, self.config, self._snapshot),
+            publish_loop(self._telemetry, self.config, self._snapshot, self._position_taken),
         ):
             self._tasks.append(loop.create_task(coro))
 
@@ -217,6 +218,10 @@ class SimVehicle:
             passed.append(msg.get_msgbuf())
         return b"".join(passed)
 
+    def _position_taken(self, sim_time_s: float) -> None:
+        """The telemetry loop is about to publish the position of ``sim_time_s`` (simulated seconds)."""
+        self._position_time_s = sim_time_s
+
     def _arm_delayed(self) -> str | None:
         """The refusal of an arm request within ``arm_delay_s`` of the first one (under the lock), or None."""
         if self.config.arm_delay_s <= 0 or self._state.armed:
@@ -246,7 +251,7 @@ class SimVehicle:
             msgs = parser.parse_buffer(data) or []
         except Exception:
             msgs = []
-        if len(msgs) != 1 or msgs[0].get_type() not in ("HEARTBEAT", "HOME_POSITION", "AUTOPILOT_VERSION"):
+        if len(msgs) != 1 or msgs[0].get_type() not in ("HEARTBEAT", "HOME_POSITION", "AUTOPILOT_VERSION", "GLOBAL_POSITION_INT"):
             self._link.send(data)
             return
         msg = msgs[0]
@@ -255,6 +260,9 @@ class SimVehicle:
                 s = self._state
                 armed, custom, in_air = s.armed, reported_custom_mode(s, self.config.autopilot), s.in_air
             rewrite_heartbeat(msg, self.config.autopilot, armed=armed, custom=custom, in_air=in_air)
+        elif msg.get_type() == "GLOBAL_POSITION_INT":
+            # The time of the state the position was taken from, not of its sending.
+            rewrite_position_time(msg, self._position_time_s)
         elif msg.get_type() == "AUTOPILOT_VERSION":
             # Our mission server speaks MISSION_ITEM_INT (MAVSDK's client insists on the flag).
             msg.capabilities |= mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT

@@ -12,10 +12,13 @@ from .physics import SimState
 __all__ = ["publish_loop"]
 
 
-async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimState]) -> None:
+async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimState],
+                       on_position: Callable[[float], None] | None = None) -> None:
     """Publish through ``telemetry`` (a ``TelemetryServerAsync``) at ``cfg.position_hz`` until cancelled.
 
-    ``snapshot()`` returns a copy of the state, taken under the simulator's lock.
+    ``snapshot()`` returns a copy of the state, taken under the simulator's lock;
+    ``on_position(sim_time_s)`` is told the simulated time of each position before it is sent
+    (the simulator stamps the GLOBAL_POSITION_INT with it).
     """
     from mavsdk.plugins.telemetry_server import (
         Battery,
@@ -45,6 +48,8 @@ async def publish_loop(telemetry, cfg: SimConfig, snapshot: Callable[[], SimStat
             position = Position(0.0, 0.0, 0.0, 0.0)
         try:
             east, north, up = s.vel_enu
+            if on_position is not None:
+                on_position(s.sim_time_s)
             await telemetry.publish_position(position, VelocityNed(north, east, -up), Heading(0.0))
             if tick % max(1, round(cfg.position_hz / 2)) == 0:  # twice a second, as PX4 sends them
                 landed = LandedState.IN_AIR if s.in_air else LandedState.ON_GROUND

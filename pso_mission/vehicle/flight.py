@@ -44,7 +44,7 @@ from .clearance_watch import OUTSIDE_SCOPE
 from .commands import VehicleCommand, send_command
 from .items import is_positional as _positional
 from .items import serving_index
-from .link import TelemetrySample, UploadReport, VehicleLink
+from .link import SampleClock, TelemetrySample, UploadReport, VehicleLink
 from .preflight import PreflightOptions, preflight_problems, route_from_here
 from .status import VehicleStatus, read_status
 
@@ -110,7 +110,9 @@ class FlightOptions:
 
 @dataclass(frozen=True)
 class FlightOutcome:
-    """How a flight ended. Times are the samples' clock (wall seconds since the watch began).
+    """How a flight ended. Times are the samples' clock: seconds since the watch began, of the
+    vehicle's time over the time scale (``clock`` ``vehicle``; :class:`~.link.SampleClock`), or
+    of the ground's arrival clock where the vehicle gave no time (``arrival``).
 
     reached: the vehicle got to the serving point (``served_time_s`` when).
     serve_window_s: (start, end) of the hold that was measured; held_share the share of
@@ -147,6 +149,7 @@ class FlightOutcome:
     samples_skipped: int = 0
     unjudged_legs: int = 0
     longest_unjudged_m: float = 0.0
+    clock: str = "arrival"
 
     @property
     def success(self) -> bool:
@@ -239,18 +242,22 @@ class SampleFeed:
     hands a sample over; no work is done there), into a bounded queue of the newest
     ``size`` samples: a supervisor that falls behind (a slow machine, a simulator run ten
     times faster than real time) judges the newest positions, not a growing backlog, and
-    the samples it passed over are counted (``skipped``). :meth:`next` returns None when
+    the samples it passed over are counted (``skipped``). The samples carry the vehicle's
+    time of the report (``clock``), so a late or bunched arrival does not move them on the
+    flight's clock (the hold and the service share are measured on it). :meth:`next` returns None when
     no sample came for ``timeout_s``: the link's watchdog runs on the wall clock, not on
     the arrival of samples.
     """
 
-    def __init__(self, link: VehicleLink, size: int = 64) -> None:
+    def __init__(self, link: VehicleLink, size: int = 64, time_scale: float = 1.0) -> None:
         self.skipped = 0
+        #: stamps the samples with the vehicle's time (:class:`~.link.SampleClock`)
+        self.clock = SampleClock(time_scale)
         self._queue: asyncio.Queue = asyncio.Queue(maxsize=size)
         self._task = asyncio.ensure_future(self._drain(link))
 
     async def _drain(self, link: VehicleLink) -> None:
-        async for sample in link.samples():
+        async for sample in link.samples(self.clock):
             if self._queue.full():
                 self._queue.get_nowait()
                 self.skipped += 1
@@ -399,7 +406,7 @@ async def fly(
         progress_mark: tuple[float, int, float] | None = None  # (distance to go, item, when)
         arrived_at: float | None = None
         last_enu: list = [None, -1]  # the previous airborne sample, plan frame, and its current item
-        feed = SampleFeed(link)
+        feed = SampleFeed(link, time_scale=options.time_scale)
         seen: dict = {"last": None, "togo": None}  # the last sample and its distance to go
         gap: dict = {"before": None, "until": None, "togo": None}  # the last pause in the telemetry
 
@@ -418,7 +425,8 @@ async def fly(
             return FlightOutcome(
                 reached, reason, arrived_at, report, target_index, window, share, options.min_share,
                 min_clearance[0] if min_clearance else None, bool(breach), None, status,
-                samples_skipped=feed.skipped, last_sample_s=times[n - 1] if n else None, **unjudged, **kw,
+                samples_skipped=feed.skipped, last_sample_s=times[n - 1] if n else None, **unjudged,
+                clock=feed.clock.name, **kw,
             )
 
         async def follow() -> FlightOutcome:
@@ -558,6 +566,7 @@ async def fly(
                 arrived_at, report, target_index, None, None, options.min_share,
                 min_clearance[0] if min_clearance else None, bool(breach), None, status,
                 samples_skipped=feed.skipped, last_sample_s=times[-1] if times else None, **unjudged,
+                clock=feed.clock.name,
             )
         finally:
             for task in (starting, watcher):

@@ -18,7 +18,9 @@ metres around its ``origin``), the frame of its user, channel and obstacles.
 
 :func:`write_csv` and :func:`read_csv` are the log's writer and reader, side by side.
 The file starts with ``# key: value`` header lines (``requirement``, ``rate_b_mbps``,
-``serving_margin_m``, ``hold_start_s``/``hold_end_s``: the hold ``fly`` measured;
+``serving_margin_m``, ``hold_start_s``/``hold_end_s``: the hold ``fly`` measured; ``clock``:
+``vehicle`` when ``time_s`` is the vehicle's own time of each report, ``arrival`` when the vehicle
+gave none and it is the ground's arrival clock;
 :meth:`FlightLogger.write_csv` fills them), then one row per sample with the :class:`LogRow` columns.
 The share of time the requirement held is :func:`pso_mission.vehicle.service.held_share` over
 those rows, for the summary and the plot alike.
@@ -205,14 +207,14 @@ class FlightLogger:
         return row
 
     def write_csv(self, path, *, hold_s: tuple[float, float] | None = None,
-                  extra_columns: Mapping[str, Sequence[float]] | None = None) -> None:
+                  extra_columns: Mapping[str, Sequence[float]] | None = None, clock: str | None = None) -> None:
         """Write the rows with the headers of this logger's plan and the measured hold ``hold_s``
         (start, end on the rows' clock; see :func:`write_csv`)."""
         terrain = None if self.problem is None else self.problem.world.terrain
         write_csv(path, self.rows, requirement=self.requirement, rate_b_mbps=self.rate_b_mbps,
                   serving_margin_m=None if self.problem is None else self.problem.serving_margin_m,
                   ground_model="flat at home's altitude" if terrain is None else f"dem {terrain.source} ({terrain.crs})",
-                  hold_s=hold_s, extra_columns=extra_columns)
+                  hold_s=hold_s, extra_columns=extra_columns, clock=clock)
 
 
 def world_ray_check(world: World) -> RayCheck:
@@ -291,19 +293,20 @@ def summarize(
 def write_csv(path, rows: Iterable[LogRow], *, requirement: Requirement | None = None,
               rate_b_mbps: float | None = None, serving_margin_m: float | None = None,
               ground_model: str | None = None, hold_s: tuple[float, float] | None = None,
-              extra_columns: Mapping[str, Sequence[float]] | None = None) -> None:
+              extra_columns: Mapping[str, Sequence[float]] | None = None, clock: str | None = None) -> None:
     """Write rows as CSV, atomically (``-``: stdout): ``# key: value`` headers, then the :class:`LogRow` columns
     (then ``extra_columns``, one value per row each: e.g. every user's rate on a tour, :mod:`pso_mission.multi`).
 
     The headers are what :func:`read_csv` needs to judge and draw the rows again:
     ``requirement`` (``min_plos=0.75``), ``rate_b_mbps`` (for a rate-fraction
     requirement), ``serving_margin_m``, and the hold ``fly`` measured (``hold_start_s``,
-    ``hold_end_s``, on the rows' clock).
+    ``hold_end_s``, on the rows' clock), and which clock that is (``clock``: ``vehicle`` or ``arrival``).
     """
     buffer = io.StringIO()
     hold_start_s, hold_end_s = (None, None) if hold_s is None else (float(hold_s[0]), float(hold_s[1]))
     headers = {"requirement": requirement, "rate_b_mbps": rate_b_mbps, "serving_margin_m": serving_margin_m,
-               "ground_model": ground_model, "hold_start_s": hold_start_s, "hold_end_s": hold_end_s}
+               "ground_model": ground_model, "hold_start_s": hold_start_s, "hold_end_s": hold_end_s,
+               "clock": clock}
     for key, value in headers.items():
         if value is not None:
             buffer.write(f"# {key}: {value!r}\n" if isinstance(value, float) else f"# {key}: {value}\n")

@@ -31,7 +31,7 @@ from .items import adapt_items, fence_items
 from .mavsdk_setup import set_message_timeout
 from .udp_ground import GroundUdp, udp_address
 
-__all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "VehicleLink"]
+__all__ = ["DEFAULT_CONNECT_URL", "LinkOptions", "UploadReport", "TransferCounts", "TelemetrySample", "SampleClock", "VehicleLink"]
 
 
 
@@ -89,7 +89,15 @@ class UploadReport:
 
 @dataclass(frozen=True)
 class TelemetrySample:
-    """One position report with the state around it. ``time_s`` is wall clock since the watch began."""
+    """One position report with the state around it.
+
+    ``time_s``: seconds since the watch began on the flight's clock (:class:`SampleClock`):
+    the vehicle's own time of the report (GLOBAL_POSITION_INT ``time_boot_ms``) over the
+    time scale, so that a ground that takes the reports late or in bursts does not move
+    them; the ground's arrival clock only when the vehicle gives no time.
+    ``vehicle_time_s``: that ``time_boot_ms`` in seconds (None: the vehicle gave none);
+    ``arrival_s``: when the report reached the ground (wall seconds since the watch began).
+    """
 
     time_s: float
     lat_deg: float
@@ -101,6 +109,49 @@ class TelemetrySample:
     armed: bool
     in_air: bool
     flight_mode: str
+    vehicle_time_s: float | None = None
+    arrival_s: float | None = None
+
+
+class SampleClock:
+    """The flight's clock: a report's vehicle time as seconds since the watch began.
+
+    The first report with a vehicle time is put at its arrival; each later one at that
+    point plus the vehicle time elapsed since, over ``time_scale`` (vehicle seconds per wall
+    second, a simulator's speed-up): its spacing is the vehicle's, not the ground's. A
+    vehicle time that goes back (a restart) puts the clock anew at that report's arrival.
+    A report without vehicle time (``None``) takes its arrival. Never goes back.
+    """
+
+    def __init__(self, time_scale: float = 1.0) -> None:
+        if not (math.isfinite(time_scale) and time_scale > 0):
+            raise InputError(f"time_scale must be a positive number, got {time_scale!r}")
+        self.time_scale = time_scale
+        self._anchor: tuple[float, float] | None = None  # (clock s, vehicle s)
+        self._last_s = -math.inf
+        self._last_vehicle_s = -math.inf
+        self.arrival_stamps = 0  # reports that took their arrival time
+        self.vehicle_stamps = 0
+
+    def stamp(self, arrival_s: float, vehicle_s: float | None) -> float:
+        if vehicle_s is None:
+            self.arrival_stamps += 1
+            t = arrival_s
+        else:
+            self.vehicle_stamps += 1
+            if self._anchor is None or vehicle_s < self._last_vehicle_s:
+                self._anchor = (max(arrival_s, self._last_s), vehicle_s)
+            self._last_vehicle_s = vehicle_s
+            t = self._anchor[0] + (vehicle_s - self._anchor[1]) / self.time_scale
+        self._last_s = max(self._last_s, t)
+        return self._last_s
+
+    @property
+    def name(self) -> str:
+        """``vehicle`` if every report so far had the vehicle's time, else ``arrival`` (or ``vehicle and arrival``)."""
+        if self.arrival_stamps == 0:
+            return "vehicle"
+        return "arrival" if self.vehicle_stamps == 0 else "vehicle and arrival"
 
 # Transfer results worth another try: a lost datagram, a vehicle still booting (ArduPilot
 # answers NO_SPACE), a vehicle that gave up on a stalled transfer (CANCELLED), or one that
@@ -811,27 +862,49 @@ class VehicleLink:
             ),
         ]
 
-    async def samples(self) -> AsyncIterator[TelemetrySample]:
-        """One :class:`TelemetrySample` per position report, until the caller stops."""
+    async def samples(self, clock: "SampleClock | None" = None) -> AsyncIterator[TelemetrySample]:
+        """One :class:`TelemetrySample` per GLOBAL_POSITION_INT of this vehicle, until the caller stops.
+
+        Read raw (MAVSDK's mavlink_direct), for the report's ``time_boot_ms``: its time on the
+        vehicle's clock, stamped by ``clock`` (default: a :class:`SampleClock` at scale 1).
+        MAVSDK's position comes from that message as well, at the rate set for it.
+        """
+        import json
+
+        from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
+
         state = self._state
+        clock = clock or SampleClock()
         start = time.monotonic()
-        positions = self._telemetry.subscribe_position()
+        if self._direct is None:
+            self._direct = MavlinkDirectAsync(self._system)
+        messages = self._direct.subscribe_message("GLOBAL_POSITION_INT")
         try:
-            async for pos in positions:
-                if not math.isfinite(pos.latitude_deg):
+            async for msg in messages:
+                arrival_s = time.monotonic() - start
+                if self.system_id and msg.system_id != self.system_id:
                     continue
+                try:
+                    f = json.loads(msg.fields_json or "{}")
+                    lat, lon = int(f["lat"]) / 1e7, int(f["lon"]) / 1e7
+                    alt_amsl_m, alt_rel_m = int(f["alt"]) / 1000.0, int(f["relative_alt"]) / 1000.0
+                    boot_ms = int(f.get("time_boot_ms") or 0)
+                except (ValueError, TypeError, KeyError):
+                    continue
+                vehicle_s = boot_ms / 1000.0 if boot_ms > 0 else None
                 yield TelemetrySample(
-                    time_s=time.monotonic() - start,
-                    lat_deg=pos.latitude_deg,
-                    lon_deg=pos.longitude_deg,
-                    alt_rel_m=pos.relative_altitude_m,
-                    alt_amsl_m=pos.absolute_altitude_m,
+                    time_s=clock.stamp(arrival_s, vehicle_s),
+                    lat_deg=lat,
+                    lon_deg=lon,
+                    alt_rel_m=alt_rel_m,
+                    alt_amsl_m=alt_amsl_m,
                     mission_current=state["current"],
                     mission_total=state["total"],
                     armed=state["armed"],
                     in_air=state["in_air"],
                     flight_mode=state["mode"],
+                    vehicle_time_s=vehicle_s,
+                    arrival_s=arrival_s,
                 )
         finally:
-            await positions.aclose()
-
+            await messages.aclose()
