@@ -248,6 +248,10 @@ def test_a_slow_ground_does_not_stretch_a_short_lapse_over_the_hold_on_the_vehic
     assert outcome.clock == "vehicle" and all(s.vehicle_time_s is not None for s in samples)
     lapse = met.index(False)
     assert outcome.success, outcome.reason
+    # The built-in vehicle stamps its reports on its simulated clock: it runs ``scale`` times
+    # faster than the wall clock (the stall included: the simulator has its own thread).
+    a_span, v_span = samples[-1].arrival_s - samples[0].arrival_s, samples[-1].vehicle_time_s - samples[0].vehicle_time_s
+    assert 0.7 * scale * a_span < v_span < 1.1 * scale * a_span
     # The reports of the stall came in a burst: on the arrival clock they share (about) one time.
     after = [s.arrival_s for s in samples[lapse + 1:lapse + 6]]
     assert after[0] - samples[lapse].arrival_s >= stall_s - 0.05 and max(after) - min(after) < 0.1
@@ -274,6 +278,7 @@ def test_plot_and_summary_report_the_same_time_weighted_share_of_the_hold(tmp_pa
         code, out, err = run(["fly", path, "--connect", url, "--time-scale", SPEEDUP, "--serve-s", "6",
                               "--min-share", "0", "--arrival-radius", "25", "--log", log])
     assert code == 0, err
+    assert "# clock: vehicle\n" in log.read_text(), "the log says its times are the vehicle's"
     summary_pct = float(_summary_value(out, "service at hold").split()[0])
     flight = read_csv(log)
     share, over = flight.requirement_share()
