@@ -130,12 +130,7 @@ class GroundUser:
     def from_dict(data: Any, where: str = "user") -> "GroundUser":
         """The inverse of :meth:`to_dict`; raises FileFormatError naming the field."""
         reader = _Reader(where)
-        if not isinstance(data, Mapping):
-            raise FileFormatError(f"{where} must be a JSON object")
-        unknown = sorted(set(data) - {"name", "position_enu", "requirement", "weight", "hold_s"})
-        if unknown:
-            raise FileFormatError(f"{reader.name(unknown[0])} is not a user field: valid are hold_s, name, "
-                                  "position_enu, requirement, weight")
+        reader.fields(data, {"name", "position_enu", "requirement", "weight", "hold_s"}, "a user", where)
         requirement = data.get("requirement")
         hold = data.get("hold_s")
         return reader.wrap(lambda _: GroundUser(
@@ -184,11 +179,8 @@ class ObstacleScope:
     def from_dict(data: Any, where: str = "obstacle_scope") -> "ObstacleScope":
         """The inverse of :meth:`to_dict`; raises FileFormatError naming the field."""
         reader = _Reader(where)
-        if not isinstance(data, Mapping):
-            raise FileFormatError(f"{where} must be a JSON object")
-        unknown = sorted(set(data) - {"region_enu", "margin_m", "n_left_out", "source", "source_sha256"})
-        if unknown:
-            raise FileFormatError(f"{reader.name(unknown[0])} is not an obstacle_scope field")
+        reader.fields(data, {"region_enu", "margin_m", "n_left_out", "source", "source_sha256"}, "an obstacle_scope",
+                      where)
         ring = data.get("region_enu")
         if not isinstance(ring, list):
             raise FileFormatError(f"{reader.name('region_enu')} must be a list of [x, y] points")
@@ -424,13 +416,7 @@ class PlanProblem:
     def from_dict(data: Any, where: str = "") -> "PlanProblem":
         """The problem from :meth:`to_dict`'s form (or a scenario's shorthands); raises FileFormatError."""
         reader = _Reader(where)
-        if not isinstance(data, Mapping):
-            raise FileFormatError(f"{where or 'a problem'} must be a JSON object")
-        unknown = sorted(set(data) - _PROBLEM_KEYS)
-        if unknown:
-            raise FileFormatError(
-                f"{reader.name(unknown[0])} is not a problem field: valid are {', '.join(sorted(_PROBLEM_KEYS))}"
-            )
+        reader.fields(data, _PROBLEM_KEYS, "a problem", where or "a problem")
         origin = data.get("origin")
         geo = None if origin is None else geopoint_from_dict(origin, reader.name("origin"))
         area_m = reader.area(data.get("area_m"))
@@ -744,6 +730,16 @@ class _Reader:
         """The dotted path of ``key``; a key that is not plain text is quoted (errors stay one line)."""
         key = key if key.isprintable() and not any(c.isspace() for c in key) else repr(key)
         return ".".join(part for part in (self.where, parent, key) if part)
+
+    def fields(self, data: Any, allowed, kind: str, what: str) -> None:
+        """Raise unless ``data`` is a JSON object holding only ``allowed`` keys; ``kind`` names
+        such an object in the error ("a user"), ``what`` names this one ("users[0]")."""
+        if not isinstance(data, Mapping):
+            raise FileFormatError(f"{what} must be a JSON object")
+        unknown = sorted(set(data) - set(allowed))
+        if unknown:
+            raise FileFormatError(f"{self.name(unknown[0])} is not {kind} field: valid are "
+                                  f"{', '.join(sorted(allowed))}")
 
     def number(self, data: Mapping, key: str, default: float | None = None, *, minimum: float | None = None,
                parent: str = "") -> float:
