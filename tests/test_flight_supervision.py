@@ -128,9 +128,10 @@ def test_passed_waypoints_are_the_positional_items_between_two_current_items():
              MissionItem(2, MavFrame.MISSION, MavCmd.DO_CHANGE_SPEED, param2=5.0),
              MissionItem(3, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=round(geo[2, 0] * 1e7), y=round(geo[2, 1] * 1e7), z=10.0),
              MissionItem(4, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, x=round(geo[3, 0] * 1e7), y=round(geo[3, 1] * 1e7), z=10.0)]
-    assert _passed_enu(items, 3, 3, watch, ORIGIN.alt_m) == ()
-    assert _passed_enu(items, 4, 3, watch, ORIGIN.alt_m) is None and _passed_enu(items, -1, 3, watch, ORIGIN.alt_m) is None
-    passed = np.array(_passed_enu(items, 0, 4, watch, ORIGIN.alt_m))  # take-off at no position: skipped
+    here = enu[1]
+    assert _passed_enu(items, 3, 3, here, watch, ORIGIN) == ()
+    assert _passed_enu(items, 4, 3, here, watch, ORIGIN) is None and _passed_enu(items, -1, 3, here, watch, ORIGIN) is None
+    passed = np.array(_passed_enu(items, 0, 4, here, watch, ORIGIN))  # take-off at no position: skipped
     assert passed == pytest.approx(enu[1:3], abs=0.02)
 
 

@@ -197,26 +197,17 @@ def distance_to_go_m(
     return total
 
 
-def _passed_enu(items: Sequence[MissionItem], before: int, now: int, watch, home_alt_m: float, ground=None):
-    """The positional items (k, 3) a vehicle reached between two samples, the first heading
-    for item ``before`` and the second for item ``now``, in the watch's frame (relative
-    altitudes above the planned home's ``home_alt_m``, as the samples are read); () when
-    both are on one leg, None when the way is unknown (the mission went back)."""
-    from pso_mission.mavlink.mission import MavFrame
-    from pso_mission.mavlink.missionbuild import item_alt_amsl_m
-
+def _passed_enu(items: Sequence[MissionItem], before: int, now: int, here_enu, watch, home: GeoPoint, ground=None):
+    """The positional items (k, 3) a vehicle reached between two samples, the first (at
+    ``here_enu``) heading for item ``before`` and the second for item ``now``, in the watch's
+    frame (:func:`~.preflight.route_from_here` over those items; relative altitudes above the
+    planned ``home``, as the samples are read); () when both are on one leg, None when the
+    way is unknown (the mission went back)."""
     if now == before:
         return ()
     if before < 0 or now < before or now > len(items):
         return None
-    points = []
-    for item in items[before:now]:
-        if not _positional(item) or (item.lat_deg == 0 and item.lon_deg == 0):
-            continue
-        if int(item.seq) == 0 and int(item.frame) in (MavFrame.GLOBAL, MavFrame.GLOBAL_INT):
-            continue  # ArduPilot's seq 0 is home, not flown
-        points.append(watch.to_enu(item.lat_deg, item.lon_deg, item_alt_amsl_m(item, home_alt_m, ground)))
-    return points
+    return route_from_here(here_enu, items[before:now], home, watch.origin, ground)[1:]
 
 
 def _mission_hold_s(items: Sequence[MissionItem], target_index: int) -> float | None:
@@ -469,7 +460,7 @@ async def fly(
                     # Heights from the vehicle's relative altitude over the planned home: the
                     # items are relative to home, whatever AMSL altitude the vehicle gives it.
                     here_enu = watch.to_enu(sample.lat_deg, sample.lon_deg, mission.home.alt_m + sample.alt_rel_m)
-                    via = _passed_enu(items, last_enu[1], sample.mission_current, watch, mission.home.alt_m, ground)
+                    via = _passed_enu(items, last_enu[1], sample.mission_current, last_enu[0], watch, mission.home, ground)
                     reading = watch.judge_leg(last_enu[0], here_enu, via)
                     last_enu[:] = [here_enu, sample.mission_current]
                     min_clearance[0] = min(min_clearance[0], reading.clearance_m)
