@@ -387,12 +387,13 @@ def _reramp(waypoints: np.ndarray, ground_z: float, end_z: float, options: Traje
     return out
 
 
-def _pick(curve: np.ndarray, select, ground_z: float, end_z: float, options: TrajectoryOptions):
-    """Waypoints ``select(curve, tol)`` re-ramped, tightening until within the tolerance."""
+def _pick(curve: np.ndarray, select, reramp, options: TrajectoryOptions):
+    """Waypoints ``select(curve, tol)`` re-ramped by ``reramp(waypoints)``, tightening until
+    within the tolerance: (kept indices, waypoints (m, 3), deviation m)."""
     tolerance = options.tolerance_m
     for _ in range(12):
         kept = select(curve, tolerance)
-        waypoints = _reramp(curve[kept], ground_z, end_z, options)
+        waypoints = reramp(curve[kept])
         deviation = max_deviation_m(waypoints, curve)
         if deviation <= options.tolerance_m:
             break
@@ -402,7 +403,7 @@ def _pick(curve: np.ndarray, select, ground_z: float, end_z: float, options: Tra
 
 def _assemble(start: np.ndarray, curve: np.ndarray, end_z: float, options: TrajectoryOptions) -> tuple[np.ndarray, float, float]:
     """Ground start + waypoints of the curve (its first point is the take-off top)."""
-    _, waypoints, deviation = _pick(curve, simplify, float(start[2]), end_z, options)
+    _, waypoints, deviation = _pick(curve, simplify, lambda w: _reramp(w, float(start[2]), end_z, options), options)
     path = _dedupe(np.vstack([start[None, :], waypoints]))
     return path, float(waypoints[0, 2]), deviation
 
@@ -441,7 +442,8 @@ def _hybrid(nodes: np.ndarray, start_ground: np.ndarray, end_z: float, options: 
         def per_leg(points, tolerance):
             return sorted({a + int(k) for a, b in zip(ends[:-1], ends[1:]) for k in simplify(points[a : b + 1], tolerance)})
 
-        kept, waypoints, deviation = _pick(curve, per_leg, float(start_ground[2]), end_z, options)
+        kept, waypoints, deviation = _pick(curve, per_leg, lambda w: _reramp(w, float(start_ground[2]), end_z, options),
+                                           options)
         path = np.vstack([start_ground[None, :], waypoints])
         ok = _segment_clear(world, path)
         if np.all(ok):
@@ -517,14 +519,13 @@ def _leg_waypoints(curve: np.ndarray, options: TrajectoryOptions) -> tuple[np.nd
     """Douglas-Peucker waypoints of a leg's curve ``(n, 3)``, re-ramped along their chords from
     the first point's altitude, tightened until within the tolerance: ((m, 3), deviation m)."""
     z0, z1 = float(curve[0, 2]), float(curve[-1, 2])
-    tolerance = options.tolerance_m
-    for _ in range(12):
-        waypoints = curve[simplify(curve, tolerance)].copy()
-        waypoints[:, 2] = altitude_ramp(_arc(waypoints), z0, z1, options.climb_limit_deg)
-        deviation = max_deviation_m(waypoints, curve)
-        if deviation <= options.tolerance_m:
-            break
-        tolerance *= 0.7
+
+    def reramp(waypoints: np.ndarray) -> np.ndarray:
+        out = waypoints.copy()
+        out[:, 2] = altitude_ramp(_arc(waypoints), z0, z1, options.climb_limit_deg)
+        return out
+
+    _, waypoints, deviation = _pick(curve, simplify, reramp, options)
     return waypoints, deviation
 
 
