@@ -22,7 +22,7 @@ start and ``jitter_s`` after it, so the separation the plan guarantees is restor
 rather than lost. A vehicle whose predecessor failed before its mission start is not
 launched.
 
-After a vehicle reached its last After a vehicle reached its last
+After a vehicle reached its last
 stop, its samples are still recorded until it is on the ground again (the mission's
 return or landing), so that the separation is measured over the whole time in the air. Each vehicle flies on its
 own thread and event loop.

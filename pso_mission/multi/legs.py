@@ -33,13 +33,21 @@ _TARGET_DEPTH_M = 1.0
 
 def straight_leg_ok(world: World, a: np.ndarray, b: np.ndarray, climb_limit_deg: float) -> bool:
     """Whether the segment a -> b (3,) is clear, inside the area and within the climb limit."""
-    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    if world.segments_blocked(a[None], b[None])[0] or not np.all(world.points_in_area(np.vstack([a, b]))):
-        return False
-    if climb_limit_deg >= 90:
-        return True
-    horizontal = math.hypot(*(b[:2] - a[:2]))
-    return abs(b[2] - a[2]) <= horizontal * math.tan(math.radians(climb_limit_deg)) + 1e-6
+    return bool(segments_ok(world, np.vstack([np.asarray(a, dtype=float), np.asarray(b, dtype=float)]),
+                            climb_limit_deg)[0])
+
+
+def segments_ok(world: World, path_enu: np.ndarray, climb_limit_deg: float) -> np.ndarray:
+    """Whether each segment of ``path_enu`` (k, 3) is clear, inside the area and within the
+    climb limit: (k - 1,) bool."""
+    path = np.asarray(path_enu, dtype=float).reshape(-1, 3)
+    ok = ~world.segments_blocked(path[:-1], path[1:])
+    inside = world.points_in_area(path)
+    ok &= inside[:-1] & inside[1:]
+    if climb_limit_deg < 90:
+        seg = np.diff(path, axis=0)
+        ok &= np.abs(seg[:, 2]) <= np.hypot(seg[:, 0], seg[:, 1]) * math.tan(math.radians(climb_limit_deg)) + 1e-6
+    return ok
 
 
 def _target_requirement(channel: ch.ChannelParams, tolerance_m: float) -> Requirement:
@@ -111,17 +119,10 @@ def give_room(world: World, path_enu: np.ndarray, room_m: float, climb_limit_deg
     turning = (size[:, 0] > 1e-6) & (n_in[:, 0] > 1e-9) & (n_out[:, 0] > 1e-9)
     outward[1:-1][turning] = -(inward[turning] / size[turning])
     step = np.where(np.hypot(*outward.T) > 0, room_m, 0.0)
-    slope = math.inf if climb_limit_deg >= 90 else math.tan(math.radians(climb_limit_deg))
     for attempt in range(5):
         moved = path.copy()
         moved[:, :2] += outward * step[:, None]
-        bad = world.segments_blocked(moved[:-1], moved[1:])
-        inside = world.points_in_area(moved)
-        bad |= ~(inside[:-1] & inside[1:])
-        seg = np.diff(moved, axis=0)
-        horizontal = np.hypot(seg[:, 0], seg[:, 1])
-        climbs = np.abs(seg[:, 2]) > 1e-9
-        bad |= climbs & (np.abs(seg[:, 2]) > horizontal * slope + 1e-6) & (horizontal > 1e-6)
+        bad = ~segments_ok(world, moved, climb_limit_deg)
         if not np.any(bad):
             return moved
         ends = np.zeros(k, dtype=bool)
